@@ -1,0 +1,171 @@
+"""btsmc-bench: the paper's comparison table, reproduced and extended, offline.
+
+Runs the paper scenario for every sensible combination of controller (barrier SMC, ASMC,
+Kanayama), observer (proposed, TLO, none), preset, switching and control rate, in one
+run, and prints a Markdown table of the SPEC section-6 metrics. ``--json PATH`` writes
+the same figures (schema in docs/results.md).
+"""
+
+import argparse
+from concurrent.futures import as_completed, ProcessPoolExecutor
+import itertools
+import json
+import math
+import os
+import platform
+import sys
+import time
+
+from btsmc_ros.core.params import load_preset
+from btsmc_ros.core.simulation import simulate
+
+CONTROLLERS = ('barrier_smc', 'asmc', 'kanayama')
+OBSERVERS = ('proposed', 'tlo', 'none')
+PRESETS = ('paper', 'recommended')
+SWITCHING = ('sign', 'implicit', 'sat')
+RATES = (1000.0, 100.0, 50.0)
+
+
+def plan(controllers, observers, presets, switching, rates):
+    """The list of runs (dicts) that make sense among the requested combinations.
+
+    Barrier SMC: every observer, preset, switching and rate. ASMC: the proposed observer
+    (the paper compares controllers, not observers, there). Kanayama: no switching and
+    no gain; its observer only estimates (the law ignores f_hat), one preset.
+    """
+    runs = []
+    for c, o, p, s, r in itertools.product(controllers, observers, presets, switching, rates):
+        if c == 'asmc' and o != 'proposed':
+            continue
+        if c == 'kanayama' and (o != 'proposed' or p != 'recommended' or s != switching[0]):
+            continue
+        sw = '-' if c == 'kanayama' else s
+        runs.append({'name': f'{c}/{o}/{p}/{sw}/{int(r)}Hz', 'controller': c, 'observer': o,
+                     'preset': p, 'switching': sw, 'rate_hz': r})
+    return runs
+
+
+def run_one(run, noise_std=None, duration=None):
+    """Simulate one planned run; return its JSON record."""
+    over = {'observer.type': run['observer'], 'sim.rate': run['rate_hz']}
+    if run['controller'] == 'kanayama':
+        over['controller.type'] = 'kanayama'
+    else:
+        over['switching.mode'] = run['switching']
+        over['gain.law'] = 'classic' if run['controller'] == 'asmc' else 'barrier'
+    if noise_std is not None:
+        over['sim.odom_noise_std'] = noise_std
+    if duration is not None:
+        over['sim.duration'] = duration
+    t0 = time.perf_counter()
+    res = simulate(load_preset(run['preset'], over))
+    rec = dict(run)
+    rec.update(res.metrics())
+    rec['wall_s'] = time.perf_counter() - t0
+    rec['samples'] = int(res.t.size)
+    return rec
+
+
+def _num(x, nd=3):
+    if x is None:
+        return '-'
+    if isinstance(x, float) and not math.isfinite(x):
+        return 'nan'
+    if abs(x) >= 1e4:
+        return f'{x:.2e}'
+    return f'{x:.{nd}f}'
+
+
+def _vec(v, nd=3):
+    return ', '.join(_num(x, nd) for x in v)
+
+
+def markdown_table(records):
+    """Render the records as a Markdown table."""
+    head = ('| run | t_c (s) | max abs e [t_c,30) x, y, th | max abs e [30,60] x, y, th '
+            '| recovery (s) | max abs f~ [31,60] f1, f2, f3 | RMS f~ | TV v (m/s/s) '
+            '| TV w (rad/s/s) | caps | exits | diverged |')
+    lines = [head, '|' + '---|' * 12]
+    for r in records:
+        lines.append('| ' + ' | '.join([
+            r['name'], _num(r['t_c'], 2), _vec(r['max_abs_e_pre'], 4),
+            _vec(r['max_abs_e_post'], 4), _num(r['recovery_s'], 2),
+            _vec(r['max_abs_f_tilde'], 3), _vec(r['rms_f_tilde'], 3), _num(r['tv_v'], 1),
+            _num(r['tv_omega'], 1), str(r['gain_caps']), str(r['barrier_exits']),
+            f"at {r['diverged_at_s']:.2f} s" if r['diverged'] else 'no']) + ' |')
+    return '\n'.join(lines)
+
+
+def machine():
+    """A one-line description of the machine the table was measured on."""
+    return (f'{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}'
+            f', {platform.system()} {platform.release()}')
+
+
+def _parse_list(text, cast=str):
+    return tuple(cast(x) for x in text.split(',') if x)
+
+
+def _jsonable(x):
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, list):
+        return [_jsonable(v) for v in x]
+    return x
+
+
+def main(argv=None):
+    """Entry point of btsmc-bench."""
+    ap = argparse.ArgumentParser(prog='btsmc-bench', description=__doc__.splitlines()[0])
+    ap.add_argument('--controllers', default=','.join(CONTROLLERS))
+    ap.add_argument('--observers', default=','.join(OBSERVERS))
+    ap.add_argument('--presets', default=','.join(PRESETS))
+    ap.add_argument('--switching', default=','.join(SWITCHING))
+    ap.add_argument('--rates', default=','.join(str(int(r)) for r in RATES),
+                    help='control rates in Hz, comma separated')
+    ap.add_argument('--noise', default=None, metavar='SX,SY,STH',
+                    help='odometry noise std (m, m, rad), e.g. 0.001,0.001,0.002')
+    ap.add_argument('--duration', type=float, default=None, help='override scenario length (s)')
+    ap.add_argument('--jobs', type=int, default=os.cpu_count() or 1)
+    ap.add_argument('--json', default=None, metavar='PATH', help='write the figures as JSON')
+    a = ap.parse_args(argv)
+    for name, allowed in (('controllers', CONTROLLERS), ('observers', OBSERVERS),
+                          ('presets', None), ('switching', SWITCHING)):
+        bad = [x for x in _parse_list(getattr(a, name)) if allowed and x not in allowed]
+        if bad:
+            ap.error(f'--{name}: {bad} not in {allowed}')
+    noise = None
+    if a.noise:
+        noise = list(_parse_list(a.noise, float))
+        if len(noise) != 3:
+            ap.error('--noise needs three values: SX,SY,STH')
+    runs = plan(_parse_list(a.controllers), _parse_list(a.observers),
+                _parse_list(a.presets), _parse_list(a.switching), _parse_list(a.rates, float))
+    if not runs:
+        ap.error('no run fits the selection')
+    records = [None] * len(runs)
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=max(1, a.jobs)) as pool:
+        futs = {pool.submit(run_one, r, noise, a.duration): i for i, r in enumerate(runs)}
+        done = 0
+        for fut in as_completed(futs):
+            i = futs[fut]
+            records[i] = fut.result()
+            done += 1
+            bar = '#' * (20 * done // len(runs))
+            sys.stderr.write(f'\r[{bar:<20}] {done}/{len(runs)} {runs[i]["name"]:<44}')
+            sys.stderr.flush()
+    sys.stderr.write(f'\ndone in {time.perf_counter() - t0:.1f} s on {machine()}\n')
+    print(markdown_table(records))
+    if a.json:
+        doc = {'scenario': {'name': 'paper', 'duration_s': a.duration or 60.0,
+                            'disturbance_onset_s': 30.0, 'odom_noise_std': noise,
+                            'machine': machine()},
+               'runs': [{k: _jsonable(v) for k, v in r.items()} for r in records]}
+        with open(a.json, 'w') as fh:
+            json.dump(doc, fh, indent=1)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

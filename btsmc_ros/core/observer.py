@@ -1,0 +1,107 @@
+"""Discrete learning observer for the disturbance f (SPEC section 3).
+
+At each odometry sample k, with sampling interval tau (s):
+
+    e_k         = q_k - q_hat_k                              (theta component wrapped)
+    f_hat_k     = k1 f_hat_{k-1} + K2 e_k + K3 e_{k-1}
+    q_hat_{k+1} = q_hat_k + tau (S(q_k) u_k + L e_k + f_hat_k)
+
+The traditional learning observer (TLO) is the same with K3 = 0.
+
+Sign convention, and how it differs from the paper: the paper writes L (q_hat - q) and
+-k1 f_hat(t - tau) with positive gains. Taken literally, the first is positive feedback
+on the estimation error (q_hat diverges) and the second makes f_hat alternate in sign
+every sample. The form above is the stable one.
+
+Bias: for a slowly varying f the fixed point is f_hat = f / (1 + L (1 - k1) / (K2 + K3))
+(:func:`steady_state_ratio`); only k1 = 1 removes it. With the paper's gains it is
+about 0.62 f.
+
+Gains are per sample (K2, K3, k1 are not scaled by tau), so a tuning holds for the rate
+it was tuned at.
+"""
+
+import math
+
+import numpy as np
+
+from .model import wrap
+
+
+def steady_state_ratio(L, K2, K3, k1):
+    """f_hat / f at the observer's fixed point for a constant f (per channel)."""
+    L, K2, K3 = (np.asarray(x, dtype=float) for x in (L, K2, K3))
+    return 1.0 / (1.0 + L * (1.0 - k1) / (K2 + K3))
+
+
+class LearningObserver:
+    """The learning observer; gains L, K2, K3 are diagonals, shape (3,); k1 a scalar.
+
+    Call :meth:`update` once per odometry sample with the measured state and the command
+    that was held since the previous sample. It returns f_hat_k, shape (3,), in m/s,
+    m/s, rad/s (world frame).
+    """
+
+    def __init__(self, L, K2, K3, k1):
+        self.L = np.broadcast_to(np.asarray(L, dtype=float), (3,)).copy()
+        self.K2 = np.broadcast_to(np.asarray(K2, dtype=float), (3,)).copy()
+        self.K3 = np.broadcast_to(np.asarray(K3, dtype=float), (3,)).copy()
+        self.k1 = float(k1)
+        self.reset()
+
+    def reset(self):
+        """Forget the state; the next update re-initialises q_hat at the measurement."""
+        self.q_hat = None
+        self.q_prev = None
+        self.e = np.zeros(3)
+        self.f_hat = np.zeros(3)
+        self.samples = 0
+
+    def update(self, q, u_prev, tau):
+        """Process one sample.
+
+        Parameters
+        ----------
+        q : sequence of 3 float
+            Measured state q_k = [x (m), y (m), theta (rad)].
+        u_prev : sequence of 2 float
+            Command [v (m/s), omega (rad/s)] held over the interval that ends at this sample.
+        tau : float
+            Time since the previous sample (s).
+
+        Returns
+        -------
+        f_hat : ndarray, shape (3,)
+
+        """
+        q = np.asarray(q, dtype=float)
+        if self.q_hat is None:
+            # First sample: start at the measurement, nothing learned yet.
+            self.q_hat = q.copy()
+            self.q_prev = q.copy()
+            self.samples = 1
+            return self.f_hat.copy()
+        # Prediction over the interval that just ended, with the previous sample's terms.
+        th = self.q_prev[2]
+        v, w = float(u_prev[0]), float(u_prev[1])
+        drive = np.array([v * math.cos(th), v * math.sin(th), w])
+        self.q_hat = self.q_hat + tau * (drive + self.L * self.e + self.f_hat)
+        self.q_hat[2] = wrap(self.q_hat[2])
+        e_prev = self.e
+        self.e = q - self.q_hat
+        self.e[2] = wrap(self.e[2])
+        self.f_hat = self.k1 * self.f_hat + self.K2 * self.e + self.K3 * e_prev
+        self.q_prev = q.copy()
+        self.samples += 1
+        return self.f_hat.copy()
+
+
+class NullObserver:
+    """No observer: f_hat = 0 (the 'no observer' baseline)."""
+
+    def reset(self):
+        """Nothing to forget."""
+
+    def update(self, q, u_prev, tau):
+        """Return zeros, shape (3,)."""
+        return np.zeros(3)

@@ -1,0 +1,242 @@
+"""Parameter schema, validation and presets: the one place every parameter is defined.
+
+Names are the ROS 2 parameter names (dotted), so the same YAML file configures the nodes
+(``--ros-args --params-file config/recommended.yaml``) and the offline simulation.
+Tuning numbers have no default here: they come from ``config/recommended.yaml``, the
+single source of truth. Runtime settings (topics, time-outs) carry their default below.
+"""
+
+from dataclasses import dataclass
+import math
+import os
+from pathlib import Path
+import sys
+
+import yaml
+
+
+class ParameterError(ValueError):
+    """A parameter value outside its type, range or choices; the message names all three."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: name, kind, description, inclusive range or choices, default."""
+
+    name: str
+    kind: str  # 'float', 'int', 'bool', 'str', 'float[N]'
+    description: str
+    lo: float = None
+    hi: float = None
+    choices: tuple = None
+    default: object = None
+
+    @property
+    def length(self):
+        """Array length for 'float[N]' kinds, else None."""
+        return int(self.kind[6:-1]) if self.kind.startswith('float[') else None
+
+    def range_text(self):
+        """Human-readable range, e.g. '[0, 1]' or one of ('a', 'b')."""
+        if self.choices:
+            return f'one of {self.choices}'
+        if self.lo is not None or self.hi is not None:
+            return f'[{self.lo}, {self.hi}]'
+        return 'any'
+
+    def validate(self, value):
+        """Return the value normalised to its kind, or raise ParameterError."""
+        where = f'parameter {self.name}={value!r}'
+        try:
+            if self.kind == 'str':
+                if not isinstance(value, str):
+                    raise TypeError
+                v = value
+            elif self.kind == 'bool':
+                if not isinstance(value, bool):
+                    raise TypeError
+                v = value
+            elif self.kind == 'int':
+                if isinstance(value, bool) or int(value) != value:
+                    raise TypeError
+                v = int(value)
+            elif self.length is not None:
+                v = [float(x) for x in value]
+                if len(v) != self.length:
+                    raise ParameterError(f'{where}: needs {self.length} values, got {len(v)}')
+            else:
+                if isinstance(value, bool):
+                    raise TypeError
+                v = float(value)
+        except (TypeError, ValueError) as exc:
+            if isinstance(exc, ParameterError):
+                raise
+            raise ParameterError(f'{where}: must be {self.kind} ({self.description})') from None
+        if self.choices and v not in self.choices:
+            raise ParameterError(f'{where}: must be one of {self.choices}')
+        for x in (v if isinstance(v, list) else [v]):
+            if isinstance(x, (int, float)) and not isinstance(x, bool):
+                if not math.isfinite(x) or (self.lo is not None and x < self.lo) or (
+                        self.hi is not None and x > self.hi):
+                    raise ParameterError(
+                        f'{where}: out of range {self.range_text()} ({self.description})')
+        return v
+
+
+def _p(name, kind, description, lo=None, hi=None, choices=None, default=None):
+    return ParamSpec(name, kind, description, lo, hi, choices, default)
+
+
+POS = 1e-9  # lower bound for quantities that must be strictly positive
+
+SPECS = {p.name: p for p in [
+    # Learning observer (SPEC section 3). Gains are per sample, diagonal.
+    _p('observer.type', 'str', 'proposed learning observer, TLO (K3 = 0) or none',
+       choices=('proposed', 'tlo', 'none')),
+    _p('observer.L', 'float[3]', 'observer gain L (1/s), diagonal', 0.0, 1e4),
+    _p('observer.K2', 'float[3]', 'learning gain K2 (1/s per sample), diagonal', 0.0, 1e4),
+    _p('observer.K3', 'float[3]', 'delayed learning gain K3 (1/s per sample), diagonal',
+       0.0, 1e4),
+    _p('observer.k1', 'float', 'learning forgetting factor k1 (1 removes the bias)', 0.0, 1.0),
+    # Adaptive barrier gain (SPEC section 4).
+    _p('gain.law', 'str', 'barrier (proposed) or classic adaptive SMC (ASMC baseline)',
+       choices=('barrier', 'classic')),
+    _p('gain.adaptation_rate', 'float', 'Kbar: dK_a/dt = Kbar |s| in the reaching phase',
+       0.0, 1e7),
+    _p('gain.K_a0', 'float', 'initial reaching-phase gain K_a(0)', POS, 1e7),
+    _p('gain.F', 'float', 'barrier numerator F', POS, 1e4),
+    _p('gain.eps', 'float', 'error bound eps (m for x, y; rad for theta)', POS, 10.0),
+    _p('gain.barrier', 'str', 'barrier function: F/(eps-|s|) or F|s|/(eps-|s|)',
+       choices=('definite', 'semidefinite')),
+    _p('gain.K_max', 'float', 'cap on every channel gain', POS, 1e9),
+    # Switching and theta_d rate.
+    _p('switching.mode', 'str', 'switching function: implicit, sign (paper) or sat',
+       choices=('implicit', 'sign', 'sat')),
+    _p('switching.phi', 'float', 'boundary-layer width for sat (m or rad)', POS, 10.0),
+    _p('theta_d_rate.method', 'str', 'theta_d differentiator',
+       choices=('filter', 'levant', 'none')),
+    _p('theta_d_rate.time_constant', 'float', 'low-pass time constant of the filter (s)',
+       0.0, 10.0),
+    _p('theta_d_rate.lipschitz', 'float', 'Levant bound on |theta_d second derivative| '
+       '(rad/s^2)', POS, 1e7),
+    # Limits for real robots (0 disables).
+    _p('limits.v_max', 'float', 'max |v| (m/s), 0 = none', 0.0, 1e3),
+    _p('limits.omega_max', 'float', 'max |omega| (rad/s), 0 = none', 0.0, 1e3),
+    _p('limits.a_max', 'float', 'max |dv/dt| (m/s^2), 0 = none', 0.0, 1e4),
+    _p('limits.alpha_max', 'float', 'max |domega/dt| (rad/s^2), 0 = none', 0.0, 1e4),
+    # Controller choice (baselines) and Kanayama gains.
+    _p('controller.type', 'str', 'tracking law', choices=('barrier_smc', 'kanayama')),
+    _p('kanayama.k_x', 'float', 'Kanayama k_x (1/s)', 0.0, 1e4),
+    _p('kanayama.k_y', 'float', 'Kanayama k_y (1/m^2)', 0.0, 1e4),
+    _p('kanayama.k_th', 'float', 'Kanayama k_theta (1/m)', 0.0, 1e4),
+    # Reference trajectory.
+    _p('reference.type', 'str', 'reference trajectory',
+       choices=('paper', 'line', 'circle', 'lemniscate')),
+    _p('reference.t0', 'float', 'time the trajectory starts (s)', -1e9, 1e9),
+    _p('reference.start', 'float[2]', 'line start [x, y] (m)', -1e6, 1e6),
+    _p('reference.heading', 'float', 'line heading (rad)', -math.pi, math.pi),
+    _p('reference.speed', 'float', 'line speed (m/s)', -1e3, 1e3),
+    _p('reference.center', 'float[2]', 'circle or lemniscate center [x, y] (m)', -1e6, 1e6),
+    _p('reference.radius', 'float', 'circle radius (m)', POS, 1e6),
+    _p('reference.omega', 'float', 'circle or lemniscate angular rate (rad/s)', -1e3, 1e3),
+    _p('reference.phase', 'float', 'circle start angle (rad)', -math.pi, math.pi),
+    _p('reference.size', 'float', 'lemniscate half-width (m)', POS, 1e6),
+    # Simulated robot and scenario.
+    _p('sim.rate', 'float', 'odometry and control rate (Hz)', 1.0, 1e4),
+    _p('sim.duration', 'float', 'scenario length (s)', 0.0, 1e7),
+    _p('sim.initial_pose', 'float[3]', 'initial pose [x (m), y (m), theta (rad)]', -1e6, 1e6),
+    _p('sim.max_step', 'float', 'largest plant integration sub-step (s)', 1e-6, 1.0),
+    _p('sim.odom_noise_std', 'float[3]', 'odometry noise std [m, m, rad]', 0.0, 1e3),
+    _p('sim.seed', 'int', 'seed for odometry noise', 0, 2**31 - 1),
+    _p('disturbance.type', 'str', 'injected disturbance profile',
+       choices=('paper', 'none', 'constant', 'step', 'sinusoid', 'noise')),
+    _p('disturbance.start', 'float', 'disturbance onset (s)', 0.0, 1e9),
+    _p('disturbance.end', 'float', 'disturbance end (s); 0 = never', 0.0, 1e9),
+    _p('disturbance.value', 'float[3]', 'step or constant value [m/s, m/s, rad/s]',
+       -1e3, 1e3),
+    _p('disturbance.amplitude', 'float[3]', 'sinusoid amplitude [m/s, m/s, rad/s]',
+       -1e3, 1e3),
+    _p('disturbance.frequency', 'float[3]', 'sinusoid angular frequency (rad/s)', 0.0, 1e4),
+    _p('disturbance.phase', 'float[3]', 'sinusoid phase (rad)', -1e3, 1e3),
+    _p('disturbance.offset', 'float[3]', 'sinusoid offset [m/s, m/s, rad/s]', -1e3, 1e3),
+    _p('disturbance.std', 'float[3]', 'noise standard deviation [m/s, m/s, rad/s]', 0.0, 1e3),
+    _p('disturbance.cutoff_hz', 'float', 'noise bandwidth (Hz)', POS, 1e4),
+    _p('disturbance.seed', 'int', 'noise seed', 0, 2**31 - 1),
+]}
+
+
+def validate(name, value):
+    """Validate one parameter by name; raise ParameterError naming value and range."""
+    if name not in SPECS:
+        raise ParameterError(f'unknown parameter {name!r}')
+    return SPECS[name].validate(value)
+
+
+def config_dir():
+    """The directory holding the preset YAML files (source tree, then install share)."""
+    candidates = [Path(__file__).resolve().parents[2] / 'config',
+                  Path(sys.prefix) / 'share' / 'btsmc_ros' / 'config']
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        candidates.append(Path(get_package_share_directory('btsmc_ros')) / 'config')
+    except Exception:  # noqa: B902 - not installed with ament: the other places remain
+        pass
+    for c in candidates:
+        if (c / 'recommended.yaml').is_file():
+            return c
+    raise FileNotFoundError(f'no btsmc_ros config directory in {candidates}')
+
+
+def _flatten(tree, prefix=''):
+    out = {}
+    for k, v in tree.items():
+        key = f'{prefix}{k}'
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + '.'))
+        else:
+            out[key] = v
+    return out
+
+
+def read_params_file(path, node='/**'):
+    """Read a ROS 2 params file; return the flat {dotted name: value} for ``node``.
+
+    Entries under ``/**`` apply to every node; a section for ``node`` overrides them.
+    """
+    with open(path) as fh:
+        doc = yaml.safe_load(fh) or {}
+    flat = {}
+    for key in ('/**', node):
+        sect = doc.get(key, {})
+        flat.update(_flatten(sect.get('ros__parameters', {})) if sect else {})
+    return flat
+
+
+def preset_path(name):
+    """Path of a preset by name ('paper', 'recommended') or a path to a YAML file."""
+    if os.sep in str(name) or str(name).endswith(('.yaml', '.yml')):
+        return Path(name)
+    return config_dir() / f'{name}.yaml'
+
+
+def load_preset(name='recommended', overrides=None):
+    """Return the full validated parameter set: recommended values, then preset, overrides.
+
+    Unknown names in the package's namespaces are refused (a typo must not pass silently).
+    """
+    params = {n: s.default for n, s in SPECS.items() if s.default is not None}
+    params.update(read_params_file(preset_path('recommended')))
+    if str(name) != 'recommended':
+        params.update(read_params_file(preset_path(name)))
+    params.update(overrides or {})
+    spaces = {n.split('.')[0] for n in SPECS if '.' in n}
+    out = {}
+    for k, v in params.items():
+        if k in SPECS:
+            out[k] = validate(k, v)
+        elif k.split('.')[0] in spaces:
+            raise ParameterError(f'unknown parameter {k!r} in preset {name!r}')
+    missing = sorted(set(SPECS) - set(out))
+    if missing:
+        raise ParameterError(f'preset {name!r} leaves parameters unset: {missing}')
+    return out

@@ -1,0 +1,69 @@
+# Recommended preset: tuned so the paper's claims hold at 100 Hz with implicit switching.
+# Standard ROS 2 params file: `--ros-args --params-file config/recommended.yaml`.
+# Also the defaults of every tuning parameter (btsmc_ros/core/params.py reads this file).
+# Units: SI, radians (REP-103).
+/**:
+  ros__parameters:
+    observer:
+      type: proposed        # proposed | tlo | none
+      # k1 = 1 removes the fixed-point bias f_hat = f / (1 + L (1 - k1) / (K2 + K3)).
+      L: [10.0, 10.0, 10.0]
+      K2: [2.0, 2.0, 2.0]
+      K3: [1.0, 1.0, 1.0]
+      k1: 1.0
+    gain:
+      law: barrier          # barrier | classic (ASMC baseline)
+      adaptation_rate: 1000.0
+      K_a0: 10.0
+      F: 0.05
+      eps: 0.05
+      barrier: definite     # definite | semidefinite
+      K_max: 1000.0
+    switching:
+      mode: implicit        # implicit | sign | sat
+      phi: 0.01
+    theta_d_rate:
+      method: filter        # filter | levant | none
+      time_constant: 0.02
+      lipschitz: 50.0
+    limits:                 # 0 disables; the paper scenario needs |v| up to about 5.5 m/s
+      v_max: 0.0
+      omega_max: 0.0
+      a_max: 0.0
+      alpha_max: 0.0
+    controller:
+      type: barrier_smc     # barrier_smc | kanayama
+    kanayama:
+      k_x: 5.0
+      k_y: 25.0
+      k_th: 10.0
+    reference:
+      type: paper           # paper | line | circle | lemniscate
+      t0: 0.0
+      start: [0.0, 0.0]
+      heading: 0.0
+      speed: 0.5
+      center: [0.0, 0.0]
+      radius: 2.0
+      omega: 0.25
+      phase: 0.0
+      size: 2.0
+    sim:
+      rate: 100.0
+      duration: 60.0
+      initial_pose: [-2.0, 2.0, 0.0]
+      max_step: 0.001
+      odom_noise_std: [0.0, 0.0, 0.0]
+      seed: 0
+    disturbance:
+      type: paper           # paper | none | constant | step | sinusoid | noise
+      start: 30.0
+      end: 0.0
+      value: [0.0, 0.0, 0.0]
+      amplitude: [0.0, 0.0, 0.0]
+      frequency: [0.0, 0.0, 0.0]
+      phase: [0.0, 0.0, 0.0]
+      offset: [0.0, 0.0, 0.0]
+      std: [0.0, 0.0, 0.0]
+      cutoff_hz: 1.0
+      seed: 0
