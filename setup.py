@@ -22,7 +22,8 @@ data_files = [
 
 
 def lib_wrappers():
-    """Shell wrappers in lib/btsmc_ros/ for a wheel install, where `ros2 run` looks.
+    """
+    Shell wrappers in lib/btsmc_ros/ for a wheel install, where `ros2 run` looks.
 
     colcon honours setup.cfg's install_scripts=$base/lib/btsmc_ros, but a wheel installed
     by pip ignores it and puts the console scripts in <prefix>/bin only. Each wrapper
@@ -36,7 +37,7 @@ def lib_wrappers():
         path = os.path.join(out_dir, name)
         with open(path, 'w') as fh:
             fh.write('#!/bin/sh\n'
-                     '# ros2 run looks in <prefix>/lib/btsmc_ros; pip installs into <prefix>/bin.\n'
+                     '# ros2 run looks in <prefix>/lib/btsmc_ros; pip installs in <prefix>/bin.\n'
                      f'exec "$(dirname "$0")/../../bin/{name}" "$@"\n')
         os.chmod(path, 0o755)
         paths.append(path)

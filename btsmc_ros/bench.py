@@ -1,4 +1,5 @@
-"""btsmc-bench: the paper's comparison table, reproduced and extended, offline.
+"""
+btsmc-bench: the paper's comparison table, reproduced and extended, offline.
 
 Runs the paper scenario for every sensible combination of controller (barrier SMC, ASMC,
 Kanayama), observer (proposed, TLO, none), preset, switching and control rate, in one
@@ -27,7 +28,8 @@ RATES = (1000.0, 100.0, 50.0)
 
 
 def plan(controllers, observers, presets, switching, rates):
-    """The list of runs (dicts) that make sense among the requested combinations.
+    """
+    Return the runs (dicts) that make sense among the requested combinations.
 
     Barrier SMC: every observer, preset, switching and rate. ASMC: the proposed observer
     (the paper compares controllers, not observers, there). Kanayama: no switching and
@@ -97,7 +99,7 @@ def markdown_table(records):
 
 
 def machine():
-    """A one-line description of the machine the table was measured on."""
+    """Describe in one line the machine the table was measured on."""
     return (f'{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}'
             f', {platform.system()} {platform.release()}')
 

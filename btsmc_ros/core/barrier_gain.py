@@ -1,4 +1,5 @@
-"""Adaptive barrier-function gain, one state machine per channel (Obeid et al. 2018).
+"""
+Adaptive barrier-function gain, one state machine per channel (Obeid et al. 2018).
 
 Reaching phase: K = K_a(t), dK_a/dt = Kbar |s|, K_a(0) = K_a0, until |s| <= eps/2.
 Barrier phase:  K = F / (eps - |s|)            ('definite', positive definite barrier)
@@ -17,7 +18,8 @@ PHASE_NAMES = ('reaching', 'barrier')
 
 
 class AdaptiveBarrierGain:
-    """The gain of one channel.
+    """
+    The gain of one channel.
 
     Parameters
     ----------

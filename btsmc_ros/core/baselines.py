@@ -1,4 +1,5 @@
-"""Baselines the paper compares against (SPEC section 5).
+"""
+Baselines the paper compares against (SPEC section 5).
 
 - TLO: LearningObserver with K3 = 0 (observer.py).
 - ASMC: BarrierSMC with ClassicAdaptiveGain (barrier_gain.py), no barrier.
@@ -16,7 +17,8 @@ from .model import wrap
 
 
 def kanayama_law(q, ref, k_x, k_y, k_th):
-    """Kanayama's law; return (v, omega, (e_x, e_y, e_th)).
+    """
+    Kanayama's law; return (v, omega, (e_x, e_y, e_th)).
 
     Body-frame errors of the reference pose (x_r, y_r, th_r) seen from the robot:
     e_x = cos th dx + sin th dy, e_y = -sin th dx + cos th dy, e_th = wrap(th_r - th),

@@ -1,4 +1,5 @@
-"""Barrier sliding mode controller (SPEC section 4).
+"""
+Barrier sliding mode controller (SPEC section 4).
 
 Sliding variables and control law, with f_hat from the learning observer:
 
@@ -38,7 +39,8 @@ class ControlOutput:
 
 
 class BarrierSMC:
-    """The barrier SMC (or, with ClassicAdaptiveGain, the ASMC baseline).
+    """
+    The barrier SMC (or, with ClassicAdaptiveGain, the ASMC baseline).
 
     Parameters
     ----------
@@ -76,12 +78,12 @@ class BarrierSMC:
 
     @property
     def gain_caps(self):
-        """Samples at which any channel's gain hit K_max."""
+        """Count the samples at which any channel's gain hit K_max."""
         return sum(g.caps for g in self.gains)
 
     @property
     def barrier_exits(self):
-        """Times any channel's |s| reached eps in the barrier phase."""
+        """Count the times any channel's |s| reached eps in the barrier phase."""
         return sum(g.exits for g in self.gains)
 
     def compute(self, q, ref, f_hat, tau):

@@ -1,4 +1,5 @@
-"""Numerical differentiators for theta_d (rad -> rad/s).
+"""
+Numerical differentiators for theta_d (rad -> rad/s).
 
 theta_d contains the switching terms, so it is differentiated numerically (never sgn
 analytically): an unwrapped backward difference through a first-order low-pass filter
@@ -38,7 +39,8 @@ class FilteredDifference:
 
 
 class LevantDifferentiator:
-    """First-order robust exact differentiator (Levant 1998), explicit Euler per sample.
+    """
+    First-order robust exact differentiator (Levant 1998), explicit Euler per sample.
 
     ``lipschitz`` bounds |d^2 theta_d / dt^2| (rad/s^2). Input is unwrapped internally.
     """

@@ -1,4 +1,5 @@
-"""Disturbance profiles f(t) = [f1, f2, f3] (m/s, m/s, rad/s), world frame.
+"""
+Disturbance profiles f(t) = [f1, f2, f3] (m/s, m/s, rad/s), world frame.
 
 Every profile is described by plain data (a dict, so a YAML file can name it) and built
 with :func:`from_spec`. Profiles compose with ``{'type': 'sum', 'terms': [...]}``.
@@ -86,7 +87,8 @@ class SinusoidDisturbance(Disturbance):
 
 
 class NoiseDisturbance(Disturbance):
-    """Band-limited noise: a seeded sum of sinusoids with frequencies up to ``cutoff_hz``.
+    """
+    Band-limited noise: a seeded sum of sinusoids with frequencies up to ``cutoff_hz``.
 
     Evaluable at any time (the plant's RK4 sub-steps need that), repeatable for a seed,
     zero mean, with standard deviation ``std`` (3,) per channel.
@@ -136,7 +138,8 @@ _TYPES = {
 
 
 def from_spec(spec):
-    """Build a profile from plain data, e.g. ``{'type': 'paper'}``.
+    """
+    Build a profile from plain data, e.g. ``{'type': 'paper'}``.
 
     ``{'type': 'sum', 'terms': [spec, ...]}`` composes profiles. Raises ValueError naming
     the type and the keys it accepts when the spec does not fit.

@@ -12,7 +12,7 @@ from .observer import LearningObserver, NullObserver
 
 
 def make_observer(p):
-    """The observer named by observer.type: proposed, tlo (K3 = 0) or none."""
+    """Build the observer named by observer.type: proposed, tlo (K3 = 0) or none."""
     kind = p['observer.type']
     if kind == 'none':
         return NullObserver()
@@ -21,20 +21,20 @@ def make_observer(p):
 
 
 def make_limits(p):
-    """Velocity and acceleration limits from limits.*."""
+    """Build the velocity and acceleration limits from limits.*."""
     return Limits(p['limits.v_max'], p['limits.omega_max'], p['limits.a_max'],
                   p['limits.alpha_max'])
 
 
 def make_gain(p):
-    """One channel's gain: the adaptive barrier gain, or the classic one (gain.law)."""
+    """Build one channel's gain: the adaptive barrier gain, or the classic one (gain.law)."""
     cls = AdaptiveBarrierGain if p['gain.law'] == 'barrier' else ClassicAdaptiveGain
     return cls(adaptation_rate=p['gain.adaptation_rate'], K_a0=p['gain.K_a0'], F=p['gain.F'],
                eps=p['gain.eps'], barrier=p['gain.barrier'], K_max=p['gain.K_max'])
 
 
 def make_controller(p):
-    """The tracking controller named by controller.type."""
+    """Build the tracking controller named by controller.type."""
     if p['controller.type'] == 'kanayama':
         return Kanayama(p['kanayama.k_x'], p['kanayama.k_y'], p['kanayama.k_th'],
                         make_limits(p))
@@ -65,7 +65,7 @@ def disturbance_spec(p):
 
 
 def make_disturbance(p):
-    """The injected disturbance profile from disturbance.*."""
+    """Build the injected disturbance profile from disturbance.*."""
     return disturbances.from_spec(disturbance_spec(p))
 
 
@@ -86,5 +86,5 @@ def reference_spec(p):
 
 
 def make_reference(p):
-    """The reference trajectory from reference.*."""
+    """Build the reference trajectory from reference.*."""
     return references.from_spec(reference_spec(p))

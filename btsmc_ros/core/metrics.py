@@ -1,5 +1,7 @@
-"""Tracking and estimation metrics (SPEC section 6): one definition for tests,
-benchmarks and bag reports.
+"""
+Tracking and estimation metrics (SPEC section 6).
+
+One definition, used by tests, benchmarks and bag reports.
 
 Inputs are time series sampled at the control instants: t (N,) in s, errors e (N, 3)
 = [x_e (m), y_e (m), theta_e (rad)], disturbance f and estimate f_hat (N, 3), commands
@@ -41,7 +43,8 @@ def total_variation_rate(t, x):
 
 def compute_metrics(t, e, v, omega, f=None, f_hat=None, onset=30.0, eps=0.05,
                     recovery_band=0.05, f_window=(31.0, 60.0), end=None):
-    """Return the section-6 metrics as a dict of plain floats, lists and None.
+    """
+    Return the section-6 metrics as a dict of plain floats, lists and None.
 
     t_c: first time after which |x_e|, |y_e|, |theta_e| < eps stay until ``onset``;
     max_abs_e_pre over [t_c, onset) (over [t_0, onset) when t_c is None),

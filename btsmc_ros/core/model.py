@@ -1,4 +1,5 @@
-"""Unicycle kinematics with an additive world-frame disturbance.
+"""
+Unicycle kinematics with an additive world-frame disturbance.
 
     q_dot = S(q) u + f(t),   S(q) = [[cos th, 0], [sin th, 0], [0, 1]]
 
@@ -40,7 +41,8 @@ def kinematics(q, u, f):
 
 
 class Plant:
-    """The disturbed unicycle, integrated with RK4 sub-steps under a held command.
+    """
+    The disturbed unicycle, integrated with RK4 sub-steps under a held command.
 
     Parameters
     ----------

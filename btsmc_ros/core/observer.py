@@ -1,4 +1,5 @@
-"""Discrete learning observer for the disturbance f (SPEC section 3).
+"""
+Discrete learning observer for the disturbance f (SPEC section 3).
 
 At each odometry sample k, with sampling interval tau (s):
 
@@ -35,7 +36,8 @@ def steady_state_ratio(L, K2, K3, k1):
 
 
 class LearningObserver:
-    """The learning observer; gains L, K2, K3 are diagonals, shape (3,); k1 a scalar.
+    """
+    The learning observer; gains L, K2, K3 are diagonals, shape (3,); k1 a scalar.
 
     Call :meth:`update` once per odometry sample with the measured state and the command
     that was held since the previous sample. It returns f_hat_k, shape (3,), in m/s,
@@ -58,7 +60,8 @@ class LearningObserver:
         self.samples = 0
 
     def update(self, q, u_prev, tau):
-        """Process one sample.
+        """
+        Process one sample.
 
         Parameters
         ----------

@@ -1,4 +1,5 @@
-"""Parameter schema, validation and presets: the one place every parameter is defined.
+"""
+Parameter schema, validation and presets: the one place every parameter is defined.
 
 Names are the ROS 2 parameter names (dotted), so the same YAML file configures the nodes
 (``--ros-args --params-file config/recommended.yaml``) and the offline simulation.
@@ -173,7 +174,7 @@ def validate(name, value):
 
 
 def config_dir():
-    """The directory holding the preset YAML files (source tree, then install share)."""
+    """Return the directory holding the preset YAML files (source tree, then install share)."""
     candidates = [Path(__file__).resolve().parents[2] / 'config',
                   Path(sys.prefix) / 'share' / 'btsmc_ros' / 'config']
     try:
@@ -199,7 +200,8 @@ def _flatten(tree, prefix=''):
 
 
 def read_params_file(path, node='/**'):
-    """Read a ROS 2 params file; return the flat {dotted name: value} for ``node``.
+    """
+    Read a ROS 2 params file; return the flat {dotted name: value} for ``node``.
 
     Entries under ``/**`` apply to every node; a section for ``node`` overrides them.
     """
@@ -220,7 +222,8 @@ def preset_path(name):
 
 
 def load_preset(name='recommended', overrides=None):
-    """Return the full validated parameter set: recommended values, then preset, overrides.
+    """
+    Return the full validated parameter set: recommended values, then preset, overrides.
 
     Unknown names in the package's namespaces are refused (a typo must not pass silently).
     """

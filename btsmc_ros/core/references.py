@@ -1,4 +1,5 @@
-"""Reference trajectories with analytic first and second derivatives.
+"""
+Reference trajectories with analytic first and second derivatives.
 
 Each reference has ``sample(t) -> ReferenceSample`` with the desired position (m),
 velocity (m/s) and acceleration (m/s^2) in the ``odom`` frame. The path heading is

@@ -1,5 +1,7 @@
-"""Offline closed-loop simulation: plant, observer and controller at a control rate
-separate from the plant's integration step, with optional odometry noise.
+"""
+Offline closed-loop simulation of plant, observer and controller.
+
+The control rate is separate from the plant's integration step; odometry noise optional.
 
 Per control sample k at t_k = k tau:
     measure q_k (plus noise) -> f_hat_k = observer.update(q_k, u_{k-1}, tau)
@@ -43,14 +45,14 @@ class SimResult:
 
     @property
     def errors(self):
-        """Tracking errors (N, 3): x - x_d, y - y_d, wrap(theta - theta_d) (controller's own)."""
+        """Return x - x_d, y - y_d, wrap(theta - theta_d) per sample, shape (N, 3)."""
         th = wrap_angle(self.q[:, 2] - self.theta_d)
         return np.column_stack([self.q[:, 0] - self.ref[:, 0], self.q[:, 1] - self.ref[:, 1],
                                 th])
 
     @property
     def path_errors(self):
-        """Errors against the path heading (for the Kanayama comparison), (N, 3)."""
+        """Return the tracking errors against the path heading, shape (N, 3) (Kanayama)."""
         th = wrap_angle(self.q[:, 2] - self.path_heading)
         return np.column_stack([self.q[:, 0] - self.ref[:, 0], self.q[:, 1] - self.ref[:, 1],
                                 th])
@@ -71,7 +73,8 @@ class SimResult:
 
 
 def simulate(params, progress=None):
-    """Run the scenario described by the flat parameter dict ``params`` (params.py).
+    """
+    Run the scenario described by the flat parameter dict ``params`` (params.py).
 
     Returns a SimResult; a diverging run stops early with ``diverged=True`` and keeps
     its samples up to that point.

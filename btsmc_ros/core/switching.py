@@ -1,4 +1,5 @@
-"""Switching functions sw(s), returned already multiplied by the gain: K sw(s).
+"""
+Switching functions sw(s), returned already multiplied by the gain: K sw(s).
 
 - 'sign': the paper's explicit K sgn(s). At a sample interval tau it overshoots by up to
   K tau each sample, so it needs K tau well below the band (about 1 kHz for the paper).

@@ -1,0 +1,20 @@
+"""Shared fixtures; the linters run from the package root as on a ROS 2 build farm."""
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(autouse=True)
+def _at_package_root(request):
+    """Run linter tests from the package root, where ament_flake8/pep257 look."""
+    if request.node.get_closest_marker('linter'):
+        old = os.getcwd()
+        os.chdir(ROOT)
+        yield
+        os.chdir(old)
+    else:
+        yield

@@ -1,0 +1,34 @@
+"""btsmc-bench: a small selection end to end, table and JSON schema."""
+
+import json
+
+from btsmc_ros import bench
+
+
+def test_plan_covers_sensible_combinations_only():
+    runs = bench.plan(bench.CONTROLLERS, bench.OBSERVERS, bench.PRESETS, bench.SWITCHING,
+                      bench.RATES)
+    names = [r['name'] for r in runs]
+    assert len(names) == len(set(names)) == 54 + 18 + 3
+    assert 'kanayama/proposed/recommended/-/100Hz' in names
+    assert not any(n.startswith('asmc/tlo') for n in names)
+
+
+def test_bench_writes_table_and_json(tmp_path, capsys):
+    out = tmp_path / 'b.json'
+    rc = bench.main(['--controllers', 'barrier_smc,kanayama', '--observers', 'proposed',
+                     '--presets', 'recommended,paper', '--switching', 'implicit,sign',
+                     '--rates', '100', '--duration', '32', '--jobs', '2', '--json', str(out)])
+    assert rc == 0
+    table = capsys.readouterr().out
+    assert '| barrier_smc/proposed/recommended/implicit/100Hz |' in table
+    doc = json.loads(out.read_text())
+    keys = {'name', 'controller', 'observer', 'preset', 'switching', 'rate_hz', 't_c',
+            'max_abs_e_pre', 'max_abs_e_post', 'recovery_s', 'max_abs_f_tilde',
+            'rms_f_tilde', 'tv_v', 'tv_omega', 'gain_caps', 'barrier_exits', 'diverged'}
+    assert len(doc['runs']) == 5
+    for r in doc['runs']:
+        assert keys <= set(r)
+    by = {r['name']: r for r in doc['runs']}
+    assert by['barrier_smc/proposed/paper/sign/100Hz']['diverged'] is True
+    assert by['barrier_smc/proposed/recommended/implicit/100Hz']['diverged'] is False

@@ -1,0 +1,80 @@
+"""Learning observer: fixed point equals the SPEC's bias formula; TLO; first sample."""
+
+import math
+
+from btsmc_ros.core.disturbances import from_spec
+from btsmc_ros.core.model import Plant
+from btsmc_ros.core.observer import LearningObserver, NullObserver, steady_state_ratio
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+
+
+def run_observer(obs, f, u=(0.5, 0.2), tau=0.01, seconds=40.0):
+    plant = Plant([0.0, 0.0, 0.0], from_spec({'type': 'constant', 'value': f}))
+    f_hat = obs.update(plant.q, u, tau)
+    for k in range(int(seconds / tau)):
+        q = plant.advance(k * tau, u, tau)
+        f_hat = obs.update(q, u, tau)
+    return f_hat
+
+
+def test_paper_gains_converge_to_the_biased_fixed_point():
+    f = np.array([0.8, -1.5, 0.1])
+    obs = LearningObserver([3.0] * 3, [0.75] * 3, [0.48] * 3, 0.75)
+    ratio = steady_state_ratio(3.0, 0.75, 0.48, 0.75)
+    assert ratio == pytest.approx(1.0 / (1.0 + 3.0 * 0.25 / 1.23))
+    assert ratio == pytest.approx(0.62, abs=0.005)  # the SPEC's "about 0.62 f"
+    # u = 0 isolates the fixed point from the observer's Euler prediction of S(q) u.
+    assert run_observer(obs, f, u=(0.0, 0.0)) == pytest.approx(ratio * f, rel=1e-6)
+
+
+@settings(max_examples=15, deadline=None)
+@given(L=st.floats(0.5, 10.0), K2=st.floats(0.1, 1.0), K3=st.floats(0.0, 1.0),
+       k1=st.floats(0.3, 1.0))
+def test_fixed_point_matches_formula_for_any_stable_gains(L, K2, K3, k1):
+    f = np.array([0.3, -0.2, 0.05])
+    obs = LearningObserver([L] * 3, [K2] * 3, [K3] * 3, k1)
+    got = run_observer(obs, f, u=(0.0, 0.0), tau=0.01, seconds=200.0)
+    assert got == pytest.approx(steady_state_ratio(L, K2, K3, k1) * f, rel=1e-3, abs=1e-6)
+
+
+def test_k1_one_is_unbiased_while_moving():
+    f = np.array([0.8, -1.5, 0.1])
+    obs = LearningObserver([10.0] * 3, [2.0] * 3, [1.0] * 3, 1.0)
+    assert run_observer(obs, f, u=(1.0, 0.3)) == pytest.approx(f, abs=2e-3)
+
+
+def test_first_sample_initialises_without_estimate():
+    obs = LearningObserver([1.0] * 3, [1.0] * 3, [1.0] * 3, 1.0)
+    assert obs.update([5.0, 6.0, 3.0], (1.0, 1.0), 0.01) == pytest.approx([0, 0, 0])
+    assert obs.q_hat == pytest.approx([5.0, 6.0, 3.0])
+
+
+def test_one_step_by_hand():
+    obs = LearningObserver([2.0] * 3, [0.5] * 3, [0.25] * 3, 0.9)
+    obs.update([0.0, 0.0, 0.0], (0.0, 0.0), 0.1)
+    # q_hat_1 = q_hat_0 + tau (S(q_0) u_0 + L e_0 + f_hat_0) = [0.1, 0, 0] with u_0 = [1, 0].
+    f_hat = obs.update([0.2, 0.0, 0.0], (1.0, 0.0), 0.1)
+    assert obs.q_hat == pytest.approx([0.1, 0.0, 0.0])
+    assert f_hat == pytest.approx([0.5 * 0.1, 0.0, 0.0])
+    # Second step uses k1 f_hat + K2 e_2 + K3 e_1.
+    f_hat2 = obs.update([0.4, 0.0, 0.0], (1.0, 0.0), 0.1)
+    q_hat2 = 0.1 + 0.1 * (1.0 + 2.0 * 0.1 + 0.05)
+    e2 = 0.4 - q_hat2
+    assert f_hat2[0] == pytest.approx(0.9 * 0.05 + 0.5 * e2 + 0.25 * 0.1)
+
+
+def test_theta_error_is_wrapped():
+    obs = LearningObserver([1.0] * 3, [1.0] * 3, [0.0] * 3, 1.0)
+    obs.update([0.0, 0.0, math.pi - 0.01], (0.0, 0.0), 0.01)
+    f_hat = obs.update([0.0, 0.0, -math.pi + 0.01], (0.0, 0.0), 0.01)
+    assert f_hat[2] == pytest.approx(0.02, abs=1e-9)
+
+
+def test_tlo_is_k3_zero_and_null_observer_is_zero():
+    tlo = LearningObserver([3.0] * 3, [0.75] * 3, [0.0] * 3, 0.75)
+    ratio = steady_state_ratio(3.0, 0.75, 0.0, 0.75)
+    f = np.array([0.5, 0.5, 0.05])
+    assert run_observer(tlo, f, u=(0.0, 0.0)) == pytest.approx(ratio * f, rel=1e-6)
+    assert NullObserver().update([1, 2, 3], (1, 1), 0.01) == pytest.approx([0, 0, 0])

@@ -1,0 +1,106 @@
+"""Switching functions, the barrier SMC law, Kanayama's law and the limits."""
+
+import math
+
+from btsmc_ros.core.barrier_gain import AdaptiveBarrierGain
+from btsmc_ros.core.baselines import kanayama_law
+from btsmc_ros.core.controller import BarrierSMC
+from btsmc_ros.core.differentiator import FilteredDifference, LevantDifferentiator, ZeroRate
+from btsmc_ros.core.limits import Limits
+from btsmc_ros.core.references import ReferenceSample
+from btsmc_ros.core.switching import switching_term
+from hypothesis import given, strategies as st
+import numpy as np
+import pytest
+
+
+@given(s=st.floats(-10, 10), K=st.floats(1e-3, 1e6), tau=st.floats(1e-4, 0.1))
+def test_implicit_never_carries_s_across_zero(s, K, tau):
+    # s_next = s - tau K sw(s): same sign as s or zero, and never larger.
+    s_next = s - tau * switching_term('implicit', K, s, tau, 0.01)
+    assert s_next * s >= -1e-12
+    assert abs(s_next) <= abs(s) + 1e-12
+    if abs(s) <= K * tau:
+        assert abs(s_next) <= 1e-9 * max(1.0, abs(s))
+
+
+def test_sign_and_sat_hand_values():
+    assert switching_term('sign', 3.0, -0.2, 0.01, 0.1) == -3.0
+    assert switching_term('sign', 3.0, 0.0, 0.01, 0.1) == 0.0
+    assert switching_term('sat', 3.0, 0.05, 0.01, 0.1) == pytest.approx(1.5)
+    assert switching_term('sat', 3.0, -1.0, 0.01, 0.1) == -3.0
+    assert switching_term('implicit', 100.0, 0.5, 0.01, 0.1) == pytest.approx(50.0)
+    assert switching_term('implicit', 100.0, 2.0, 0.01, 0.1) == 100.0
+    with pytest.raises(ValueError):
+        switching_term('tanh', 1.0, 1.0, 0.01, 0.1)
+
+
+def make_smc(mode='implicit', limits=None, rate=None):
+    gains = [AdaptiveBarrierGain(1000.0, 10.0, 0.05, 0.05) for _ in range(3)]
+    return BarrierSMC(gains, mode, 0.01, rate or ZeroRate(), limits)
+
+
+def ref(px, py, vx, vy):
+    return ReferenceSample(0.0, np.array([px, py]), np.array([vx, vy]), np.zeros(2))
+
+
+@given(px=st.floats(-3, 3), py=st.floats(-3, 3), vx=st.floats(-2, 2), vy=st.floats(-2, 2),
+       fx=st.floats(-1, 1), fy=st.floats(-1, 1), th=st.floats(-3, 3))
+def test_v_is_hypot_of_u_and_theta_d_its_angle(px, py, vx, vy, fx, fy, th):
+    c = make_smc()
+    q = np.array([0.0, 0.0, th])
+    out = c.compute(q, ref(px, py, vx, vy), np.array([fx, fy, 0.0]), 0.01)
+    u1 = vx - fx - switching_term('implicit', out.K[0], -px, 0.01, 0.01)
+    u2 = vy - fy - switching_term('implicit', out.K[1], -py, 0.01, 0.01)
+    assert out.v == pytest.approx(math.hypot(u1, u2), abs=1e-9)
+    assert out.theta_d == pytest.approx(math.atan2(u2, u1), abs=1e-12)
+    assert -math.pi < out.s[2] <= math.pi
+    assert math.remainder(out.s[2] - (th - out.theta_d), 2 * math.pi) == pytest.approx(
+        0.0, abs=1e-9)
+
+
+def test_hypot_is_regular_where_u1_is_zero():
+    c = make_smc()
+    out = c.compute(np.array([0.0, 0.0, math.pi / 2]), ref(0, 0, 0.0, 1.0), np.zeros(3), 0.01)
+    assert out.v == pytest.approx(1.0)
+    assert out.theta_d == pytest.approx(math.pi / 2)
+    assert out.omega == pytest.approx(0.0, abs=1e-12)
+
+
+def test_omega_cancels_f3_hat_and_heading_error():
+    c = make_smc()
+    out = c.compute(np.array([0.0, 0.0, 0.004]), ref(0, 0, 1.0, 0.0), np.array([0, 0, 0.1]),
+                    0.01)
+    # Inside the implicit band the heading error is removed in one sample: -s3 / tau.
+    assert out.omega == pytest.approx(-0.1 - 0.004 / 0.01)
+
+
+def test_limits_clip_and_count():
+    lim = Limits(v_max=1.0, omega_max=0.5, a_max=10.0, alpha_max=0.0)
+    c = make_smc(limits=lim)
+    out = c.compute(np.array([-2.0, 0.0, 0.0]), ref(0, 0, 1.0, 0.0), np.zeros(3), 0.01)
+    assert out.v == pytest.approx(0.1)  # acceleration limit from rest: a_max tau
+    assert out.clipped and c.clips == 1
+    assert lim.apply(5.0, -3.0, 5.0, 0.0, 0.01) == (1.0, -0.5, True)
+
+
+def test_filtered_difference_and_levant_follow_a_ramp():
+    fd, lv = FilteredDifference(0.02), LevantDifferentiator(lipschitz=5.0)
+    for k in range(2000):
+        a = math.remainder(0.7 * k * 0.01, 2 * math.pi)  # wraps several times
+        r1, r2 = fd.update(a, 0.01), lv.update(a, 0.01)
+    assert r1 == pytest.approx(0.7, abs=1e-6)
+    # Discrete Levant chatters by up to lambda0 * lipschitz * tau.
+    assert r2 == pytest.approx(0.7, abs=1.1 * 5.0 * 0.01)
+
+
+def test_kanayama_hand_values():
+    r = ReferenceSample(0.0, np.array([1.0, 0.0]), np.array([1.0, 0.0]), np.zeros(2))
+    v, w, (ex, ey, eth) = kanayama_law([0.0, 0.0, 0.0], r, 2.0, 3.0, 4.0)
+    assert (ex, ey, eth) == pytest.approx((1.0, 0.0, 0.0))
+    assert (v, w) == pytest.approx((1.0 + 2.0, 0.0))
+    # Robot at the origin facing +y, reference ahead on +x moving along +x.
+    v, w, (ex, ey, eth) = kanayama_law([0.0, 0.0, math.pi / 2], r, 2.0, 3.0, 4.0)
+    assert (ex, ey, eth) == pytest.approx((0.0, -1.0, -math.pi / 2))
+    assert v == pytest.approx(math.cos(-math.pi / 2) + 0.0, abs=1e-12)
+    assert w == pytest.approx(1.0 * (3.0 * -1.0 + 4.0 * -1.0))
