@@ -25,7 +25,7 @@ class ParamSpec:
     """One parameter: name, kind, description, inclusive range or choices, default."""
 
     name: str
-    kind: str  # 'float', 'int', 'bool', 'str', 'float[N]'
+    kind: str  # 'float', 'int', 'bool', 'str', 'str[]', 'float[N]'
     description: str
     lo: float = None
     hi: float = None
@@ -53,6 +53,10 @@ class ParamSpec:
                 if not isinstance(value, str):
                     raise TypeError
                 v = value
+            elif self.kind == 'str[]':
+                if isinstance(value, str) or not all(isinstance(x, str) for x in value):
+                    raise TypeError
+                v = list(value)
             elif self.kind == 'bool':
                 if not isinstance(value, bool):
                     raise TypeError
@@ -163,6 +167,57 @@ SPECS = {p.name: p for p in [
     _p('disturbance.std', 'float[3]', 'noise standard deviation [m/s, m/s, rad/s]', 0.0, 1e3),
     _p('disturbance.cutoff_hz', 'float', 'noise bandwidth (Hz)', POS, 1e4),
     _p('disturbance.seed', 'int', 'noise seed', 0, 2**31 - 1),
+    # ---- Node runtime settings (defaults here: they are not tuning numbers). ----
+    _p('frame_id', 'str', 'world frame of odometry and reference (REP-105)', default='odom'),
+    _p('child_frame_id', 'str', 'robot body frame (REP-105)', default='base_link'),
+    _p('cmd_vel_stamped', 'bool', 'cmd_vel as TwistStamped (Jazzy diff_drive_controller) '
+       'instead of Twist', default=False),
+    _p('observer.source', 'str', 'where the controller takes f_hat from: auto (topic when '
+       'published, else internal), topic, internal, none',
+       choices=('auto', 'topic', 'internal', 'none'), default='auto'),
+    _p('observer.max_tau', 'float', 'odometry gap (s) above which the observer resets',
+       1e-4, 1e3, default=0.5),
+    _p('reference.source', 'str', 'where the controller takes the reference from: auto '
+       '(topic when published, else parameters), topic, internal',
+       choices=('auto', 'topic', 'internal'), default='auto'),
+    _p('reference.trigger', 'str', 'reference node publishes once per odometry sample '
+       '(same stamp) or on a timer', choices=('odom', 'timer'), default='odom'),
+    _p('reference.rate', 'float', 'reference publish rate for trigger timer (Hz)', 0.1, 1e4,
+       default=100.0),
+    _p('reference.start_on_odom', 'bool', 'trajectory time starts at the first odometry '
+       '(else at node-clock time reference.t0)', default=True),
+    _p('reference.path_duration', 'float', 'length of the published reference_path (s)',
+       0.0, 1e5, default=60.0),
+    _p('reference.path_resolution', 'float', 'time between reference_path poses (s)',
+       1e-3, 1e3, default=0.1),
+    _p('odom_timeout', 'float', 'odometry older than this (s, node clock) stops the robot',
+       1e-3, 60.0, default=0.5),
+    _p('input_wait', 'float', 'longest wait (s, wall) for the estimate or reference that '
+       'matches an odometry stamp before the latest one is used', 0.0, 10.0, default=0.05),
+    _p('expected_rate', 'float', 'odometry rate the controller expects (Hz): tau of the first '
+       'sample, and the loop-rate check in diagnostics', 0.1, 1e5, default=100.0),
+    _p('diagnostics_period', 'float', 'period of /diagnostics (s, node clock)', 0.01, 3600.0,
+       default=1.0),
+    _p('clock.mode', 'str', 'sim_robot time: realtime (system clock), scaled (simulated '
+       'time at rate_factor), lockstep (advance once the command for the step arrived)',
+       choices=('realtime', 'scaled', 'lockstep'), default='realtime'),
+    _p('clock.rate_factor', 'float', 'simulated seconds per wall second in scaled mode',
+       1e-3, 1e3, default=1.0),
+    _p('clock.step_timeout', 'float', 'lockstep: wall seconds to wait for a command before '
+       'stepping with the last one', 1e-3, 60.0, default=1.0),
+    _p('lockstep.min_odom_subscribers', 'int', 'lockstep starts once odom has this many '
+       'subscribers', 0, 1000, default=1),
+    _p('lockstep.min_clock_subscribers', 'int', 'lockstep starts once /clock has this many '
+       'subscribers', 0, 1000, default=0),
+    _p('lockstep.start_timeout', 'float', 'wall seconds to wait for subscribers before '
+       'starting anyway', 0.0, 3600.0, default=30.0),
+    _p('sim.exit_at_end', 'bool', 'sim_robot exits after sim.duration (0 = run forever)',
+       default=False),
+    _p('bag.path', 'str', 'output folder of the rosbag2 (MCAP); empty: rosbag2_<date>',
+       default=''),
+    _p('bag.topics', 'str[]', 'topics to record (relative names follow the namespace)',
+       default=['odom', 'cmd_vel', 'reference', 'reference_path', 'disturbance_estimate',
+                'disturbance', 'state_estimate', 'controller_state', '/diagnostics']),
 ]}
 
 

@@ -1,0 +1,141 @@
+"""
+What every node shares: parameter declaration and validation, and the process runner.
+
+Parameters are declared from the schema in core/params.py (one place), with descriptors
+(description, range) so `ros2 param describe` shows them; defaults come from
+config/recommended.yaml. Every set, at start-up or at run time, goes through the schema's
+validator: an invalid value is refused with its name, value and range.
+"""
+
+import signal
+import sys
+
+import rclpy
+from rclpy.exceptions import InvalidParameterValueException, ParameterException
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from ..core.params import load_preset, ParameterError, SPECS
+
+# QoS, chosen on purpose: control data is reliable (lockstep must never lose a sample;
+# localhost delivery is cheap) with a short history so a late reader gets fresh data.
+CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+# The path is published once: transient local lets a viewer that joins later get it.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def _descriptor(spec):
+    d = ParameterDescriptor(name=spec.name, description=spec.description)
+    extra = []
+    if spec.choices:
+        extra.append(f'one of {spec.choices}')
+    if spec.kind == 'float' and spec.lo is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(spec.lo),
+                                                     to_value=float(spec.hi), step=0.0)]
+    elif spec.kind == 'int' and spec.lo is not None:
+        d.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi), step=0)]
+    elif spec.length:
+        extra.append(f'{spec.length} values, each in {spec.range_text()}')
+    if spec.kind == 'float':
+        # YAML writes 100 for 100.0: accept integers for float parameters and let the
+        # schema validator convert and check them.
+        d.dynamic_typing = True
+    d.additional_constraints = '; '.join(extra)
+    return d
+
+
+class BtsmcNode(Node):
+    """A node whose parameters are the schema entries named in PARAMS."""
+
+    PARAMS = ()
+
+    def __init__(self, name, **kwargs):
+        super().__init__(name, **kwargs)
+        defaults = load_preset('recommended')
+        self.p = {}
+        for pname in self.PARAMS:
+            spec = SPECS[pname]
+            try:
+                value = self.declare_parameter(pname, defaults[pname], _descriptor(spec)).value
+            except (InvalidParameterValueException, ParameterException) as exc:
+                raise ParameterError(f'parameter {pname}: {exc} (range {spec.range_text()})')
+            self.p[pname] = spec.validate(value)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    def _on_set_parameters(self, params):
+        new = {}
+        for prm in params:
+            if prm.name not in self.p:
+                continue
+            try:
+                new[prm.name] = SPECS[prm.name].validate(prm.value)
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        if new:
+            old = dict(self.p)
+            self.p.update(new)
+            try:
+                self.on_parameters_changed(sorted(new))
+            except (ParameterError, ValueError) as exc:
+                self.p = old
+                return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def on_parameters_changed(self, names):
+        """Apply accepted parameter changes (names: the changed ones); override per node."""
+
+    def on_shutdown(self):
+        """Last words before the process ends (e.g. a zero command, closing a bag)."""
+
+
+def use_sim_time(node):
+    """Return True when the node runs on /clock."""
+    return node.get_parameter('use_sim_time').value
+
+
+def run(node_factory, args=None):
+    """Run one node in its own process until SIGINT/SIGTERM or node.done; return exit code.
+
+    rclpy's own signal handlers would shut the context down before the node could send a
+    last zero command or close its bag, so the node handles the signals itself.
+    """
+    rclpy.init(args=args if args is not None else sys.argv,
+               signal_handler_options=SignalHandlerOptions.NO)
+    stop = {'flag': False}
+
+    def _stop(signum, frame):
+        stop['flag'] = True
+
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGTERM, _stop)
+    node = None
+    rc = 0
+    try:
+        node = node_factory()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not stop['flag'] and not getattr(node, 'done', False):
+            executor.spin_once(timeout_sec=0.05)
+        rc = getattr(node, 'exit_code', 0)
+    except ParameterError as exc:
+        sys.stderr.write(f'[ERROR] invalid parameter: {exc}\n')
+        rc = 2
+    finally:
+        if node is not None:
+            try:
+                node.on_shutdown()
+            finally:
+                node.destroy_node()
+        rclpy.try_shutdown()
+    return rc
+
+
+__all__ = ['BtsmcNode', 'CONTROL_QOS', 'LATCHED_QOS', 'run', 'use_sim_time']

@@ -1,0 +1,321 @@
+"""
+controller: the barrier sliding mode controller (SPEC section 4) on cmd_vel/odom.
+
+Subscribes `odom`, `reference` and `disturbance_estimate`; publishes `cmd_vel` (Twist, or
+TwistStamped with cmd_vel_stamped, as Jazzy's diff_drive_controller wants) once per
+odometry sample, and `controller_state` (std_msgs/Float64MultiArray, fields named in its
+layout label: sliding variables, theta_d, gains, phases, command, f_hat and reference).
+
+Runs alone against any cmd_vel/odom robot: observer.source auto/internal runs the
+learning observer inside the node when no `disturbance_estimate` is published, and
+reference.source auto/internal follows the trajectory set by reference.* parameters
+(time starting at the first odometry) when no `reference` is published.
+
+Safety: nothing is published before the first valid odometry; invalid odometry
+(non-finite, wrong frame, stamp not advancing) gives zero velocity and a logged reason;
+odometry older than odom_timeout (node clock) gives zero velocity until it comes back,
+and then the controller resumes from a clean state (gains and observer reset); a
+non-finite command is never sent. Services ~/reset (std_srvs/Trigger) and ~/enable
+(std_srvs/SetBool). /diagnostics reports phase, gain and |s|/eps per channel, counts and
+the loop rate.
+"""
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_srvs.srv import SetBool, Trigger
+
+from .common import BtsmcNode, CONTROL_QOS, run
+from .convert import (CONTROLLER_STATE_FIELDS, ns_to_stamp, odom_state, rates_of,
+                      reference_sample, stamp_ns)
+from .observer import OBSERVER_PARAMS
+from .reference import REFERENCE_PARAMS
+from ..core import factory
+from ..core.barrier_gain import PHASE_NAMES
+from ..core.observer import NullObserver
+
+STEADY = Clock(clock_type=ClockType.STEADY_TIME)
+TUNING_PARAMS = OBSERVER_PARAMS + (
+    'gain.law', 'gain.adaptation_rate', 'gain.K_a0', 'gain.F', 'gain.eps', 'gain.barrier',
+    'gain.K_max', 'switching.mode', 'switching.phi', 'theta_d_rate.method',
+    'theta_d_rate.time_constant', 'theta_d_rate.lipschitz', 'limits.v_max',
+    'limits.omega_max', 'limits.a_max', 'limits.alpha_max', 'controller.type',
+    'kanayama.k_x', 'kanayama.k_y', 'kanayama.k_th')
+KEEP = 64  # estimates/references kept by stamp while waiting for their odometry
+
+
+class ControllerNode(BtsmcNode):
+    PARAMS = TUNING_PARAMS + REFERENCE_PARAMS + (
+        'observer.source', 'reference.source', 'odom_timeout', 'input_wait', 'expected_rate',
+        'diagnostics_period', 'frame_id', 'child_frame_id', 'cmd_vel_stamped')
+
+    def __init__(self):
+        super().__init__('controller')
+        self.counts = dict(invalid_odom=0, timeouts=0, nonfinite_cmd=0, stale_reference=0,
+                           input_waits=0, steps=0)
+        self.enabled = True
+        self._build()
+        self.estimates = {}
+        self.references = {}
+        self.latest_est = None
+        self.latest_ref = None
+        self.pending = None
+        self.pending_since = 0
+        self.last_ns = None
+        self.origin_ns = None
+        self.last_rx = None
+        self.stale = False
+        self.out = None
+        self.diag_steps = 0
+        self.diag_t = None
+        self.sources_logged = False
+        self.est_topic = self.p['observer.source'] == 'topic'
+        self.ref_topic = self.p['reference.source'] == 'topic'
+        stamped = self.p['cmd_vel_stamped']
+        self.cmd_pub = self.create_publisher(TwistStamped if stamped else Twist, 'cmd_vel',
+                                             CONTROL_QOS)
+        self.state_pub = self.create_publisher(Float64MultiArray, 'controller_state',
+                                               CONTROL_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS)
+        self.create_subscription(TwistStamped, 'disturbance_estimate', self._on_estimate,
+                                 CONTROL_QOS)
+        self.create_subscription(Odometry, 'reference', self._on_reference, CONTROL_QOS)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_service(SetBool, '~/enable', self._on_enable)
+        self.create_timer(0.002, self._check_pending, clock=STEADY)
+        self.create_timer(1.0, self._resolve_sources, clock=STEADY)
+        self.create_timer(min(0.05, self.p['odom_timeout'] / 2.0), self._check_timeout)
+        self.create_timer(self.p['diagnostics_period'], self._publish_diagnostics)
+        self._resolve_sources()
+
+    # -- set-up --------------------------------------------------------------------------
+    def _build(self):
+        self.ctl = factory.make_controller(self.p)
+        none = self.p['observer.source'] == 'none'
+        self.obs = NullObserver() if none else factory.make_observer(self.p)
+        self.ref = factory.make_reference(self.p)
+        self.u_prev = (0.0, 0.0)
+
+    def on_parameters_changed(self, names):
+        self._build()
+        self.get_logger().info(f'parameters {names} applied: gains and observer reset')
+
+    def _resolve_sources(self):
+        """Apply observer.source / reference.source; 'auto' follows the graph."""
+        o, r = self.p['observer.source'], self.p['reference.source']
+        est = o == 'topic' or (o == 'auto' and self.count_publishers('disturbance_estimate') > 0)
+        ref = r == 'topic' or (r == 'auto' and self.count_publishers('reference') > 0)
+        if (est, ref) != (self.est_topic, self.ref_topic) or not self.sources_logged:
+            self.sources_logged = True
+            src = 'topic' if est else ('none' if o == 'none' else 'internal observer')
+            self.get_logger().info(f'f_hat from {src}, reference from '
+                                   f'{"topic" if ref else "parameters"}')
+        self.est_topic, self.ref_topic = est, ref
+
+    # -- inputs --------------------------------------------------------------------------
+    def _reject(self, why):
+        self.counts['invalid_odom'] += 1
+        self.get_logger().warn(f'{why}: zero velocity', throttle_duration_sec=1.0)
+        if self.last_ns is not None:
+            self._publish_cmd(0.0, 0.0, self.get_clock().now().to_msg())
+
+    def _on_odom(self, msg):
+        q = odom_state(msg)
+        t_ns = stamp_ns(msg.header.stamp)
+        if not np.all(np.isfinite(q)):
+            return self._reject('non-finite odometry')
+        if msg.header.frame_id.lstrip('/') != self.p['frame_id']:
+            return self._reject(f'odometry in frame {msg.header.frame_id!r}, '
+                                f'expected {self.p["frame_id"]!r}')
+        if self.last_ns is not None and t_ns <= self.last_ns:
+            return self._reject('odometry stamp did not advance')
+        self.last_rx = self.get_clock().now().nanoseconds
+        if self.stale:
+            self.stale = False
+            self._clean_start('odometry is back')
+        if self.pending is not None:
+            self._compute(self.pending)  # a newer sample: do not fall behind
+        self.pending = msg
+        self.pending_since = STEADY.now().nanoseconds
+        self._try_compute()
+
+    def _on_estimate(self, msg):
+        f = rates_of(msg)
+        if np.all(np.isfinite(f)):
+            self.latest_est = f
+            self._remember(self.estimates, stamp_ns(msg.header.stamp), f)
+            self._try_compute()
+
+    def _on_reference(self, msg):
+        self.latest_ref = msg
+        self._remember(self.references, stamp_ns(msg.header.stamp), msg)
+        self._try_compute()
+
+    @staticmethod
+    def _remember(store, key, value):
+        store[key] = value
+        if len(store) > KEEP:
+            del store[min(store)]
+
+    def _try_compute(self):
+        if self.pending is None:
+            return
+        t_ns = stamp_ns(self.pending.header.stamp)
+        if self.est_topic and t_ns not in self.estimates:
+            return
+        if self.ref_topic and t_ns not in self.references:
+            return
+        self._compute(self.pending)
+
+    def _check_pending(self):
+        if self.pending is not None and (
+                STEADY.now().nanoseconds - self.pending_since) * 1e-9 > self.p['input_wait']:
+            self.counts['input_waits'] += 1
+            self._compute(self.pending)
+
+    # -- the control step ----------------------------------------------------------------
+    def _compute(self, msg):
+        self.pending = None
+        t_ns = stamp_ns(msg.header.stamp)
+        q = odom_state(msg)
+        if self.origin_ns is None:
+            self.origin_ns = t_ns
+        tau = 1.0 / self.p['expected_rate'] if self.last_ns is None else (
+            t_ns - self.last_ns) * 1e-9
+        self.last_ns = t_ns
+        if self.est_topic:
+            f_hat = self.estimates.pop(t_ns, self.latest_est)
+            f_hat = np.zeros(3) if f_hat is None else f_hat
+        else:
+            f_hat = self.obs.update(q, self.u_prev, tau)
+        if self.ref_topic:
+            rmsg = self.references.pop(t_ns, self.latest_ref)
+            if rmsg is None:
+                return self._reject('no reference received yet')
+            if abs(stamp_ns(rmsg.header.stamp) - t_ns) * 1e-9 > self.p['odom_timeout']:
+                self.counts['stale_reference'] += 1
+                return self._reject('reference is stale')
+            ref = reference_sample(rmsg, t_ns)
+        else:
+            ref = self.ref.sample((t_ns - self.origin_ns) * 1e-9)
+        stamp = msg.header.stamp
+        if not self.enabled:
+            self._publish_cmd(0.0, 0.0, stamp)
+            return
+        out = self.ctl.compute(q, ref, f_hat, tau)
+        if not (math.isfinite(out.v) and math.isfinite(out.omega)):
+            self.counts['nonfinite_cmd'] += 1
+            self.get_logger().error('non-finite command: zero velocity and reset',
+                                    throttle_duration_sec=1.0)
+            self._publish_cmd(0.0, 0.0, stamp)
+            self._clean_start('non-finite command')
+            return
+        self._publish_cmd(out.v, out.omega, stamp)
+        self.u_prev = (out.v, out.omega)
+        self.out = out
+        self.counts['steps'] += 1
+        self.diag_steps += 1
+        state = [t_ns * 1e-9, *out.s, out.theta_d, out.thetad_dot, *out.K, *out.phase,
+                 out.v, out.omega, *f_hat, ref.pos[0], ref.pos[1], float(out.clipped)]
+        m = Float64MultiArray()
+        m.layout.dim = [MultiArrayDimension(label=','.join(CONTROLLER_STATE_FIELDS),
+                                            size=len(state), stride=len(state))]
+        m.data = [float(x) for x in state]
+        self.state_pub.publish(m)
+
+    def _publish_cmd(self, v, omega, stamp):
+        if self.p['cmd_vel_stamped']:
+            msg = TwistStamped()
+            msg.header.stamp = stamp
+            msg.header.frame_id = self.p['child_frame_id']
+            tw = msg.twist
+        else:
+            msg = tw = Twist()
+        tw.linear.x = float(v)
+        tw.angular.z = float(omega)
+        self.cmd_pub.publish(msg)
+
+    def _clean_start(self, why):
+        self.ctl.reset()
+        self.obs.reset()
+        self.u_prev = (0.0, 0.0)
+        self.last_ns = None
+        self.get_logger().info(f'{why}: resuming from a clean state (gains, observer reset)')
+
+    def _check_timeout(self):
+        if self.last_rx is None:
+            return  # never had odometry: publish nothing
+        age = (self.get_clock().now().nanoseconds - self.last_rx) * 1e-9
+        if age > self.p['odom_timeout']:
+            if not self.stale:
+                self.stale = True
+                self.counts['timeouts'] += 1
+                self.get_logger().warn(f'no odometry for {age:.2f} s (odom_timeout '
+                                       f'{self.p["odom_timeout"]} s): zero velocity')
+            self._publish_cmd(0.0, 0.0, self.get_clock().now().to_msg())
+
+    # -- services and diagnostics ---------------------------------------------------------
+    def _on_reset(self, request, response):
+        self._clean_start('reset requested')
+        response.success = True
+        response.message = 'gains and observer reset'
+        return response
+
+    def _on_enable(self, request, response):
+        self.enabled = bool(request.data)
+        if not self.enabled:
+            self._publish_cmd(0.0, 0.0, self.get_clock().now().to_msg())
+        response.success = True
+        response.message = 'enabled' if self.enabled else 'disabled: zero velocity'
+        self.get_logger().info(response.message)
+        return response
+
+    def _publish_diagnostics(self):
+        now = self.get_clock().now()
+        st = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: barrier SMC',
+                              hardware_id=self.get_fully_qualified_name())
+        vals = {k: str(v) for k, v in self.counts.items()}
+        rate = 0.0
+        if self.diag_t is not None and now.nanoseconds > self.diag_t:
+            rate = self.diag_steps / ((now.nanoseconds - self.diag_t) * 1e-9)
+        self.diag_t, self.diag_steps = now.nanoseconds, 0
+        vals['loop_rate_hz'] = f'{rate:.1f}'
+        vals['enabled'] = str(self.enabled)
+        vals['f_hat_source'] = 'topic' if self.est_topic else self.p['observer.source']
+        vals['reference_source'] = 'topic' if self.ref_topic else 'parameters'
+        ctl = self.ctl
+        vals.update(gain_caps=str(ctl.gain_caps), barrier_exits=str(ctl.barrier_exits),
+                    velocity_clips=str(ctl.clips))
+        if self.out is not None:
+            eps = self.p['gain.eps']
+            for i, ch in enumerate(('x', 'y', 'theta')):
+                vals[f'phase_{ch}'] = PHASE_NAMES[int(self.out.phase[i])]
+                vals[f'K_{ch}'] = f'{self.out.K[i]:.4g}'
+                vals[f's_over_eps_{ch}'] = f'{abs(self.out.s[i]) / eps:.3f}'
+        if self.stale:
+            st.level, st.message = DiagnosticStatus.ERROR, 'odometry timed out: stopped'
+        elif self.last_rx is None:
+            st.level, st.message = DiagnosticStatus.WARN, 'waiting for odometry'
+        elif not self.enabled:
+            st.level, st.message = DiagnosticStatus.WARN, 'disabled'
+        else:
+            st.level, st.message = DiagnosticStatus.OK, 'tracking'
+        st.values = [KeyValue(key=k, value=v) for k, v in vals.items()]
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = now.to_msg()
+        self.diag_pub.publish(arr)
+
+
+def main(args=None):
+    """Run the controller node."""
+    return run(ControllerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,93 @@
+"""
+Conversions between ROS 2 messages and the core's plain numbers.
+
+Times are kept as integer nanoseconds where they are compared, so lockstep stamps match
+exactly; the core receives seconds as float.
+"""
+
+import math
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Quaternion
+import numpy as np
+
+from ..core.references import ReferenceSample
+
+CONTROLLER_STATE_FIELDS = (
+    'stamp', 's1', 's2', 's3', 'theta_d', 'thetad_dot', 'K1', 'K2', 'K3',
+    'phase1', 'phase2', 'phase3', 'v', 'omega', 'f1_hat', 'f2_hat', 'f3_hat',
+    'xd', 'yd', 'clipped')
+
+
+def stamp_ns(stamp):
+    """builtin_interfaces/Time -> int nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns):
+    """Int nanoseconds -> builtin_interfaces/Time."""
+    sec, nsec = divmod(int(ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nsec)
+
+
+def yaw_of(q):
+    """Yaw (rad) of a geometry_msgs/Quaternion (REP-103: rotation about z)."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def quat_of_yaw(yaw):
+    """geometry_msgs/Quaternion for a rotation of yaw (rad) about z."""
+    return Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
+
+
+def odom_state(msg):
+    """nav_msgs/Odometry -> q = [x, y, theta] as ndarray (3,)."""
+    p = msg.pose.pose
+    return np.array([p.position.x, p.position.y, yaw_of(p.orientation)])
+
+
+def reference_sample(msg, t_eval_ns=None):
+    """Reference nav_msgs/Odometry -> ReferenceSample, extrapolated to t_eval_ns if given.
+
+    The message carries position, velocity and heading rate; the acceleration is
+    rebuilt as the normal component that gives that heading rate (the tangential part is
+    not needed by any controller here).
+    """
+    t_ns = stamp_ns(msg.header.stamp)
+    pos = np.array([msg.pose.pose.position.x, msg.pose.pose.position.y])
+    vel = np.array([msg.twist.twist.linear.x, msg.twist.twist.linear.y])
+    w = msg.twist.twist.angular.z
+    if t_eval_ns is not None and t_eval_ns != t_ns:
+        pos = pos + vel * ((t_eval_ns - t_ns) * 1e-9)
+        t_ns = t_eval_ns
+    acc = w * np.array([-vel[1], vel[0]])
+    return ReferenceSample(t_ns * 1e-9, pos, vel, acc)
+
+
+def fill_reference(msg, sample, stamp, frame_id):
+    """Fill a nav_msgs/Odometry with a ReferenceSample (SPEC section 7 layout)."""
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = frame_id
+    msg.pose.pose.position.x = float(sample.pos[0])
+    msg.pose.pose.position.y = float(sample.pos[1])
+    msg.pose.pose.orientation = quat_of_yaw(sample.heading)
+    msg.twist.twist.linear.x = float(sample.vel[0])
+    msg.twist.twist.linear.y = float(sample.vel[1])
+    msg.twist.twist.angular.z = float(sample.heading_rate)
+    return msg
+
+
+def fill_rates(msg, f, stamp, frame_id):
+    """Fill a geometry_msgs/TwistStamped with f = [f1, f2, f3] (world-frame rates)."""
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.twist.linear.x = float(f[0])
+    msg.twist.linear.y = float(f[1])
+    msg.twist.angular.z = float(f[2])
+    return msg
+
+
+def rates_of(msg):
+    """geometry_msgs/TwistStamped -> [f1, f2, f3]."""
+    return np.array([msg.twist.linear.x, msg.twist.linear.y, msg.twist.angular.z])

@@ -1,0 +1,124 @@
+"""
+observer: the learning observer (SPEC section 3) over odom and cmd_vel.
+
+Publishes `disturbance_estimate` (geometry_msgs/TwistStamped in `odom`: linear.x = f1_hat,
+linear.y = f2_hat, angular.z = f3_hat), stamped with the odometry sample it belongs to,
+and `state_estimate` (nav_msgs/Odometry, q_hat).
+
+Sampling interval: tau is taken from consecutive odometry stamps, so jitter and dropped
+samples enter the prediction as they happened. A stamp that does not advance is dropped
+(counted); a gap above observer.max_tau resets the observer (it re-learns from zero).
+
+Command: the prediction over [t_k, t_k+1] needs the command computed from sample k. The
+controller answers each estimate with one cmd_vel, so sample k+1 is processed once a
+cmd_vel has arrived after estimate k was published, or after input_wait wall seconds with
+the last command: deterministic in lockstep, bounded delay on a real robot.
+"""
+
+import math
+
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.clock import Clock, ClockType
+
+from .common import BtsmcNode, CONTROL_QOS, run
+from .convert import fill_rates, odom_state, quat_of_yaw, stamp_ns
+from ..core import factory
+
+STEADY = Clock(clock_type=ClockType.STEADY_TIME)
+OBSERVER_PARAMS = ('observer.type', 'observer.L', 'observer.K2', 'observer.K3', 'observer.k1')
+
+
+class ObserverNode(BtsmcNode):
+    PARAMS = OBSERVER_PARAMS + ('observer.max_tau', 'input_wait', 'frame_id',
+                                'cmd_vel_stamped')
+
+    def __init__(self):
+        super().__init__('observer')
+        self.obs = factory.make_observer(self.p)
+        self.u = (0.0, 0.0)
+        self.cmd_since_estimate = True
+        self.pending = None
+        self.pending_since = 0
+        self.last_ns = None
+        self.dropped = 0
+        self.resets = 0
+        msg_type = TwistStamped if self.p['cmd_vel_stamped'] else Twist
+        self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS)
+        self.create_subscription(msg_type, 'cmd_vel', self._on_cmd, CONTROL_QOS)
+        self.est_pub = self.create_publisher(TwistStamped, 'disturbance_estimate', CONTROL_QOS)
+        self.state_pub = self.create_publisher(Odometry, 'state_estimate', CONTROL_QOS)
+        self.create_timer(0.005, self._check_pending, clock=STEADY)
+
+    def on_parameters_changed(self, names):
+        self.obs = factory.make_observer(self.p)
+        self.last_ns = None
+        self.get_logger().info(f'observer rebuilt for {names}: re-learning from zero')
+
+    def _on_cmd(self, msg):
+        tw = msg.twist if isinstance(msg, TwistStamped) else msg
+        if math.isfinite(tw.linear.x) and math.isfinite(tw.angular.z):
+            self.u = (tw.linear.x, tw.angular.z)
+        self.cmd_since_estimate = True
+        if self.pending is not None:
+            self._process(self.pending)
+
+    def _on_odom(self, msg):
+        if self.pending is not None:
+            # A newer sample arrived while waiting: process the old one with what we have.
+            self._process(self.pending)
+        if self.cmd_since_estimate:
+            self._process(msg)
+        else:
+            self.pending = msg
+            self.pending_since = STEADY.now().nanoseconds
+
+    def _check_pending(self):
+        if self.pending is not None and (
+                STEADY.now().nanoseconds - self.pending_since) * 1e-9 > self.p['input_wait']:
+            self._process(self.pending)
+
+    def _process(self, msg):
+        self.pending = None
+        q = odom_state(msg)
+        t_ns = stamp_ns(msg.header.stamp)
+        if not np.all(np.isfinite(q)):
+            self.dropped += 1
+            self.get_logger().warn('non-finite odometry dropped', throttle_duration_sec=1.0)
+            return
+        if self.last_ns is not None and t_ns <= self.last_ns:
+            self.dropped += 1
+            self.get_logger().warn('odometry stamp did not advance: sample dropped',
+                                   throttle_duration_sec=1.0)
+            return
+        tau = 0.0 if self.last_ns is None else (t_ns - self.last_ns) * 1e-9
+        if tau > self.p['observer.max_tau']:
+            self.resets += 1
+            self.obs.reset()
+            self.get_logger().warn(f'odometry gap {tau:.3f} s > observer.max_tau: reset',
+                                   throttle_duration_sec=1.0)
+        self.last_ns = t_ns
+        f_hat = self.obs.update(q, self.u, tau)
+        self.cmd_since_estimate = False
+        self.est_pub.publish(fill_rates(TwistStamped(), f_hat, msg.header.stamp,
+                                        self.p['frame_id']))
+        q_hat = getattr(self.obs, 'q_hat', None)
+        if q_hat is not None:
+            st = Odometry()
+            st.header.stamp = msg.header.stamp
+            st.header.frame_id = self.p['frame_id']
+            st.child_frame_id = msg.child_frame_id
+            st.pose.pose.position.x = float(q_hat[0])
+            st.pose.pose.position.y = float(q_hat[1])
+            st.pose.pose.orientation = quat_of_yaw(q_hat[2])
+            self.state_pub.publish(st)
+
+
+def main(args=None):
+    """Run the observer node."""
+    return run(ObserverNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

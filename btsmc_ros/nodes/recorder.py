@@ -1,0 +1,100 @@
+"""
+recorder: records topics to a rosbag2 (version 9, MCAP) folder, as serialized bytes.
+
+The package's own topics are subscribed at once with their known types, so nothing is
+missed while discovery runs; any other topic in bag.topics is subscribed when it appears
+in the graph. Messages are written undecoded with the node-clock receive time (simulated
+time under use_sim_time). Finished MCAP chunks are flushed to disk twice a second; SIGINT
+and SIGTERM close the bag (summary, index, metadata.yaml).
+"""
+
+import datetime
+import importlib
+
+from rclpy.clock import Clock, ClockType
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .common import BtsmcNode, run
+from ..bag import BagWriter, qos_dict
+
+STEADY = Clock(clock_type=ClockType.STEADY_TIME)
+KNOWN_TYPES = {
+    'odom': 'nav_msgs/msg/Odometry', 'cmd_vel': 'geometry_msgs/msg/Twist',
+    'reference': 'nav_msgs/msg/Odometry', 'reference_path': 'nav_msgs/msg/Path',
+    'disturbance_estimate': 'geometry_msgs/msg/TwistStamped',
+    'disturbance': 'geometry_msgs/msg/TwistStamped', 'state_estimate': 'nav_msgs/msg/Odometry',
+    'controller_state': 'std_msgs/msg/Float64MultiArray',
+    'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray', 'clock': 'rosgraph_msgs/msg/Clock',
+}
+LATCHED = {'reference_path'}
+
+
+def message_class(msgtype):
+    """Import the Python class of a type name like 'nav_msgs/msg/Odometry'."""
+    pkg, kind, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+
+
+class Recorder(BtsmcNode):
+    PARAMS = ('bag.path', 'bag.topics', 'cmd_vel_stamped')
+
+    def __init__(self):
+        super().__init__('recorder')
+        path = self.p['bag.path'] or datetime.datetime.now().strftime(
+            'rosbag2_%Y_%m_%d-%H_%M_%S')
+        self.bag = BagWriter(path)
+        self.subs = {}
+        self.wanted = [self.resolve_topic_name(t) for t in self.p['bag.topics']]
+        for name in self.wanted:
+            base = name.rsplit('/', 1)[-1]
+            if base in KNOWN_TYPES:
+                msgtype = KNOWN_TYPES[base]
+                if base == 'cmd_vel' and self.p['cmd_vel_stamped']:
+                    msgtype = 'geometry_msgs/msg/TwistStamped'
+                self._subscribe(name, msgtype)
+        self.create_timer(0.5, self._tick, clock=STEADY)
+        self.get_logger().info(f'recording {len(self.wanted)} topics to {path}')
+
+    def on_parameters_changed(self, names):
+        raise ValueError('recorder parameters are read at start-up only')
+
+    def _subscribe(self, name, msgtype):
+        latched = name.rsplit('/', 1)[-1] in LATCHED
+        dur = DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE
+        # Deep history: the recorder must keep up with bursts, not drop.
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1 if latched else 1000,
+                         reliability=ReliabilityPolicy.RELIABLE, durability=dur)
+        self.bag.add_topic(name, msgtype, [qos_dict(
+            durability='transient_local' if latched else 'volatile', depth=qos.depth)])
+        self.subs[name] = self.create_subscription(
+            message_class(msgtype), name, lambda data, n=name: self._on_msg(n, data), qos,
+            raw=True)
+
+    def _on_msg(self, name, data):
+        self.bag.write(name, self.get_clock().now().nanoseconds, data)
+
+    def _tick(self):
+        self.bag.flush()
+        missing = [n for n in self.wanted if n not in self.subs]
+        if missing:
+            for name, types in self.get_topic_names_and_types():
+                if name in missing and types:
+                    try:
+                        self._subscribe(name, types[0])
+                    except (KeyError, ModuleNotFoundError, AttributeError) as exc:
+                        self.get_logger().error(f'cannot record {name}: {exc}')
+                        self.wanted.remove(name)
+
+    def on_shutdown(self):
+        self.bag.close()
+        counts = ', '.join(f'{t.name}: {t.count}' for t in self.bag.topics.values())
+        self.get_logger().info(f'bag closed: {self.bag.path} ({counts})')
+
+
+def main(args=None):
+    """Run the recorder node."""
+    return run(Recorder, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,183 @@
+"""
+sim_robot: the core's disturbed unicycle behind standard cmd_vel/odom topics.
+
+Subscribes cmd_vel (Twist, or TwistStamped with cmd_vel_stamped), integrates the plant at
+sim.max_step with the latest command held, and publishes odom (nav_msgs/Odometry, frame
+`odom`, child `base_link`, twist in `base_link`, REP-105) and the ground-truth
+`disturbance` at sim.rate.
+
+Time (clock.mode):
+- realtime: steps on a wall timer, stamps from the system clock, no /clock;
+- scaled: steps on a wall timer at rate * rate_factor and publishes simulated /clock;
+- lockstep: publishes /clock and odom for step k, then waits for the command for it
+  (the next cmd_vel, or clock.step_timeout wall seconds) before stepping: a 60 s scenario
+  runs as fast as the node set computes, and gives the same result on every run.
+"""
+
+import math
+
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from .common import BtsmcNode, CONTROL_QOS, run
+from .convert import fill_rates, ns_to_stamp, quat_of_yaw
+from ..core import factory
+from ..core.model import Plant
+
+STEADY = Clock(clock_type=ClockType.STEADY_TIME)
+
+
+class SimRobot(BtsmcNode):
+    PARAMS = ('sim.rate', 'sim.duration', 'sim.initial_pose', 'sim.max_step',
+              'sim.exit_at_end', 'disturbance.type', 'disturbance.start', 'disturbance.end',
+              'disturbance.value', 'disturbance.amplitude', 'disturbance.frequency',
+              'disturbance.phase', 'disturbance.offset', 'disturbance.std',
+              'disturbance.cutoff_hz', 'disturbance.seed', 'clock.mode', 'clock.rate_factor',
+              'clock.step_timeout', 'lockstep.min_odom_subscribers',
+              'lockstep.min_clock_subscribers', 'lockstep.start_timeout', 'frame_id',
+              'child_frame_id', 'cmd_vel_stamped')
+
+    def __init__(self):
+        super().__init__('sim_robot')
+        p = self.p
+        self.mode = p['clock.mode']
+        self.period_ns = int(round(1e9 / p['sim.rate']))
+        self.n_steps = int(round(p['sim.duration'] * 1e9 / self.period_ns))
+        self.plant = Plant(p['sim.initial_pose'], factory.make_disturbance(p), p['sim.max_step'])
+        self.k = 0
+        self.u = (0.0, 0.0)
+        self.got_cmd = False
+        self.waiting_since = None
+        self.started = False
+        self.timeouts = 0
+        self.done = False
+        self.t0_ns = 0
+        msg_type = TwistStamped if p['cmd_vel_stamped'] else Twist
+        self.create_subscription(msg_type, 'cmd_vel', self._on_cmd, CONTROL_QOS)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', CONTROL_QOS)
+        self.dist_pub = self.create_publisher(TwistStamped, 'disturbance', CONTROL_QOS)
+        self.clock_pub = None
+        if self.mode != 'realtime':
+            self.clock_pub = self.create_publisher(ClockMsg, '/clock', CONTROL_QOS)
+        if self.mode == 'lockstep':
+            self.create_timer(0.002, self._lockstep_tick, clock=STEADY)
+        else:
+            factor = p['clock.rate_factor'] if self.mode == 'scaled' else 1.0
+            self.create_timer(self.period_ns * 1e-9 / factor, self._timed_tick, clock=STEADY)
+        self.start_wall = STEADY.now().nanoseconds
+        length = f'{p["sim.duration"]:g} s' if self.n_steps else 'no end'
+        self.get_logger().info(
+            f'{self.mode} at {p["sim.rate"]:g} Hz, disturbance {p["disturbance.type"]}, {length}')
+
+    def on_parameters_changed(self, names):
+        # The plant's set-up is fixed at start; say so instead of silently ignoring.
+        raise ValueError(f'sim_robot parameters {names} are read at start-up only')
+
+    # -- commands ------------------------------------------------------------------------
+    def _on_cmd(self, msg):
+        tw = msg.twist if isinstance(msg, TwistStamped) else msg
+        v, w = tw.linear.x, tw.angular.z
+        if not (math.isfinite(v) and math.isfinite(w)):
+            self.get_logger().warn('non-finite cmd_vel ignored', throttle_duration_sec=1.0)
+            return
+        self.u = (v, w)
+        self.got_cmd = True
+        if self.mode == 'lockstep' and self.started and self.waiting_since is not None:
+            self._advance_and_publish()
+
+    # -- stepping ------------------------------------------------------------------------
+    def _sim_ns(self):
+        return self.k * self.period_ns
+
+    def _publish_step(self):
+        """Publish /clock (simulated modes), odom and disturbance for the current step."""
+        t_ns = self._sim_ns()
+        if self.mode == 'realtime':
+            stamp = self.get_clock().now().to_msg()
+        else:
+            stamp = ns_to_stamp(self.t0_ns + t_ns)
+            self.clock_pub.publish(ClockMsg(clock=stamp))
+        q = self.plant.q
+        f = self.plant.disturbance.value(t_ns * 1e-9)
+        odom = Odometry()
+        odom.header.stamp = stamp
+        odom.header.frame_id = self.p['frame_id']
+        odom.child_frame_id = self.p['child_frame_id']
+        odom.pose.pose.position.x = float(q[0])
+        odom.pose.pose.position.y = float(q[1])
+        odom.pose.pose.orientation = quat_of_yaw(q[2])
+        # Twist in the body frame (REP-105): the held command plus the disturbance.
+        c, s = math.cos(q[2]), math.sin(q[2])
+        odom.twist.twist.linear.x = float(self.u[0] + c * f[0] + s * f[1])
+        odom.twist.twist.linear.y = float(-s * f[0] + c * f[1])
+        odom.twist.twist.angular.z = float(self.u[1] + f[2])
+        self.odom_pub.publish(odom)
+        self.dist_pub.publish(fill_rates(TwistStamped(), f, stamp, self.p['frame_id']))
+
+    def _advance_and_publish(self):
+        self.plant.advance(self._sim_ns() * 1e-9, self.u, self.period_ns * 1e-9)
+        self.k += 1
+        if self.n_steps and self.k > self.n_steps:
+            self._finish()
+            return
+        self.got_cmd = False
+        self.waiting_since = STEADY.now().nanoseconds
+        self._publish_step()
+        if self.n_steps and self.k % max(1, int(10e9 // self.period_ns)) == 0:
+            self.get_logger().info(f'simulated {self._sim_ns() * 1e-9:.0f} s')
+
+    def _finish(self):
+        self.get_logger().info(f'end of scenario at {self.n_steps * self.period_ns * 1e-9:g} s'
+                               f' ({self.timeouts} command time-outs)')
+        self.waiting_since = None
+        if self.p['sim.exit_at_end']:
+            self.done = True
+
+    def _ready_to_start(self):
+        p = self.p
+        waited = (STEADY.now().nanoseconds - self.start_wall) * 1e-9
+        ok = (self.count_subscribers('odom') >= p['lockstep.min_odom_subscribers']
+              and self.count_subscribers('/clock') >= p['lockstep.min_clock_subscribers'])
+        if not ok and waited > p['lockstep.start_timeout']:
+            self.get_logger().warn('starting without every expected subscriber')
+            return True
+        return ok
+
+    def _lockstep_tick(self):
+        if self.done or (self.n_steps and self.k > self.n_steps):
+            return
+        if not self.started:
+            if self._ready_to_start():
+                self.started = True
+                self.waiting_since = STEADY.now().nanoseconds
+                self._publish_step()
+            return
+        if self.waiting_since is None:
+            return
+        waited = (STEADY.now().nanoseconds - self.waiting_since) * 1e-9
+        if waited > self.p['clock.step_timeout']:
+            self.timeouts += 1
+            self.get_logger().warn(f'no command for step {self.k} within '
+                                   f'{self.p["clock.step_timeout"]} s: holding the last one',
+                                   throttle_duration_sec=1.0)
+            self._advance_and_publish()
+
+    def _timed_tick(self):
+        if self.done or (self.n_steps and self.k > self.n_steps):
+            return
+        if not self.started:
+            self.started = True
+            self._publish_step()
+            return
+        self._advance_and_publish()
+
+
+def main(args=None):
+    """Run the sim_robot node."""
+    return run(SimRobot, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,258 @@
+"""
+btsmc-report: SPEC section-6 metrics and plots from a recorded bag (no DDS needed).
+
+Reads any rosbag2 folder with the package's topics (rosbags reader: MCAP or sqlite3),
+rebuilds the time series on the controller's sample stamps and writes, into --out:
+metrics.json, report.md and PNG plots (path against reference; errors with the +-eps
+band and the disturbance onset; f against f_hat per channel; v and omega).
+"""
+
+import argparse
+import json
+import math
+from pathlib import Path
+import sys
+
+import numpy as np
+
+from .core.metrics import compute_metrics
+from .core.model import wrap_angle
+from .core.params import load_preset
+
+STATE_FIELDS = ('stamp', 's1', 's2', 's3', 'theta_d', 'thetad_dot', 'K1', 'K2', 'K3',
+                'phase1', 'phase2', 'phase3', 'v', 'omega', 'f1_hat', 'f2_hat', 'f3_hat',
+                'xd', 'yd', 'clipped')
+NEEDED = ('odom', 'controller_state')
+
+
+class BagContentError(ValueError):
+    """The bag lacks topics the report needs; the message lists what it has."""
+
+
+def _stamp(h):
+    return h.stamp.sec * 1_000_000_000 + h.stamp.nanosec
+
+
+def _yaw(q):
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def read_series(bag, namespace=''):
+    """Return a dict of numpy arrays from the bag's package topics (stamps in ns)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
+    want = {f'{ns}/{n}': n for n in ('odom', 'controller_state', 'disturbance',
+                                     'disturbance_estimate', 'reference')}
+    want['/diagnostics'] = 'diagnostics'  # always absolute
+    rows = {n: [] for n in want.values()}
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as rd:
+        have = sorted(c.topic for c in rd.connections)
+        conns = [c for c in rd.connections if c.topic in want]
+        missing = [n for n in NEEDED if f'{ns}/{n}' not in have]
+        if missing:
+            raise BagContentError(f'bag {bag} has no topic {missing}; it has {have}')
+        for c, _t, raw in rd.messages(connections=conns):
+            rows[want[c.topic]].append(rd.deserialize(raw, c.msgtype))
+    out = {}
+    odom = rows['odom']
+    out['odom_t'] = np.array([_stamp(m.header) for m in odom], dtype=np.int64)
+    out['odom_q'] = np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
+                               _yaw(m.pose.pose.orientation)] for m in odom])
+    st = np.array([list(m.data) for m in rows['controller_state']])
+    out['state'] = {f: st[:, i] for i, f in enumerate(STATE_FIELDS)} if st.size else {}
+    for name in ('disturbance', 'disturbance_estimate'):
+        msgs = rows[name]
+        out[name + '_t'] = np.array([_stamp(m.header) for m in msgs], dtype=np.int64)
+        out[name] = np.array([[m.twist.linear.x, m.twist.linear.y, m.twist.angular.z]
+                              for m in msgs]).reshape(-1, 3)
+    ref = rows['reference']
+    out['reference_t'] = np.array([_stamp(m.header) for m in ref], dtype=np.int64)
+    out['reference'] = np.array([[m.pose.pose.position.x, m.pose.pose.position.y]
+                                 for m in ref]).reshape(-1, 2)
+    out['diagnostics'] = {}
+    for arr in rows['diagnostics']:
+        for s in arr.status:
+            if 'barrier SMC' in s.name:
+                out['diagnostics'] = {kv.key: kv.value for kv in s.values}
+    return out
+
+
+def _at(t_ns, src_t, src_v):
+    """Values of src at the stamps t_ns: exact stamp, else linear interpolation."""
+    if src_v.size == 0:
+        return np.full((t_ns.size, src_v.shape[1] if src_v.ndim > 1 else 1), np.nan)
+    idx = np.searchsorted(src_t, t_ns)
+    idx = np.clip(idx, 0, src_t.size - 1)
+    exact = src_t[idx] == t_ns
+    if exact.all():
+        return src_v[idx]
+    cols = [np.interp(t_ns, src_t, src_v[:, j]) for j in range(src_v.shape[1])]
+    return np.column_stack(cols)
+
+
+def trace_from_series(s):
+    """Align everything on the controller's sample stamps; return the trace dict."""
+    st = s['state']
+    t_ns = np.round(st['stamp'] * 1e9).astype(np.int64)
+    q = _at(t_ns, s['odom_t'], s['odom_q'])
+    t0 = s['odom_t'][0] if s['odom_t'].size else t_ns[0]
+    e = np.column_stack([q[:, 0] - st['xd'], q[:, 1] - st['yd'],
+                         wrap_angle(q[:, 2] - st['theta_d'])])
+    f_hat = np.column_stack([st['f1_hat'], st['f2_hat'], st['f3_hat']])
+    f = _at(t_ns, s['disturbance_t'], s['disturbance']) if s['disturbance'].size else None
+    return {'t': (t_ns - t0) * 1e-9, 'q': q, 'ref': np.column_stack([st['xd'], st['yd']]),
+            'e': e, 'f': f, 'f_hat': f_hat, 'v': st['v'], 'omega': st['omega'],
+            'K': np.column_stack([st['K1'], st['K2'], st['K3']])}
+
+
+def bag_metrics(tr, onset, eps, end=None):
+    """Section-6 metrics of a trace."""
+    m = compute_metrics(tr['t'], tr['e'], tr['v'], tr['omega'], tr['f'], tr['f_hat'],
+                        onset=onset, eps=eps, f_window=(onset + 1.0, end or tr['t'][-1]),
+                        end=end)
+    m['samples'] = int(tr['t'].size)
+    m['duration_s'] = float(tr['t'][-1]) if tr['t'].size else 0.0
+    return m
+
+
+def plot(tr, out, title, onset, eps):
+    """Write trajectory.png, errors.png, disturbance.png and commands.png into out."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    out = Path(out)
+    t = tr['t']
+    files = []
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    ax.plot(tr['ref'][:, 0], tr['ref'][:, 1], 'k--', lw=1.2, label='reference')
+    ax.plot(tr['q'][:, 0], tr['q'][:, 1], 'C0', lw=1.0, label='robot (odom)')
+    ax.plot(tr['q'][0, 0], tr['q'][0, 1], 'C0o', label='start')
+    k = np.searchsorted(t, onset)
+    if k < t.size:
+        ax.plot(tr['q'][k, 0], tr['q'][k, 1], 'C3x', ms=9, label=f'disturbance onset {onset:g} s')
+    ax.set(xlabel='x (m)', ylabel='y (m)', title=f'{title}: path')
+    ax.axis('equal')
+    ax.legend()
+    files.append(_save(fig, out / 'trajectory.png'))
+
+    fig, axs = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    for i, (lab, unit) in enumerate((('x_e', 'm'), ('y_e', 'm'), ('theta_e', 'rad'))):
+        a = axs[i]
+        a.plot(t, tr['e'][:, i], 'C0', lw=0.8, label=lab)
+        a.axhspan(-eps, eps, color='C2', alpha=0.15, label=f'+-eps = {eps:g}')
+        a.axvline(onset, color='C3', ls=':', label='disturbance onset')
+        lim = max(4 * eps, 1.2 * np.nanmax(np.abs(tr['e'][t >= min(2.0, t[-1]), i])))
+        a.set_ylim(-lim, lim)
+        a.set_ylabel(f'{lab} ({unit})')
+        a.legend(loc='upper right', fontsize=7)
+    axs[-1].set_xlabel('time (s)')
+    axs[0].set_title(f'{title}: tracking errors (first 2 s outside the y range)')
+    files.append(_save(fig, out / 'errors.png'))
+
+    if tr['f'] is not None:
+        fig, axs = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+        for i, unit in enumerate(('m/s', 'm/s', 'rad/s')):
+            axs[i].plot(t, tr['f'][:, i], 'k', lw=1.2, label=f'f{i + 1} (true)')
+            axs[i].plot(t, tr['f_hat'][:, i], 'C1--', lw=1.0, label=f'f{i + 1}_hat')
+            axs[i].axvline(onset, color='C3', ls=':', label='disturbance onset')
+            axs[i].set_ylabel(f'f{i + 1} ({unit})')
+            axs[i].legend(loc='upper left', fontsize=7)
+        axs[-1].set_xlabel('time (s)')
+        axs[0].set_title(f'{title}: disturbance and its estimate')
+        files.append(_save(fig, out / 'disturbance.png'))
+
+    fig, axs = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    axs[0].plot(t, tr['v'], 'C0', lw=0.8, label='v')
+    axs[0].set_ylabel('v (m/s)')
+    axs[1].plot(t, tr['omega'], 'C1', lw=0.8, label='omega')
+    axs[1].set_ylabel('omega (rad/s)')
+    for a in axs:
+        a.axvline(onset, color='C3', ls=':', label='disturbance onset')
+        a.legend(loc='upper right', fontsize=7)
+    axs[-1].set_xlabel('time (s)')
+    axs[0].set_title(f'{title}: commands (cmd_vel)')
+    files.append(_save(fig, out / 'commands.png'))
+    return files
+
+
+def _save(fig, path):
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+    return path
+
+
+def _fmt(v):
+    if v is None:
+        return '-'
+    if isinstance(v, list):
+        return ', '.join(_fmt(x) for x in v)
+    if isinstance(v, float):
+        return 'nan' if not math.isfinite(v) else f'{v:.4g}'
+    return str(v)
+
+
+def markdown(m, title, files):
+    """Render report.md."""
+    lines = [f'# {title}', '', '| metric | value |', '|---|---|']
+    lines += [f'| {k} | {_fmt(v)} |' for k, v in m.items()]
+    lines += [''] + [f'![{Path(f).stem}]({Path(f).name})' for f in files]
+    return '\n'.join(lines) + '\n'
+
+
+def report(bag, out, preset='recommended', namespace='', title=None):
+    """Compute metrics and plots for a bag; return the metrics dict."""
+    p = load_preset(preset)
+    onset, eps = p['disturbance.start'], p['gain.eps']
+    series = read_series(bag, namespace)
+    tr = trace_from_series(series)
+    m = bag_metrics(tr, onset, eps)
+    diag = series['diagnostics']
+    for k in ('gain_caps', 'barrier_exits', 'velocity_clips', 'input_waits', 'timeouts'):
+        if k in diag:
+            m[k] = int(diag[k])
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    title = title or f'{Path(bag).name} ({preset})'
+    files = plot(tr, out, title, onset, eps)
+    (out / 'metrics.json').write_text(json.dumps(_clean(m), indent=1))
+    (out / 'report.md').write_text(markdown(m, title, files))
+    return m
+
+
+def _clean(x):
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, list):
+        return [_clean(v) for v in x]
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    return x
+
+
+def main(argv=None):
+    """Entry point of btsmc-report."""
+    ap = argparse.ArgumentParser(prog='btsmc-report', description=__doc__.split('\n\n')[0])
+    ap.add_argument('bag', help='rosbag2 folder')
+    ap.add_argument('--out', default=None, help='output folder (default: BAG/../report)')
+    ap.add_argument('--preset', default='recommended',
+                    help='preset (or params file) giving the onset and eps')
+    ap.add_argument('--namespace', default='', help='robot namespace of the topics')
+    a = ap.parse_args(argv)
+    out = a.out or str(Path(a.bag).resolve().parent / 'report')
+    try:
+        m = report(a.bag, out, a.preset, a.namespace)
+    except (BagContentError, FileNotFoundError) as exc:
+        sys.stderr.write(f'btsmc-report: {exc}\n')
+        return 2
+    for k, v in m.items():
+        print(f'{k:>16}: {_fmt(v)}')
+    print(f'written: {out}/metrics.json, report.md, *.png')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
