@@ -13,7 +13,6 @@ chunk readable. Files split by size or duration when asked.
 
 from dataclasses import dataclass
 import io
-import os
 from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
@@ -148,9 +147,12 @@ class BagWriter:
         f['end'] = t_ns if f['end'] is None else max(f['end'], t_ns)
 
     def flush(self):
-        """Push finished chunks to disk (the pending chunk stays in memory)."""
+        """Hand finished chunks to the OS (the pending chunk stays in memory).
+
+        No fsync: a killed process keeps what the OS has; fsync would stall the
+        recorder's callbacks on a slow disk for no gain there.
+        """
         self._stream.flush()
-        os.fsync(self._stream.fileno())
 
     def close(self):
         """Finish the MCAP file (summary, index) and write the final metadata.yaml."""

@@ -216,7 +216,7 @@ def report(bag, out, preset='recommended', namespace='', title=None):
             m[k] = int(diag[k])
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    title = title or f'{Path(bag).name} ({preset})'
+    title = title or f'{Path(bag).name} ({Path(str(preset)).stem} preset)'
     files = plot(tr, out, title, onset, eps)
     (out / 'metrics.json').write_text(json.dumps(_clean(m), indent=1))
     (out / 'report.md').write_text(markdown(m, title, files))

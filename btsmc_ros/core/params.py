@@ -204,7 +204,9 @@ SPECS = {p.name: p for p in [
     _p('clock.rate_factor', 'float', 'simulated seconds per wall second in scaled mode',
        1e-3, 1e3, default=1.0),
     _p('clock.step_timeout', 'float', 'lockstep: wall seconds to wait for a command before '
-       'stepping with the last one', 1e-3, 60.0, default=1.0),
+       'sending the step again', 1e-3, 60.0, default=0.25),
+    _p('clock.max_resends', 'int', 'lockstep: times a step is sent again before it advances '
+       'holding the last command', 0, 1000, default=4),
     _p('lockstep.min_odom_subscribers', 'int', 'lockstep starts once odom has this many '
        'subscribers', 0, 1000, default=1),
     _p('lockstep.min_clock_subscribers', 'int', 'lockstep starts once /clock has this many '

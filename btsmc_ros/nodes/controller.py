@@ -71,6 +71,7 @@ class ControllerNode(BtsmcNode):
         self.last_rx = None
         self.stale = False
         self.out = None
+        self.last_cmd = None
         self.diag_steps = 0
         self.diag_t = None
         self.sources_logged = False
@@ -133,8 +134,12 @@ class ControllerNode(BtsmcNode):
         if msg.header.frame_id.lstrip('/') != self.p['frame_id']:
             return self._reject(f'odometry in frame {msg.header.frame_id!r}, '
                                 f'expected {self.p["frame_id"]!r}')
-        if self.last_ns is not None and t_ns <= self.last_ns:
-            return self._reject('odometry stamp did not advance')
+        if t_ns == self.last_ns and self.last_cmd is not None:
+            # The same sample again (lockstep resend): the same answer, nothing recomputed.
+            self.cmd_pub.publish(self.last_cmd)
+            return
+        if self.last_ns is not None and t_ns < self.last_ns:
+            return self._reject('odometry stamp went backwards')
         self.last_rx = self.get_clock().now().nanoseconds
         if self.stale:
             self.stale = False
@@ -174,6 +179,10 @@ class ControllerNode(BtsmcNode):
         self._compute(self.pending)
 
     def _check_pending(self):
+        # Before the first estimate/reference there is nothing to fall back on: keep waiting.
+        if (self.est_topic and self.latest_est is None) or (
+                self.ref_topic and self.latest_ref is None):
+            return
         if self.pending is not None and (
                 STEADY.now().nanoseconds - self.pending_since) * 1e-9 > self.p['input_wait']:
             self.counts['input_waits'] += 1
@@ -240,6 +249,7 @@ class ControllerNode(BtsmcNode):
         tw.linear.x = float(v)
         tw.angular.z = float(omega)
         self.cmd_pub.publish(msg)
+        self.last_cmd = msg
 
     def _clean_start(self, why):
         self.ctl.reset()

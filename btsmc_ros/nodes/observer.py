@@ -6,8 +6,9 @@ linear.y = f2_hat, angular.z = f3_hat), stamped with the odometry sample it belo
 and `state_estimate` (nav_msgs/Odometry, q_hat).
 
 Sampling interval: tau is taken from consecutive odometry stamps, so jitter and dropped
-samples enter the prediction as they happened. A stamp that does not advance is dropped
-(counted); a gap above observer.max_tau resets the observer (it re-learns from zero).
+samples enter the prediction as they happened. A repeated stamp is answered with the same
+estimate again; an older stamp is dropped (counted); a gap above observer.max_tau resets
+the observer (it re-learns from zero).
 
 Command: the prediction over [t_k, t_k+1] needs the command computed from sample k. The
 controller answers each estimate with one cmd_vel, so sample k+1 is processed once a
@@ -42,6 +43,7 @@ class ObserverNode(BtsmcNode):
         self.pending = None
         self.pending_since = 0
         self.last_ns = None
+        self.last_estimate = None
         self.dropped = 0
         self.resets = 0
         msg_type = TwistStamped if self.p['cmd_vel_stamped'] else Twist
@@ -87,7 +89,11 @@ class ObserverNode(BtsmcNode):
             self.dropped += 1
             self.get_logger().warn('non-finite odometry dropped', throttle_duration_sec=1.0)
             return
-        if self.last_ns is not None and t_ns <= self.last_ns:
+        if t_ns == self.last_ns and self.last_estimate is not None:
+            # The same sample again (lockstep resend): answer it the same way.
+            self.est_pub.publish(self.last_estimate)
+            return
+        if self.last_ns is not None and t_ns < self.last_ns:
             self.dropped += 1
             self.get_logger().warn('odometry stamp did not advance: sample dropped',
                                    throttle_duration_sec=1.0)
@@ -101,8 +107,9 @@ class ObserverNode(BtsmcNode):
         self.last_ns = t_ns
         f_hat = self.obs.update(q, self.u, tau)
         self.cmd_since_estimate = False
-        self.est_pub.publish(fill_rates(TwistStamped(), f_hat, msg.header.stamp,
-                                        self.p['frame_id']))
+        self.last_estimate = fill_rates(TwistStamped(), f_hat, msg.header.stamp,
+                                        self.p['frame_id'])
+        self.est_pub.publish(self.last_estimate)
         q_hat = getattr(self.obs, 'q_hat', None)
         if q_hat is not None:
             st = Odometry()

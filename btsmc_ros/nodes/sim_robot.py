@@ -10,8 +10,11 @@ Time (clock.mode):
 - realtime: steps on a wall timer, stamps from the system clock, no /clock;
 - scaled: steps on a wall timer at rate * rate_factor and publishes simulated /clock;
 - lockstep: publishes /clock and odom for step k, then waits for the command for it
-  (the next cmd_vel, or clock.step_timeout wall seconds) before stepping: a 60 s scenario
-  runs as fast as the node set computes, and gives the same result on every run.
+  (the next cmd_vel) before stepping: a 60 s scenario runs as fast as the node set
+  computes, and gives the same result on every run. Without a command within
+  clock.step_timeout wall seconds the same step is sent again (the nodes answer a repeated
+  stamp idempotently: this covers messages lost while DDS discovery completes), up to
+  clock.max_resends times; then the step advances holding the last command (counted).
 """
 
 import math
@@ -35,7 +38,7 @@ class SimRobot(BtsmcNode):
               'disturbance.value', 'disturbance.amplitude', 'disturbance.frequency',
               'disturbance.phase', 'disturbance.offset', 'disturbance.std',
               'disturbance.cutoff_hz', 'disturbance.seed', 'clock.mode', 'clock.rate_factor',
-              'clock.step_timeout', 'lockstep.min_odom_subscribers',
+              'clock.step_timeout', 'clock.max_resends', 'lockstep.min_odom_subscribers',
               'lockstep.min_clock_subscribers', 'lockstep.start_timeout', 'frame_id',
               'child_frame_id', 'cmd_vel_stamped')
 
@@ -52,6 +55,7 @@ class SimRobot(BtsmcNode):
         self.waiting_since = None
         self.started = False
         self.timeouts = 0
+        self.resends = 0
         self.done = False
         self.t0_ns = 0
         msg_type = TwistStamped if p['cmd_vel_stamped'] else Twist
@@ -123,6 +127,7 @@ class SimRobot(BtsmcNode):
             self._finish()
             return
         self.got_cmd = False
+        self.resends = 0
         self.waiting_since = STEADY.now().nanoseconds
         self._publish_step()
         if self.n_steps and self.k % max(1, int(10e9 // self.period_ns)) == 0:
@@ -158,6 +163,11 @@ class SimRobot(BtsmcNode):
             return
         waited = (STEADY.now().nanoseconds - self.waiting_since) * 1e-9
         if waited > self.p['clock.step_timeout']:
+            if self.resends < self.p['clock.max_resends']:
+                self.resends += 1
+                self.waiting_since = STEADY.now().nanoseconds
+                self._publish_step()
+                return
             self.timeouts += 1
             self.get_logger().warn(f'no command for step {self.k} within '
                                    f'{self.p["clock.step_timeout"]} s: holding the last one',
