@@ -24,7 +24,7 @@ _TYPESTORE = None
 
 
 def typestore():
-    """Return the ROS 2 Jazzy type store (message definitions and type hashes)."""
+    """Return the ROS 2 Jazzy message definitions and type hashes (rosbags)."""
     global _TYPESTORE
     if _TYPESTORE is None:
         _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -147,7 +147,8 @@ class BagWriter:
         f['end'] = t_ns if f['end'] is None else max(f['end'], t_ns)
 
     def flush(self):
-        """Hand finished chunks to the OS (the pending chunk stays in memory).
+        """
+        Hand finished chunks to the OS (the pending chunk stays in memory).
 
         No fsync: a killed process keeps what the OS has; fsync would stall the
         recorder's callbacks on a slow disk for no gain there.

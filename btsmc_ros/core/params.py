@@ -211,6 +211,8 @@ SPECS = {p.name: p for p in [
        'subscribers', 0, 1000, default=1),
     _p('lockstep.min_clock_subscribers', 'int', 'lockstep starts once /clock has this many '
        'subscribers', 0, 1000, default=0),
+    _p('lockstep.settle_time', 'float', 'wall seconds to let discovery settle once the '
+       'subscribers are there, before the first step', 0.0, 60.0, default=1.0),
     _p('lockstep.start_timeout', 'float', 'wall seconds to wait for subscribers before '
        'starting anyway', 0.0, 3600.0, default=30.0),
     _p('sim.exit_at_end', 'bool', 'sim_robot exits after sim.duration (0 = run forever)',

@@ -1,1 +1,1 @@
-"""rclpy nodes: thin wrappers over btsmc_ros.core (parameters in, messages in, one core call, messages out)."""
+"""rclpy nodes: parameters in, messages in, one call into btsmc_ros.core, messages out."""

@@ -7,15 +7,16 @@ config/recommended.yaml. Every set, at start-up or at run time, goes through the
 validator: an invalid value is refused with its name, value and range.
 """
 
+import os
 import signal
 import sys
 
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 import rclpy
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
@@ -101,8 +102,23 @@ def use_sim_time(node):
     return node.get_parameter('use_sim_time').value
 
 
+def make_executor():
+    """
+    Return the executor: rclpy's EventsExecutor unless BTSMC_EXECUTOR=single.
+
+    The events executor dispatches each callback without rebuilding a wait set over every
+    entity (a node has ~10 parameter services besides its topics), several times cheaper
+    per message; it is marked experimental in rclpy, so the classic one stays a switch away.
+    """
+    if os.environ.get('BTSMC_EXECUTOR', 'events') == 'single':
+        return SingleThreadedExecutor()
+    from rclpy.experimental import EventsExecutor
+    return EventsExecutor()
+
+
 def run(node_factory, args=None):
-    """Run one node in its own process until SIGINT/SIGTERM or node.done; return exit code.
+    """
+    Run one node in its own process until SIGINT/SIGTERM or node.done; return exit code.
 
     rclpy's own signal handlers would shut the context down before the node could send a
     last zero command or close its bag, so the node handles the signals itself.
@@ -120,7 +136,7 @@ def run(node_factory, args=None):
     rc = 0
     try:
         node = node_factory()
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         while rclpy.ok() and not stop['flag'] and not getattr(node, 'done', False):
             executor.spin_once(timeout_sec=0.05)

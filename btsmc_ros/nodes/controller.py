@@ -31,8 +31,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import SetBool, Trigger
 
 from .common import BtsmcNode, CONTROL_QOS, run
-from .convert import (CONTROLLER_STATE_FIELDS, ns_to_stamp, odom_state, rates_of,
-                      reference_sample, stamp_ns)
+from .convert import (CONTROLLER_STATE_FIELDS, odom_state, rates_of, reference_sample,
+                      stamp_ns)
 from .observer import OBSERVER_PARAMS
 from .reference import REFERENCE_PARAMS
 from ..core import factory
@@ -56,8 +56,8 @@ class ControllerNode(BtsmcNode):
 
     def __init__(self):
         super().__init__('controller')
-        self.counts = dict(invalid_odom=0, timeouts=0, nonfinite_cmd=0, stale_reference=0,
-                           input_waits=0, steps=0)
+        self.counts = {'invalid_odom': 0, 'timeouts': 0, 'nonfinite_cmd': 0,
+                       'stale_reference': 0, 'input_waits': 0, 'steps': 0}
         self.enabled = True
         self._build()
         self.estimates = {}
@@ -89,7 +89,10 @@ class ControllerNode(BtsmcNode):
         self.create_subscription(Odometry, 'reference', self._on_reference, CONTROL_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(SetBool, '~/enable', self._on_enable)
-        self.create_timer(0.002, self._check_pending, clock=STEADY)
+        # A watchdog that runs only while a sample waits for its estimate or reference.
+        self.wait_timer = self.create_timer(max(self.p['input_wait'], 1e-3),
+                                            self._check_pending, clock=STEADY)
+        self.wait_timer.cancel()
         self.create_timer(1.0, self._resolve_sources, clock=STEADY)
         self.create_timer(min(0.05, self.p['odom_timeout'] / 2.0), self._check_timeout)
         self.create_timer(self.p['diagnostics_period'], self._publish_diagnostics)
@@ -149,6 +152,8 @@ class ControllerNode(BtsmcNode):
         self.pending = msg
         self.pending_since = STEADY.now().nanoseconds
         self._try_compute()
+        if self.pending is not None:
+            self.wait_timer.reset()
 
     def _on_estimate(self, msg):
         f = rates_of(msg)
@@ -184,13 +189,14 @@ class ControllerNode(BtsmcNode):
                 self.ref_topic and self.latest_ref is None):
             return
         if self.pending is not None and (
-                STEADY.now().nanoseconds - self.pending_since) * 1e-9 > self.p['input_wait']:
+                STEADY.now().nanoseconds - self.pending_since) * 1e-9 >= self.p['input_wait']:
             self.counts['input_waits'] += 1
             self._compute(self.pending)
 
     # -- the control step ----------------------------------------------------------------
     def _compute(self, msg):
         self.pending = None
+        self.wait_timer.cancel()
         t_ns = stamp_ns(msg.header.stamp)
         q = odom_state(msg)
         if self.origin_ns is None:

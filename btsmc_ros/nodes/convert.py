@@ -47,7 +47,8 @@ def odom_state(msg):
 
 
 def reference_sample(msg, t_eval_ns=None):
-    """Reference nav_msgs/Odometry -> ReferenceSample, extrapolated to t_eval_ns if given.
+    """
+    Convert a reference nav_msgs/Odometry to a ReferenceSample (at t_eval_ns if given).
 
     The message carries position, velocity and heading rate; the acceleration is
     rebuilt as the normal component that gives that heading rate (the tangential part is

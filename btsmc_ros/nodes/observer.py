@@ -51,7 +51,10 @@ class ObserverNode(BtsmcNode):
         self.create_subscription(msg_type, 'cmd_vel', self._on_cmd, CONTROL_QOS)
         self.est_pub = self.create_publisher(TwistStamped, 'disturbance_estimate', CONTROL_QOS)
         self.state_pub = self.create_publisher(Odometry, 'state_estimate', CONTROL_QOS)
-        self.create_timer(0.005, self._check_pending, clock=STEADY)
+        # A watchdog that runs only while a sample waits for its command.
+        self.wait_timer = self.create_timer(max(self.p['input_wait'], 1e-3),
+                                            self._check_pending, clock=STEADY)
+        self.wait_timer.cancel()
 
     def on_parameters_changed(self, names):
         self.obs = factory.make_observer(self.p)
@@ -75,14 +78,16 @@ class ObserverNode(BtsmcNode):
         else:
             self.pending = msg
             self.pending_since = STEADY.now().nanoseconds
+            self.wait_timer.reset()
 
     def _check_pending(self):
         if self.pending is not None and (
-                STEADY.now().nanoseconds - self.pending_since) * 1e-9 > self.p['input_wait']:
+                STEADY.now().nanoseconds - self.pending_since) * 1e-9 >= self.p['input_wait']:
             self._process(self.pending)
 
     def _process(self, msg):
         self.pending = None
+        self.wait_timer.cancel()
         q = odom_state(msg)
         t_ns = stamp_ns(msg.header.stamp)
         if not np.all(np.isfinite(q)):

@@ -39,7 +39,8 @@ class SimRobot(BtsmcNode):
               'disturbance.phase', 'disturbance.offset', 'disturbance.std',
               'disturbance.cutoff_hz', 'disturbance.seed', 'clock.mode', 'clock.rate_factor',
               'clock.step_timeout', 'clock.max_resends', 'lockstep.min_odom_subscribers',
-              'lockstep.min_clock_subscribers', 'lockstep.start_timeout', 'frame_id',
+              'lockstep.min_clock_subscribers', 'lockstep.start_timeout',
+              'lockstep.settle_time', 'frame_id',
               'child_frame_id', 'cmd_vel_stamped')
 
     def __init__(self):
@@ -56,6 +57,7 @@ class SimRobot(BtsmcNode):
         self.started = False
         self.timeouts = 0
         self.resends = 0
+        self.settle_until = None
         self.done = False
         self.t0_ns = 0
         msg_type = TwistStamped if p['cmd_vel_stamped'] else Twist
@@ -66,7 +68,12 @@ class SimRobot(BtsmcNode):
         if self.mode != 'realtime':
             self.clock_pub = self.create_publisher(ClockMsg, '/clock', CONTROL_QOS)
         if self.mode == 'lockstep':
-            self.create_timer(0.002, self._lockstep_tick, clock=STEADY)
+            # Start-up check every 50 ms; then a watchdog reset at every step that fires
+            # only when a command is late.
+            self.start_timer = self.create_timer(0.05, self._lockstep_start, clock=STEADY)
+            self.step_timer = self.create_timer(p['clock.step_timeout'], self._lockstep_tick,
+                                                clock=STEADY)
+            self.step_timer.cancel()
         else:
             factor = p['clock.rate_factor'] if self.mode == 'scaled' else 1.0
             self.create_timer(self.period_ns * 1e-9 / factor, self._timed_tick, clock=STEADY)
@@ -129,6 +136,8 @@ class SimRobot(BtsmcNode):
         self.got_cmd = False
         self.resends = 0
         self.waiting_since = STEADY.now().nanoseconds
+        if self.mode == 'lockstep':
+            self.step_timer.reset()
         self._publish_step()
         if self.n_steps and self.k % max(1, int(10e9 // self.period_ns)) == 0:
             self.get_logger().info(f'simulated {self._sim_ns() * 1e-9:.0f} s')
@@ -150,29 +159,37 @@ class SimRobot(BtsmcNode):
             return True
         return ok
 
+    def _lockstep_start(self):
+        if self.started or not self._ready_to_start():
+            return
+        if self.settle_until is None:
+            # Counts seen from here run ahead of every pair being matched: let discovery
+            # settle so that the first messages reach every node and the recorder.
+            self.settle_until = STEADY.now().nanoseconds + int(
+                self.p['lockstep.settle_time'] * 1e9)
+        if STEADY.now().nanoseconds < self.settle_until:
+            return
+        self.start_timer.cancel()
+        self.started = True
+        self.waiting_since = STEADY.now().nanoseconds
+        self.step_timer.reset()
+        self._publish_step()
+
     def _lockstep_tick(self):
-        if self.done or (self.n_steps and self.k > self.n_steps):
+        if self.done or (self.n_steps and self.k > self.n_steps) or self.waiting_since is None:
+            self.step_timer.cancel()
             return
-        if not self.started:
-            if self._ready_to_start():
-                self.started = True
-                self.waiting_since = STEADY.now().nanoseconds
-                self._publish_step()
+        # The watchdog fired: no command for this step within clock.step_timeout.
+        if self.resends < self.p['clock.max_resends']:
+            self.resends += 1
+            self.waiting_since = STEADY.now().nanoseconds
+            self._publish_step()
             return
-        if self.waiting_since is None:
-            return
-        waited = (STEADY.now().nanoseconds - self.waiting_since) * 1e-9
-        if waited > self.p['clock.step_timeout']:
-            if self.resends < self.p['clock.max_resends']:
-                self.resends += 1
-                self.waiting_since = STEADY.now().nanoseconds
-                self._publish_step()
-                return
-            self.timeouts += 1
-            self.get_logger().warn(f'no command for step {self.k} within '
-                                   f'{self.p["clock.step_timeout"]} s: holding the last one',
-                                   throttle_duration_sec=1.0)
-            self._advance_and_publish()
+        self.timeouts += 1
+        self.get_logger().warn(f'no command for step {self.k} within '
+                               f'{self.p["clock.step_timeout"]} s: holding the last one',
+                               throttle_duration_sec=1.0)
+        self._advance_and_publish()
 
     def _timed_tick(self):
         if self.done or (self.n_steps and self.k > self.n_steps):

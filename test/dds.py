@@ -1,0 +1,97 @@
+"""
+Helpers for tests that start ROS 2 processes over DDS.
+
+Each use gets a ROS_DOMAIN_ID of its own and discovery limited to localhost; every child
+is started in its own session, and ended by its process id (SIGINT, then SIGKILL).
+"""
+
+import itertools
+import os
+from pathlib import Path
+import signal
+import subprocess
+import time
+
+ROOT = Path(__file__).resolve().parents[1]
+VENV = ROOT / '.venv'
+_counter = itertools.count()
+
+
+def ros_env(**extra):
+    """Environment for child processes: own domain, localhost discovery, venv on PATH."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(1 + (os.getpid() * 7 + next(_counter) * 13) % 100)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'
+    env['PATH'] = f'{VENV / "bin"}:{env["PATH"]}'
+    env['AMENT_PREFIX_PATH'] = str(VENV)
+    env['PYTHONUNBUFFERED'] = '1'
+    env.update({k: str(v) for k, v in extra.items()})
+    return env
+
+
+class Procs:
+    """Child processes started by this test, each ended by its pid."""
+
+    def __init__(self, env, logdir):
+        self.env = env
+        self.logdir = Path(logdir)
+        self.logdir.mkdir(parents=True, exist_ok=True)
+        self.children = []
+
+    def start(self, name, *cmd):
+        log = open(self.logdir / f'{name}.log', 'w')
+        p = subprocess.Popen([str(c) for c in cmd], env=self.env, stdout=log,
+                             stderr=subprocess.STDOUT, start_new_session=True)
+        self.children.append((name, p, log))
+        return p
+
+    def stop(self, p, timeout=10.0):
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+            try:
+                p.wait(timeout)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(5)
+        return p.returncode
+
+    def stop_all(self):
+        for _, p, _ in self.children:
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + 10.0
+        for _, p, log in self.children:
+            try:
+                p.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(5)
+            log.close()
+        left = [n for n, p, _ in self.children if p.poll() is None]
+        assert not left, f'processes left behind: {left}'
+
+    def log(self, name):
+        return (self.logdir / f'{name}.log').read_text()
+
+
+def read_bag(path):
+    """Return {topic: [(log_time_ns, raw bytes, message)]} read with rosbags."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    out = {}
+    with AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as rd:
+        for c, t, raw in rd.messages():
+            out.setdefault(c.topic, []).append((t, bytes(raw), rd.deserialize(raw, c.msgtype)))
+    return out
+
+
+def wait_for(predicate, timeout, period=0.1):
+    """Poll predicate until it is true or timeout (s) passes; return its last value."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        v = predicate()
+        if v:
+            return v
+        time.sleep(period)
+    return predicate()

@@ -1,0 +1,174 @@
+"""The real node set over DDS: paper scenario, determinism, standalone use, safety."""
+
+import json
+import math
+from pathlib import Path
+import subprocess
+import time
+
+from btsmc_ros.core.params import load_preset
+from btsmc_ros.core.simulation import simulate
+from dds import Procs, read_bag, ROOT, ros_env, VENV
+import pytest
+
+pytestmark = pytest.mark.dds
+CFG = ROOT / 'config' / 'recommended.yaml'
+
+
+@pytest.fixture
+def procs(tmp_path):
+    p = Procs(ros_env(), tmp_path / 'logs')
+    yield p
+    p.stop_all()
+
+
+def test_demo_runs_the_paper_scenario_through_the_node_set(tmp_path):
+    out = tmp_path / 'demo'
+    t0 = time.monotonic()
+    r = subprocess.run(['bash', str(ROOT / 'scripts' / 'demo.sh'), '--out', str(out)],
+                       env=ros_env(), capture_output=True, text=True, timeout=300)
+    wall = time.monotonic() - t0
+    assert r.returncode == 0, r.stderr[-3000:]
+    m = json.loads((out / 'metrics.json').read_text())
+    for f in ('report.md', 'trajectory.png', 'errors.png', 'disturbance.png',
+              'commands.png', 'bag/metadata.yaml'):
+        assert (out / f).is_file(), f
+    # What must hold (issue 3), from the recorded bag.
+    assert m['t_c'] is not None and m['t_c'] <= 10.0
+    assert max(m['max_abs_e_pre'][:2]) <= 0.05 and max(m['max_abs_e_post'][:2]) <= 0.05
+    assert m['recovery_s'] is not None and m['recovery_s'] <= 1.0
+    assert max(m['max_abs_f_tilde']) <= 0.05
+    assert m['samples'] == 6001 and m['input_waits'] == 0
+    # The same figures as the offline core, within a stated tolerance: 1e-4 m (rad, m/s)
+    # on every maximum, one sample on the times.
+    off = simulate(load_preset('recommended')).metrics()
+    assert abs(m['t_c'] - off['t_c']) <= 0.0101
+    assert abs(m['recovery_s'] - off['recovery_s']) <= 0.0101
+    for key in ('max_abs_e_pre', 'max_abs_e_post', 'max_abs_f_tilde', 'rms_f_tilde'):
+        assert m[key] == pytest.approx(off[key], abs=1e-4), key
+    print(f'demo wall time {wall:.1f} s')
+
+
+def _lockstep_run(tmp_path, name, seconds=5):
+    bag = tmp_path / name / 'bag'
+    r = subprocess.run(['bash', str(ROOT / 'scripts' / 'nodes.sh'), '--mode', 'lockstep',
+                        '--duration', str(seconds), '--record', str(bag), '--logs',
+                        str(tmp_path / name / 'logs')],
+                       env=ros_env(), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return read_bag(bag)
+
+
+def test_lockstep_is_deterministic_to_the_last_bit(tmp_path):
+    a = _lockstep_run(tmp_path, 'a')
+    b = _lockstep_run(tmp_path, 'b')
+    # A step sent again while discovery completes is recorded twice: compare by stamp.
+    odom_a = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: raw
+              for _, raw, m in a['/odom']}
+    odom_b = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: raw
+              for _, raw, m in b['/odom']}
+    assert len(odom_a) == 501
+    assert odom_a == odom_b
+    assert [raw for _, raw, _ in a['/controller_state']] == [
+        raw for _, raw, _ in b['/controller_state']]
+
+
+def test_ros2_run_resolution_and_startup_refusal():
+    from ament_index_python.packages import get_package_prefix
+    import os
+    os.environ['AMENT_PREFIX_PATH'] = str(VENV)
+    prefix = Path(get_package_prefix('btsmc_ros'))
+    assert prefix == VENV
+    for exe in ('sim_robot', 'reference', 'observer', 'controller', 'recorder'):
+        path = prefix / 'lib' / 'btsmc_ros' / exe
+        assert path.is_file() and os.access(path, os.X_OK), path
+    r = subprocess.run([str(prefix / 'lib' / 'btsmc_ros' / 'controller'), '--ros-args', '-p',
+                        'gain.eps:=-1.0'], env=ros_env(), capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2
+    assert 'gain.eps' in r.stderr and '1e-09' in r.stderr and '10.0' in r.stderr
+
+
+def test_runtime_parameter_set_is_validated(procs):
+    import os
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rcl_interfaces.srv import GetParameters, SetParameters
+    ctl = procs.start('controller', VENV / 'bin' / 'controller', '--ros-args', '--params-file',
+                      CFG)
+    old = os.environ.get('ROS_DOMAIN_ID')
+    os.environ['ROS_DOMAIN_ID'] = procs.env['ROS_DOMAIN_ID']
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = rclpy.create_node('param_client', context=ctx)
+        ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        cli = node.create_client(SetParameters, '/controller/set_parameters')
+        get = node.create_client(GetParameters, '/controller/get_parameters')
+        assert cli.wait_for_service(timeout_sec=30.0)
+
+        def call(c, req):
+            fut = c.call_async(req)
+            ex.spin_until_future_complete(fut, timeout_sec=10.0)
+            return fut.result()
+
+        def set_one(name, value):
+            req = SetParameters.Request(parameters=[Parameter(name, value=value)
+                                                    .to_parameter_msg()])
+            return call(cli, req).results[0]
+
+        # Refused with name, value and range (rclpy's range check or the schema's), and the
+        # old value kept.
+        res = set_one('gain.eps', -1.0)
+        assert not res.successful
+        for part in ('gain.eps', '-1.0', '1e-09', '10.0'):
+            assert part in res.reason, res.reason
+        res = set_one('switching.mode', 'tanh')
+        assert not res.successful and "one of ('implicit', 'sign', 'sat')" in res.reason
+        res = set_one('observer.L', [1.0, 2.0])
+        assert not res.successful and 'needs 3 values' in res.reason
+        val = call(get, GetParameters.Request(names=['gain.eps'])).values[0].double_value
+        assert val == 0.05
+        assert set_one('gain.eps', 0.04).successful
+        assert call(get, GetParameters.Request(names=['gain.eps'])).values[0].double_value == 0.04
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+        if old is None:
+            os.environ.pop('ROS_DOMAIN_ID', None)
+        else:
+            os.environ['ROS_DOMAIN_ID'] = old
+    assert procs.stop(ctl) == 0
+
+
+def test_controller_alone_against_a_plain_odom_robot_and_odom_timeout(procs, tmp_path):
+    bag = tmp_path / 'bag'
+    b = VENV / 'bin'
+    rec = procs.start('recorder', b / 'recorder', '--ros-args', '-p', f'bag.path:={bag}')
+    # No observer, no reference node: the controller runs its own of both.
+    ctl = procs.start('controller', b / 'controller', '--ros-args', '--params-file', CFG)
+    time.sleep(2.0)
+    sim = procs.start('sim_robot', b / 'sim_robot', '--ros-args', '--params-file', CFG, '-p',
+                      'lockstep.min_odom_subscribers:=2')
+    time.sleep(6.0)
+    procs.stop(sim)  # the robot goes silent
+    time.sleep(1.5)
+    procs.stop(ctl)
+    procs.stop(rec)
+    msgs = read_bag(bag)
+    state = [m.data for _, _, m in msgs['/controller_state']]
+    assert len(state) > 300
+    s1, s2 = state[-1][1], state[-1][2]
+    assert abs(s1) < 0.05 and abs(s2) < 0.05
+    # The answer to the last odometry may arrive just after it; from odom_timeout (0.5 s)
+    # on, only zero velocity.
+    last_odom = msgs['/odom'][-1][0]
+    late = [(t, m) for t, _, m in msgs['/cmd_vel'] if t > last_odom + 0.1e9]
+    assert late, 'no command after the odometry stopped'
+    assert all(m.linear.x == 0.0 and m.angular.z == 0.0 for _, m in late)
+    assert late[0][0] <= last_odom + 0.6e9
+    ctl_log = procs.log('controller')
+    assert 'internal observer' in ctl_log and 'zero velocity' in ctl_log
+    assert all(math.isfinite(m.linear.x) for _, _, m in msgs['/cmd_vel'])
