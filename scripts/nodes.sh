@@ -7,7 +7,8 @@
 # Starts reference, observer and controller (and sim_robot unless --no-sim; recorder with
 # --record) as background processes in namespace NS, each with recommended.yaml and then
 # every --params FILE. Runs until sim_robot ends (--duration S > 0) or Ctrl-C, then stops
-# every node by its pid. Two robots: run it twice with two namespaces.
+# every node by its pid. Two robots: run it twice with two namespaces (each namespace
+# gets its own simulated clock, /NS/clock).
 # --no-sim: for a real robot publishing odom and taking cmd_vel in NS.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -38,7 +39,9 @@ for f in "${params[@]}"; do
   P+=(--params-file "$f")
 done
 R=()
-[ -n "$ns" ] && R=(-r "__ns:=/${ns#/}")
+# In a namespace, simulated time is the robot's own: /clock is remapped with it, so two
+# lockstep robots side by side do not drive each other's clocks.
+[ -n "$ns" ] && R=(-r "__ns:=/${ns#/}" -r "/clock:=/${ns#/}/clock")
 simtime=false; [ "$mode" != realtime ] && [ "$sim" = 1 ] && simtime=true
 n=3; [ -n "$record" ] && n=4
 clock_subs=0; [ "$simtime" = true ] && clock_subs=$n

@@ -172,3 +172,65 @@ def test_controller_alone_against_a_plain_odom_robot_and_odom_timeout(procs, tmp
     ctl_log = procs.log('controller')
     assert 'internal observer' in ctl_log and 'zero velocity' in ctl_log
     assert all(math.isfinite(m.linear.x) for _, _, m in msgs['/cmd_vel'])
+
+
+def test_diff_drive_example_on_a_twiststamped_robot(procs, tmp_path):
+    # The README's real-robot example file, against sim_robot speaking TwistStamped at
+    # 50 Hz with no disturbance, remapped as for diff_drive_controller.
+    bag = tmp_path / 'bag'
+    b = VENV / 'bin'
+    remap = ['-r', 'odom:=/diff_drive_controller/odom', '-r',
+             'cmd_vel:=/diff_drive_controller/cmd_vel']
+    rec = procs.start('recorder', b / 'recorder', '--ros-args', '-p', f'bag.path:={bag}',
+                      '-p', 'cmd_vel_stamped:=true', '-p',
+                      'bag.topics:=[/diff_drive_controller/odom,/diff_drive_controller/cmd_vel,'
+                      'controller_state]')
+    ctl = procs.start('controller', b / 'controller', '--ros-args', '--params-file',
+                      ROOT / 'config' / 'diff_drive_robot.yaml', *remap)
+    time.sleep(2.0)
+    sim = procs.start('sim_robot', b / 'sim_robot', '--ros-args', '-p', 'sim.rate:=50.0',
+                      '-p', 'cmd_vel_stamped:=true', '-p', 'disturbance.type:=none',
+                      '-p', 'sim.initial_pose:=[0.0, 0.0, 0.0]', *remap)
+    time.sleep(8.0)
+    for p in (sim, ctl, rec):
+        procs.stop(p)
+    msgs = read_bag(bag)
+    cmds = [m for _, _, m in msgs['/diff_drive_controller/cmd_vel']]
+    assert len(cmds) > 200
+    assert all(m.header.frame_id == 'base_link' for m in cmds)
+    assert max(abs(m.twist.linear.x) for m in cmds) <= 0.5 + 1e-12
+    assert max(abs(m.twist.angular.z) for m in cmds) <= 1.5 + 1e-12
+    state = [m.data for _, _, m in msgs['/controller_state']]
+    late = state[len(state) // 2:]
+    assert max(max(abs(s[1]), abs(s[2])) for s in late) < 0.05
+
+
+def test_two_robots_in_two_namespaces_do_not_cross_talk(tmp_path):
+    env = ros_env()  # one domain for both: isolation must come from the namespaces
+    runs = {}
+    for ns, pose in (('r1', '[-2.0, 2.0, 0.0]'), ('r2', '[-1.0, 0.5, 0.5]')):
+        f = tmp_path / f'{ns}.yaml'
+        f.write_text(f'/**:\n  ros__parameters:\n    sim:\n      initial_pose: {pose}\n')
+        runs[ns] = subprocess.Popen(
+            ['bash', str(ROOT / 'scripts' / 'nodes.sh'), '--namespace', ns, '--params', str(f),
+             '--mode', 'lockstep', '--duration', '5', '--record', str(tmp_path / ns / 'bag'),
+             '--logs', str(tmp_path / ns / 'logs')],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            start_new_session=True)
+    for ns, p in runs.items():
+        out, _ = p.communicate(timeout=180)
+        assert p.returncode == 0, out[-3000:]
+    solo = {}
+    for ns in runs:
+        msgs = read_bag(tmp_path / ns / 'bag')
+        assert {t for t in msgs if t != '/diagnostics'} <= {
+            f'/{ns}/{n}' for n in ('odom', 'cmd_vel', 'reference', 'reference_path',
+                                   'disturbance_estimate', 'disturbance', 'state_estimate',
+                                   'controller_state')}
+        odom = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: m
+                for _, _, m in msgs[f'/{ns}/odom']}
+        assert len(odom) == 501  # its own 5 s at 100 Hz, no foreign stamps
+        solo[ns] = odom[0].pose.pose.position.x
+        state = [m.data for _, _, m in msgs[f'/{ns}/controller_state']]
+        assert max(abs(state[-1][1]), abs(state[-1][2])) < 0.05
+    assert solo == {'r1': -2.0, 'r2': -1.0}
