@@ -6,9 +6,10 @@ A bag is a folder holding metadata.yaml (rosbag2 format version 9) and one or mo
 the RIHS01 type hash (as rosbag2's MCAP plugin writes them), and a `rosbag2` metadata
 record. Messages are written as the serialized bytes they arrived as.
 
-Robustness: metadata.yaml is written when the bag opens and again on close; the MCAP
-file is flushed chunk by chunk (``flush()``), so a killed writer leaves every finished
-chunk readable. Files split by size or duration when asked.
+Robustness: metadata.yaml is written when the bag opens and again on close; ``flush()``
+closes the chunk in progress, so a killed writer leaves every flushed chunk readable
+(``btsmc-bag check --repair`` then rebuilds the summary and metadata). Files split by
+size or duration when asked.
 """
 
 from dataclasses import dataclass
@@ -82,6 +83,7 @@ class BagWriter:
         self.split_size = int(split_size)
         self.split_ns = int(split_duration * 1e9)
         self.topics = {}
+        self.custom_data = None
         self.files = []  # dicts: path, start, end, count
         self._writer = None
         self._stream = None
@@ -148,12 +150,13 @@ class BagWriter:
 
     def flush(self):
         """
-        Hand finished chunks to the OS (the pending chunk stays in memory).
+        Close the chunk in progress and hand everything to the OS.
 
-        No fsync: a killed process keeps what the OS has; fsync would stall the
-        recorder's callbacks on a slow disk for no gain there.
+        The recorder calls it twice a second, so a killed recorder loses at most that.
+        No fsync: a killed process keeps what the OS has; fsync would stall the recorder's
+        callbacks on a slow disk and only matters for a power cut.
         """
-        self._stream.flush()
+        self._writer.flush()
 
     def close(self):
         """Finish the MCAP file (summary, index) and write the final metadata.yaml."""
@@ -166,14 +169,14 @@ class BagWriter:
     # -- metadata ------------------------------------------------------------------------
     def metadata(self):
         """Return the rosbag2 v9 metadata as a dict."""
-        return build_metadata(list(self.topics.values()), self.files)
+        return build_metadata(list(self.topics.values()), self.files, self.custom_data)
 
     def write_metadata(self):
         """Write metadata.yaml atomically."""
         write_metadata(self.path, self.metadata())
 
 
-def build_metadata(topics, files):
+def build_metadata(topics, files, custom_data=None):
     """Build rosbag2 v9 metadata from topic records and file records."""
     starts = [f['start'] for f in files if f['start'] is not None]
     ends = [f['end'] for f in files if f['end'] is not None]
@@ -198,7 +201,7 @@ def build_metadata(topics, files):
                    'starting_time': {'nanoseconds_since_epoch': f['start'] or 0},
                    'duration': {'nanoseconds': (f['end'] or 0) - (f['start'] or 0)},
                    'message_count': f['count']} for f in files],
-        'custom_data': None,
+        'custom_data': custom_data,
         'ros_distro': ROS_DISTRO,
     }}
 

@@ -5,13 +5,17 @@ The package's own topics are subscribed at once with their known types, so nothi
 missed while discovery runs; any other topic in bag.topics is subscribed when it appears
 in the graph. Messages are written undecoded with the node-clock receive time (simulated
 time under use_sim_time). Finished MCAP chunks are flushed to disk twice a second; SIGINT
-and SIGTERM close the bag (summary, index, metadata.yaml).
+and SIGTERM close the bag (summary, index, metadata.yaml). A topic's channel is declared
+at its first message with the publishers' offered QoS (as rosbag2 does); messages the
+middleware reports lost are counted, logged and written to metadata custom_data
+(dropped_messages). bag.max_size / bag.max_duration split the bag into several files.
 """
 
 import datetime
 import importlib
 
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .common import BtsmcNode, run
@@ -36,14 +40,19 @@ def message_class(msgtype):
 
 
 class Recorder(BtsmcNode):
-    PARAMS = ('bag.path', 'bag.topics', 'cmd_vel_stamped')
+    PARAMS = ('bag.path', 'bag.topics', 'bag.compression', 'bag.max_size', 'bag.max_duration',
+              'cmd_vel_stamped')
 
     def __init__(self):
         super().__init__('recorder')
         path = self.p['bag.path'] or datetime.datetime.now().strftime(
             'rosbag2_%Y_%m_%d-%H_%M_%S')
-        self.bag = BagWriter(path)
+        self.bag = BagWriter(path, compression=self.p['bag.compression'],
+                             split_size=self.p['bag.max_size'],
+                             split_duration=self.p['bag.max_duration'])
         self.subs = {}
+        self.types = {}
+        self.lost = {}
         self.wanted = [self.resolve_topic_name(t) for t in self.p['bag.topics']]
         for name in self.wanted:
             base = name.rsplit('/', 1)[-1]
@@ -64,14 +73,38 @@ class Recorder(BtsmcNode):
         # Deep history: the recorder must keep up with bursts, not drop.
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1 if latched else 1000,
                          reliability=ReliabilityPolicy.RELIABLE, durability=dur)
-        self.bag.add_topic(name, msgtype, [qos_dict(
-            durability='transient_local' if latched else 'volatile', depth=qos.depth)])
+        self.types[name] = msgtype
+        events = SubscriptionEventCallbacks(
+            message_lost=lambda info, n=name: self._on_lost(n, info))
         self.subs[name] = self.create_subscription(
             message_class(msgtype), name, lambda data, n=name: self._on_msg(n, data), qos,
-            raw=True)
+            raw=True, event_callbacks=events)
+
+    def _offered_qos(self, name):
+        """The publishers' QoS, as rosbag2 records it (ours if none is known yet)."""
+        out = []
+        for info in self.get_publishers_info_by_topic(name):
+            q = info.qos_profile
+            out.append(qos_dict(
+                reliability='best_effort' if q.reliability == ReliabilityPolicy.BEST_EFFORT
+                else 'reliable',
+                durability='transient_local' if q.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                else 'volatile',
+                history='keep_all' if q.history == HistoryPolicy.KEEP_ALL else 'keep_last',
+                depth=int(q.depth)))
+        return out or None
 
     def _on_msg(self, name, data):
+        if name not in self.bag.topics:
+            # The channel is declared at the first message, when its publishers are known.
+            self.bag.add_topic(name, self.types[name], self._offered_qos(name))
         self.bag.write(name, self.get_clock().now().nanoseconds, data)
+
+    def _on_lost(self, name, info):
+        self.lost[name] = self.lost.get(name, 0) + int(info.total_count_change)
+        self.get_logger().warn(f'{name}: {info.total_count_change} messages lost by the '
+                               f'middleware ({self.lost[name]} in all)',
+                               throttle_duration_sec=1.0)
 
     def _tick(self):
         self.bag.flush()
@@ -86,9 +119,11 @@ class Recorder(BtsmcNode):
                         self.wanted.remove(name)
 
     def on_shutdown(self):
+        lost = sum(self.lost.values())
+        self.bag.custom_data = {'dropped_messages': str(lost)}
         self.bag.close()
         counts = ', '.join(f'{t.name}: {t.count}' for t in self.bag.topics.values())
-        self.get_logger().info(f'bag closed: {self.bag.path} ({counts})')
+        self.get_logger().info(f'bag closed: {self.bag.path} ({counts}); dropped: {lost}')
 
 
 def main(args=None):
