@@ -219,8 +219,11 @@ def repair(bag):
     """Rebuild unfinished MCAP files and metadata.yaml; return a list of what was done."""
     bag = Path(bag)
     done = []
-    files = sorted(bag.glob('*.mcap'), key=lambda p: [int(x) if x.isdigit() else x
-                                                       for x in re.split(r'(\d+)', p.name)])
+
+    def natural(p):
+        return [int(x) if x.isdigit() else x for x in re.split(r'(\d+)', p.name)]
+
+    files = sorted(bag.glob('*.mcap'), key=natural)
     topics, records = {}, []
     for f in files:
         sc = scan_mcap(f, keep_messages=True)

@@ -43,20 +43,26 @@ def read_series(bag, namespace=''):
     from rosbags.typesys import get_typestore, Stores
     ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
     want = {f'{ns}/{n}': n for n in ('odom', 'controller_state', 'disturbance',
-                                     'disturbance_estimate', 'reference')}
+                                     'disturbance_estimate', 'reference', 'cmd_vel')}
     want['/diagnostics'] = 'diagnostics'  # always absolute
     rows = {n: [] for n in want.values()}
+    log_t = {n: [] for n in want.values()}
     with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as rd:
         have = sorted(c.topic for c in rd.connections)
         conns = [c for c in rd.connections if c.topic in want]
         missing = [n for n in NEEDED if f'{ns}/{n}' not in have]
         if missing:
             raise BagContentError(f'bag {bag} has no topic {missing}; it has {have}')
-        for c, _t, raw in rd.messages(connections=conns):
+        for c, t, raw in rd.messages(connections=conns):
             rows[want[c.topic]].append(rd.deserialize(raw, c.msgtype))
+            log_t[want[c.topic]].append(t)
     out = {}
     odom = rows['odom']
     out['odom_t'] = np.array([_stamp(m.header) for m in odom], dtype=np.int64)
+    out['odom_log_t'] = np.array(log_t['odom'], dtype=np.int64)
+    cmds = [getattr(m, 'twist', m) for m in rows['cmd_vel']]
+    out['cmd_log_t'] = np.array(log_t['cmd_vel'], dtype=np.int64)
+    out['cmd'] = np.array([[m.linear.x, m.angular.z] for m in cmds]).reshape(-1, 2)
     out['odom_q'] = np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
                                _yaw(m.pose.pose.orientation)] for m in odom])
     st = np.array([list(m.data) for m in rows['controller_state']])
@@ -104,6 +110,86 @@ def trace_from_series(s):
     return {'t': (t_ns - t0) * 1e-9, 'q': q, 'ref': np.column_stack([st['xd'], st['yd']]),
             'e': e, 'f': f, 'f_hat': f_hat, 'v': st['v'], 'omega': st['omega'],
             'K': np.column_stack([st['K1'], st['K2'], st['K3']])}
+
+
+def commands_per_sample(s):
+    """
+    u_k (N, 2) held after each odometry sample k, and the sample stamps (N,).
+
+    From controller_state when the bag has it (the command computed for that stamp), else
+    from cmd_vel by arrival: the last command received before the next odometry.
+    """
+    st = s['state']
+    t_ns, idx = np.unique(s['odom_t'], return_index=True)
+    q = s['odom_q'][idx]
+    if st:
+        u_t = np.round(st['stamp'] * 1e9).astype(np.int64)
+        u = _at(t_ns, u_t, np.column_stack([st['v'], st['omega']]))
+        return t_ns, q, u
+    if s['cmd'].size == 0:
+        raise BagContentError('re-estimation needs controller_state or cmd_vel in the bag')
+    log = s['odom_log_t'][idx]
+    nxt = np.append(log[1:], np.iinfo(np.int64).max)
+    k = np.searchsorted(s['cmd_log_t'], nxt) - 1
+    u = np.where(k[:, None] >= 0, s['cmd'][np.clip(k, 0, None)], 0.0)
+    return t_ns, q, u
+
+
+def reestimate(s, variants, onset):
+    """
+    Run the learning observer over the recorded odometry and commands.
+
+    variants: {name: (L, K2, K3, k1)}. Returns {name: figures} comparing each estimate
+    with the recorded one and, when the bag has it, with the true disturbance over
+    [onset + 1, end].
+    """
+    from .core.observer import LearningObserver
+    t_ns, q, u = commands_per_sample(s)
+    t = (t_ns - t_ns[0]) * 1e-9
+    rec = _at(t_ns, s['disturbance_estimate_t'], s['disturbance_estimate']) \
+        if s['disturbance_estimate'].size else None
+    truth = _at(t_ns, s['disturbance_t'], s['disturbance']) if s['disturbance'].size else None
+    win = t >= onset + 1.0
+    out, series = {}, {}
+    for name, (L, K2, K3, k1) in variants.items():
+        obs = LearningObserver(L, K2, K3, k1)
+        f_hat = np.zeros((t_ns.size, 3))
+        for k in range(t_ns.size):
+            tau = 0.0 if k == 0 else (t_ns[k] - t_ns[k - 1]) * 1e-9
+            f_hat[k] = obs.update(q[k], u[k - 1] if k else (0.0, 0.0), tau)
+        fig = {}
+        if rec is not None:
+            fig['max_abs_vs_recorded'] = [float(x) for x in np.nanmax(np.abs(f_hat - rec), 0)]
+        if truth is not None and win.any():
+            ft = truth[win] - f_hat[win]
+            fig['max_abs_f_tilde'] = [float(x) for x in np.max(np.abs(ft), axis=0)]
+            fig['rms_f_tilde'] = [float(x) for x in np.sqrt(np.mean(ft ** 2, axis=0))]
+        out[name] = fig
+        series[name] = f_hat
+    return out, {'t': t, 'recorded': rec, 'truth': truth, 'estimates': series}
+
+
+def plot_reestimate(re, out, title, onset):
+    """Write reestimate.png: truth, recorded estimate and each re-estimate per channel."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axs = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    t = re['t']
+    for i, unit in enumerate(('m/s', 'm/s', 'rad/s')):
+        a = axs[i]
+        if re['truth'] is not None:
+            a.plot(t, re['truth'][:, i], 'k', lw=1.2, label='true f')
+        if re['recorded'] is not None:
+            a.plot(t, re['recorded'][:, i], 'C1', lw=1.0, label='recorded f_hat')
+        for j, (name, f_hat) in enumerate(re['estimates'].items()):
+            a.plot(t, f_hat[:, i], f'C{j + 2}--', lw=0.9, label=f're-estimated: {name}')
+        a.axvline(onset, color='C3', ls=':', label='disturbance onset')
+        a.set_ylabel(f'f{i + 1} ({unit})')
+        a.legend(loc='upper left', fontsize=7)
+    axs[-1].set_xlabel('time (s)')
+    axs[0].set_title(f'{title}: learning observer re-run over the recorded odometry')
+    return _save(fig, Path(out) / 'reestimate.png')
 
 
 def bag_metrics(tr, onset, eps, end=None):
@@ -203,11 +289,18 @@ def markdown(m, title, files):
     return '\n'.join(lines) + '\n'
 
 
-def report(bag, out, preset='recommended', namespace='', title=None):
-    """Compute metrics and plots for a bag; return the metrics dict."""
+def report(bag, out, preset='recommended', namespace='', title=None, variants=None):
+    """
+    Compute metrics and plots for a bag; return the metrics dict.
+
+    variants: observer gains {name: (L, K2, K3, k1)} to re-run over the recorded
+    odometry (``--reestimate``), or None.
+    """
     p = load_preset(preset)
     onset, eps = p['disturbance.start'], p['gain.eps']
     series = read_series(bag, namespace)
+    if not series['state']:
+        raise BagContentError(f'bag {bag} has no messages on controller_state')
     tr = trace_from_series(series)
     m = bag_metrics(tr, onset, eps)
     diag = series['diagnostics']
@@ -218,6 +311,10 @@ def report(bag, out, preset='recommended', namespace='', title=None):
     out.mkdir(parents=True, exist_ok=True)
     title = title or f'{Path(bag).name} ({Path(str(preset)).stem} preset)'
     files = plot(tr, out, title, onset, eps)
+    if variants:
+        figs, re = reestimate(series, variants, onset)
+        m['reestimate'] = figs
+        files.append(plot_reestimate(re, out, title, onset))
     (out / 'metrics.json').write_text(json.dumps(_clean(m), indent=1))
     (out / 'report.md').write_text(markdown(m, title, files))
     return m
@@ -241,14 +338,36 @@ def main(argv=None):
     ap.add_argument('--preset', default='recommended',
                     help='preset (or params file) giving the onset and eps')
     ap.add_argument('--namespace', default='', help='robot namespace of the topics')
+    ap.add_argument('--reestimate', action='store_true',
+                    help="re-run the learning observer (the preset's gains and TLO) over the "
+                    'recorded odometry and commands, and compare')
+    ap.add_argument('--gains', action='append', default=[], metavar='NAME=L,K2,K3,k1',
+                    help='also re-estimate with these gains (repeatable)')
     a = ap.parse_args(argv)
     out = a.out or str(Path(a.bag).resolve().parent / 'report')
+    variants = None
+    if a.reestimate or a.gains:
+        p = load_preset(a.preset)
+        L, K2, K3, k1 = p['observer.L'], p['observer.K2'], p['observer.K3'], p['observer.k1']
+        variants = {'proposed': (L, K2, K3, k1), 'tlo': (L, K2, [0.0] * 3, k1)}
+        for g in a.gains:
+            name, _, vals = g.partition('=')
+            try:
+                gl, g2, g3, gk = (float(x) for x in vals.split(','))
+            except ValueError:
+                ap.error(f'--gains {g!r}: expected NAME=L,K2,K3,k1')
+            variants[name] = ([gl] * 3, [g2] * 3, [g3] * 3, gk)
     try:
-        m = report(a.bag, out, a.preset, a.namespace)
+        m = report(a.bag, out, a.preset, a.namespace, variants=variants)
     except (BagContentError, FileNotFoundError) as exc:
         sys.stderr.write(f'btsmc-report: {exc}\n')
         return 2
     for k, v in m.items():
+        if k == 'reestimate':
+            for name, figs in v.items():
+                for fk, fv in figs.items():
+                    print(f'{"re-est " + name:>16}: {fk} {_fmt(fv)}')
+            continue
         print(f'{k:>16}: {_fmt(v)}')
     print(f'written: {out}/metrics.json, report.md, *.png')
     return 0

@@ -236,6 +236,10 @@ SPECS = {p.name: p for p in [
        1e-4, 10.0, default=0.01),
     _p('replay.start_delay', 'float', 'wall seconds to wait for subscribers before playing',
        0.0, 600.0, default=1.0),
+    _p('replay.wait_subscribers', 'int', 'play once every topic has this many matched '
+       'subscribers (or after replay.wait_timeout)', 0, 1000, default=0),
+    _p('replay.wait_timeout', 'float', 'longest wall wait for replay.wait_subscribers (s)',
+       0.0, 3600.0, default=30.0),
     _p('replay.exit_at_end', 'bool', 'exit after the last message (when not looping)',
        default=True),
     _p('bag.topics', 'str[]', 'topics to record (relative names follow the namespace)',

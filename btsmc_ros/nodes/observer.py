@@ -13,7 +13,9 @@ the observer (it re-learns from zero).
 Command: the prediction over [t_k, t_k+1] needs the command computed from sample k. The
 controller answers each estimate with one cmd_vel, so sample k+1 is processed once a
 cmd_vel has arrived after estimate k was published, or after input_wait wall seconds with
-the last command: deterministic in lockstep, bounded delay on a real robot.
+the last command: deterministic in lockstep, bounded delay on a real robot. With
+cmd_vel_stamped the command is matched by its stamp (the controller stamps it with the
+odometry stamp it answers), which holds whatever order odom and cmd_vel arrive in.
 """
 
 import math
@@ -43,6 +45,7 @@ class ObserverNode(BtsmcNode):
         self.pending = None
         self.pending_since = 0
         self.last_ns = None
+        self.cmds = {}
         self.last_estimate = None
         self.dropped = 0
         self.resets = 0
@@ -63,8 +66,19 @@ class ObserverNode(BtsmcNode):
 
     def _on_cmd(self, msg):
         tw = msg.twist if isinstance(msg, TwistStamped) else msg
-        if math.isfinite(tw.linear.x) and math.isfinite(tw.angular.z):
-            self.u = (tw.linear.x, tw.angular.z)
+        if not (math.isfinite(tw.linear.x) and math.isfinite(tw.angular.z)):
+            return
+        u = (tw.linear.x, tw.angular.z)
+        if isinstance(msg, TwistStamped):
+            # Stamped: the command carries the odometry stamp it answers, so it is matched
+            # by stamp, whatever order the topics arrive in (a replay, a busy network).
+            t_ns = stamp_ns(msg.header.stamp)
+            self.cmds[t_ns] = u
+            if len(self.cmds) > 64:
+                del self.cmds[min(self.cmds)]
+            if self.last_ns is not None and t_ns < self.last_ns:
+                return
+        self.u = u
         self.cmd_since_estimate = True
         if self.pending is not None:
             self._process(self.pending)
@@ -109,8 +123,10 @@ class ObserverNode(BtsmcNode):
             self.obs.reset()
             self.get_logger().warn(f'odometry gap {tau:.3f} s > observer.max_tau: reset',
                                    throttle_duration_sec=1.0)
-        self.last_ns = t_ns
-        f_hat = self.obs.update(q, self.u, tau)
+        prev, self.last_ns = self.last_ns, t_ns
+        # The command held since the previous sample: the one stamped with it, if stamped.
+        u = self.cmds.pop(prev, self.u) if self.p['cmd_vel_stamped'] else self.u
+        f_hat = self.obs.update(q, u, tau)
         self.cmd_since_estimate = False
         self.last_estimate = fill_rates(TwistStamped(), f_hat, msg.header.stamp,
                                         self.p['frame_id'])

@@ -3,9 +3,10 @@ recorder: records topics to a rosbag2 (version 9, MCAP) folder, as serialized by
 
 The package's own topics are subscribed at once with their known types, so nothing is
 missed while discovery runs; any other topic in bag.topics is subscribed when it appears
-in the graph. Messages are written undecoded with the node-clock receive time (simulated
-time under use_sim_time). Finished MCAP chunks are flushed to disk twice a second; SIGINT
-and SIGTERM close the bag (summary, index, metadata.yaml). A topic's channel is declared
+in the graph. Messages are written undecoded with the node-clock receive time (under
+use_sim_time, never earlier than the newest header stamp seen, so that the bag keeps the
+scenario's order). The chunk in progress is flushed to disk twice a second; SIGINT and
+SIGTERM close the bag (summary, index, metadata.yaml). A topic's channel is declared
 at its first message with the publishers' offered QoS (as rosbag2 does); messages the
 middleware reports lost are counted, logged and written to metadata custom_data
 (dropped_messages). bag.max_size / bag.max_duration split the bag into several files.
@@ -13,13 +14,14 @@ middleware reports lost are counted, logged and written to metadata custom_data
 
 import datetime
 import importlib
+import struct
 
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .common import BtsmcNode, run
-from ..bag import BagWriter, qos_dict
+from ..bag import BagWriter, qos_dict, typestore
 
 STEADY = Clock(clock_type=ClockType.STEADY_TIME)
 KNOWN_TYPES = {
@@ -31,6 +33,19 @@ KNOWN_TYPES = {
     'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray', 'clock': 'rosgraph_msgs/msg/Clock',
 }
 LATCHED = {'reference_path'}
+
+
+def has_header(msgtype):
+    """Return True when the type's first field is a std_msgs/Header."""
+    fields = typestore().fielddefs.get(msgtype, ((), ()))[1]
+    return bool(fields) and fields[0][0] == 'header' and 'std_msgs/msg/Header' in str(fields[0])
+
+
+def header_stamp_ns(raw):
+    """Header stamp (ns) of a CDR message that starts with std_msgs/Header."""
+    endian = '<' if raw[1] == 1 else '>'  # CDR encapsulation: 0x0001 little endian
+    sec, nsec = struct.unpack_from(endian + 'iI', raw, 4)
+    return sec * 1_000_000_000 + nsec
 
 
 def message_class(msgtype):
@@ -53,6 +68,10 @@ class Recorder(BtsmcNode):
         self.subs = {}
         self.types = {}
         self.lost = {}
+        self.stamped = set()
+        self.newest = 0
+        self.last_t = 0
+        self.sim_time = self.get_parameter('use_sim_time').value
         self.wanted = [self.resolve_topic_name(t) for t in self.p['bag.topics']]
         for name in self.wanted:
             base = name.rsplit('/', 1)[-1]
@@ -74,6 +93,8 @@ class Recorder(BtsmcNode):
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1 if latched else 1000,
                          reliability=ReliabilityPolicy.RELIABLE, durability=dur)
         self.types[name] = msgtype
+        if has_header(msgtype):
+            self.stamped.add(name)
         events = SubscriptionEventCallbacks(
             message_lost=lambda info, n=name: self._on_lost(n, info))
         self.subs[name] = self.create_subscription(
@@ -81,7 +102,7 @@ class Recorder(BtsmcNode):
             raw=True, event_callbacks=events)
 
     def _offered_qos(self, name):
-        """The publishers' QoS, as rosbag2 records it (ours if none is known yet)."""
+        """Return the publishers' QoS, as rosbag2 records it (None if none is known yet)."""
         out = []
         for info in self.get_publishers_info_by_topic(name):
             q = info.qos_profile
@@ -98,7 +119,16 @@ class Recorder(BtsmcNode):
         if name not in self.bag.topics:
             # The channel is declared at the first message, when its publishers are known.
             self.bag.add_topic(name, self.types[name], self._offered_qos(name))
-        self.bag.write(name, self.get_clock().now().nanoseconds, data)
+        t = self.get_clock().now().nanoseconds
+        if self.sim_time:
+            # /clock is best-effort and not ordered with the data, so under simulated time
+            # this node's clock can lag the publishers' by several steps. A header stamp
+            # is a lower bound of the current time: keep the log times in scenario order.
+            if name in self.stamped:
+                self.newest = max(self.newest, header_stamp_ns(data))
+            t = max(t, self.newest, self.last_t)
+            self.last_t = t
+        self.bag.write(name, t, data)
 
     def _on_lost(self, name, info):
         self.lost[name] = self.lost.get(name, 0) + int(info.total_count_change)

@@ -28,7 +28,7 @@ from ..core.params import ParameterError
 
 
 def _qos(offered):
-    """A QoS that matches every recorded publisher (as ros2 bag play adapts)."""
+    """Return a QoS that matches every recorded publisher (as ros2 bag play adapts)."""
     rel = all(q.reliability == QosReliability.RELIABLE for q in offered) if offered else True
     tl = all(q.durability == QosDurability.TRANSIENT_LOCAL for q in offered) if offered else False
     depth = max([q.depth for q in offered] + [10])
@@ -52,7 +52,8 @@ def load_bag(path, topics=None):
 
 class Replay(BtsmcNode):
     PARAMS = ('replay.bag', 'replay.rate', 'replay.loop', 'replay.topics', 'replay.clock',
-              'replay.clock_period', 'replay.start_delay', 'replay.exit_at_end')
+              'replay.clock_period', 'replay.start_delay', 'replay.wait_subscribers',
+              'replay.wait_timeout', 'replay.exit_at_end')
 
     def __init__(self):
         super().__init__('replay')
@@ -89,6 +90,15 @@ class Replay(BtsmcNode):
         p = self.p
         if self.stop.wait(p['replay.start_delay']):
             return
+        # Matched counts at the publishers themselves: exact, unlike the graph's view.
+        need = p['replay.wait_subscribers']
+        end = time.monotonic() + p['replay.wait_timeout']
+        while need and any(pub.get_subscription_count() < need for pub in self.pubs.values()):
+            if time.monotonic() > end:
+                self.get_logger().warn(f'playing before every topic has {need} subscribers')
+                break
+            if self.stop.wait(0.05):
+                return
         while not self.stop.is_set():
             self._play_once()
             self.loops += 1

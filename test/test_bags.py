@@ -1,0 +1,235 @@
+"""Bags: both readers, rosbag2 v9 metadata, check/repair, replay round trip, re-estimation."""
+
+import json
+from pathlib import Path
+import signal
+import subprocess
+import time
+
+from btsmc_ros import bagtool
+from btsmc_ros.bag import BagWriter
+from dds import Procs, read_bag, ROOT, ros_env, VENV, wait_for
+from mcap.reader import make_reader
+import pytest
+import yaml
+
+B = VENV / 'bin'
+
+
+def stamp_of(m):
+    return m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+
+
+@pytest.fixture(scope='module')
+def lockstep_bag(tmp_path_factory):
+    """Record a 5 s lockstep run of the whole node set."""
+    d = tmp_path_factory.mktemp('lockstep')
+    r = subprocess.run(['bash', str(ROOT / 'scripts' / 'nodes.sh'), '--mode', 'lockstep',
+                        '--duration', '5', '--record', str(d / 'bag'), '--logs', str(d / 'logs')],
+                       env=ros_env(), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return d / 'bag'
+
+
+def mcap_messages(bag):
+    out = {}
+    for f in sorted(Path(bag).glob('*.mcap')):
+        with open(f, 'rb') as fh:
+            for schema, channel, msg in make_reader(fh).iter_messages():
+                out.setdefault(channel.topic, []).append(msg.data)
+    return out
+
+
+def test_every_bag_reads_with_both_readers_and_matches_v9(lockstep_bag):
+    meta = yaml.safe_load((lockstep_bag / 'metadata.yaml').read_text())
+    assert bagtool.validate_metadata(meta) == []
+    assert meta['rosbag2_bagfile_information']['ros_distro'] == 'jazzy'
+    assert bagtool.check(lockstep_bag) == []
+    a = read_bag(lockstep_bag)
+    b = mcap_messages(lockstep_bag)
+    assert set(a) == set(b)
+    for topic in a:
+        assert [raw for _, raw, _ in a[topic]] == b[topic], topic
+    counts = {t['topic_metadata']['name']: t['message_count']
+              for t in meta['rosbag2_bagfile_information']['topics_with_message_count']}
+    assert counts == {t: len(v) for t, v in a.items()}
+    assert len({stamp_of(m) for _, _, m in a['/odom']}) == 501
+
+
+def test_check_finds_a_doctored_metadata(lockstep_bag, tmp_path):
+    bag = tmp_path / 'bag'
+    subprocess.run(['cp', '-r', str(lockstep_bag), str(bag)], check=True)
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    info = meta['rosbag2_bagfile_information']
+    info['topics_with_message_count'][0]['message_count'] += 1
+    info['topics_with_message_count'][1]['topic_metadata']['type_description_hash'] = 'RIHS01_0'
+    (bag / 'metadata.yaml').write_text(yaml.safe_dump(meta))
+    problems = bagtool.check(bag)
+    assert any('metadata says' in p for p in problems)
+    assert any('type hash RIHS01_0' in p for p in problems)
+    r = subprocess.run([B / 'btsmc-bag', 'check', bag], capture_output=True, text=True)
+    assert r.returncode == 1 and 'MISMATCH' in r.stdout
+
+
+def test_killed_recorder_leaves_a_bag_that_repair_restores(tmp_path):
+    procs = Procs(ros_env(), tmp_path / 'logs')
+    try:
+        bag = tmp_path / 'bag'
+        rec = procs.start('recorder', B / 'recorder', '--ros-args', '-p', f'bag.path:={bag}')
+        time.sleep(1.5)
+        sim = procs.start('sim_robot', B / 'sim_robot', '--ros-args', '-p',
+                          'lockstep.min_odom_subscribers:=1')
+        assert wait_for(lambda: len(list(bag.glob('*.mcap'))) and
+                        (bag / 'bag_0.mcap').stat().st_size > 150_000, 30.0)
+        rec.send_signal(signal.SIGKILL)
+        rec.wait(5)
+        procs.stop(sim)
+    finally:
+        procs.stop_all()
+    problems = bagtool.check(bag)
+    assert any('no summary/footer' in p for p in problems)
+    # Before repair the flushed chunks are already readable sequentially.
+    before = bagtool.scan_mcap(bag / 'bag_0.mcap')
+    n_before = sum(before.counts.values())
+    assert n_before > 500
+    r = subprocess.run([B / 'btsmc-bag', 'check', '--repair', bag], capture_output=True,
+                       text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert (bag / 'bag_0.mcap.broken').is_file()
+    after = read_bag(bag)
+    assert sum(len(v) for v in after.values()) == n_before  # nothing written is lost
+    assert sum(len(v) for v in mcap_messages(bag).values()) == n_before
+
+
+def _replay_and_record(src, tmp_path, name, rate):
+    procs = Procs(ros_env(), tmp_path / name / 'logs')
+    out = tmp_path / name / 'bag'
+    try:
+        rec = procs.start('recorder', B / 'recorder', '--ros-args', '-p', 'use_sim_time:=true',
+                          '-p', f'bag.path:={out}')
+        time.sleep(1.0)
+        rep = procs.start('replay', B / 'replay', '--ros-args', '-p', f'replay.bag:={src}',
+                          '-p', f'replay.rate:={rate}', '-p', 'replay.wait_subscribers:=1')
+        rep.wait(120)
+        assert rep.returncode == 0, procs.log('replay')
+        time.sleep(0.5)
+        procs.stop(rec)
+    finally:
+        procs.stop_all()
+    return read_bag(out)
+
+
+@pytest.mark.parametrize('rate', [1.0, 4.0])
+def test_replay_round_trip_same_bytes_same_order(lockstep_bag, tmp_path, rate):
+    orig = read_bag(lockstep_bag)
+    again = _replay_and_record(lockstep_bag, tmp_path, f'x{rate:g}', rate)
+    assert set(again) == set(orig)
+    for topic, msgs in orig.items():
+        assert [raw for _, raw, _ in again[topic]] == [raw for _, raw, _ in msgs], topic
+    # Time offsets from the first message, in bag time, within 25 ms of wall time (the
+    # recorder stamps arrivals with a /clock-driven clock, which lags by a few ms).
+    t0a = min(v[0][0] for v in orig.values())
+    t0b = min(v[0][0] for v in again.values())
+    worst = max(abs((tb - t0b) - (ta - t0a)) for topic in orig
+                for (ta, _, _), (tb, _, _) in zip(orig[topic], again[topic]))
+    assert worst <= 25e6 * rate, f'{worst * 1e-6:.1f} ms'
+
+
+def test_replay_reads_rosbags_written_sqlite3_and_mcap(tmp_path):
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    raws = []
+    for storage in (StoragePlugin.SQLITE3, StoragePlugin.MCAP):
+        src = tmp_path / f'src_{storage.name.lower()}'
+        with Writer(src, version=9, storage_plugin=storage) as w:
+            c = w.add_connection('/odom', 'nav_msgs/msg/Odometry', typestore=ts)
+            raws = []
+            for i in range(20):
+                m = Odometry()
+                m.header.stamp.sec = i
+                m.header.frame_id = 'odom'
+                m.pose.pose.position.x = float(i)
+                raw = serialize_message(m)
+                raws.append(raw)
+                w.write(c, (i + 1) * 50_000_000, raw)
+        got = _replay_and_record(src, tmp_path, storage.name, 1.0)
+        assert [raw for _, raw, _ in got['/odom']] == raws
+        assert bagtool.check(tmp_path / storage.name / 'bag') == []
+
+
+def test_closing_the_loop_on_a_recording(tmp_path):
+    """Replay odom and cmd_vel into a live observer and record what it publishes."""
+    # Stamped commands, so the observer matches each command to its odometry by stamp
+    # (the replay's order among equal arrival times is not the original order).
+    stamped = tmp_path / 'stamped.yaml'
+    stamped.write_text('/**:\n  ros__parameters:\n    cmd_vel_stamped: true\n')
+    lockstep_bag = tmp_path / 'orig' / 'bag'
+    r = subprocess.run(['bash', str(ROOT / 'scripts' / 'nodes.sh'), '--mode', 'lockstep',
+                        '--duration', '5', '--params', str(stamped), '--record',
+                        str(lockstep_bag), '--logs', str(tmp_path / 'orig' / 'logs')],
+                       env=ros_env(), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-3000:]
+    procs = Procs(ros_env(), tmp_path / 'logs')
+    out = tmp_path / 'loop'
+    try:
+        rec = procs.start('recorder', B / 'recorder', '--ros-args', '-p', 'use_sim_time:=true',
+                          '-p', f'bag.path:={out}', '-p', 'bag.topics:=[disturbance_estimate]')
+        obs = procs.start('observer', B / 'observer', '--ros-args', '--params-file',
+                          ROOT / 'config' / 'recommended.yaml', '--params-file', stamped,
+                          '-p', 'use_sim_time:=true', '-r', 'cmd_vel:=recorded/cmd_vel')
+        time.sleep(1.5)
+        rep = procs.start('replay', B / 'replay', '--ros-args', '-p',
+                          f'replay.bag:={lockstep_bag}', '-p', 'replay.topics:=[/odom,/cmd_vel]',
+                          '-r', '/cmd_vel:=/recorded/cmd_vel', '-p', 'replay.wait_subscribers:=1')
+        rep.wait(120)
+        time.sleep(0.5)
+        for p in (obs, rec):
+            procs.stop(p)
+    finally:
+        procs.stop_all()
+    orig = {stamp_of(m): m for _, _, m in read_bag(lockstep_bag)['/disturbance_estimate']}
+    new = {stamp_of(m): m for _, _, m in read_bag(out)['/disturbance_estimate']}
+    assert len(new) >= 0.98 * len(orig)
+    worst = max(abs(new[k].twist.linear.y - orig[k].twist.linear.y) for k in new if k in orig)
+    assert worst < 1e-3
+
+
+def test_report_reestimates_and_names_missing_topics(lockstep_bag, tmp_path):
+    r = subprocess.run([B / 'btsmc-report', lockstep_bag, '--out', tmp_path / 'rep',
+                        '--reestimate'], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / 'rep' / 'metrics.json').read_text())
+    # Same gains over the same inputs: the recorded estimate, reproduced.
+    assert max(m['reestimate']['proposed']['max_abs_vs_recorded']) < 1e-9
+    assert max(m['reestimate']['tlo']['max_abs_vs_recorded']) > 1e-6
+    assert (tmp_path / 'rep' / 'reestimate.png').is_file()
+    bag = tmp_path / 'odom_only'
+    w = BagWriter(bag)
+    w.add_topic('/odom', 'nav_msgs/msg/Odometry')
+    w.close()
+    r = subprocess.run([B / 'btsmc-report', bag], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert 'controller_state' in r.stderr and "'/odom'" in r.stderr
+
+
+def test_writer_splits_by_duration_and_info_lists_topics(tmp_path):
+    bag = tmp_path / 'split'
+    w = BagWriter(bag, split_duration=1.0, chunk_size=1024)
+    w.add_topic('/x', 'std_msgs/msg/Float64MultiArray')
+    from rosbags.typesys import get_typestore, Stores
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    raw = ts.serialize_cdr(ts.types['std_msgs/msg/Float64MultiArray'](
+        layout=ts.types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
+        data=__import__('numpy').array([1.0, 2.0])), 'std_msgs/msg/Float64MultiArray')
+    for i in range(35):
+        w.write('/x', i * 100_000_000, raw)
+    w.close()
+    assert len(list(bag.glob('*.mcap'))) == 4
+    assert bagtool.check(bag) == []
+    assert len(read_bag(bag)['/x']) == 35
+    assert len(mcap_messages(bag)['/x']) == 35
+    text = bagtool.info(bag)
+    assert '/x' in text and 'std_msgs/msg/Float64MultiArray' in text and ' 35 ' in text
