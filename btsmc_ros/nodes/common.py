@@ -11,9 +11,12 @@ import os
 import signal
 import sys
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
+from rclpy.clock import JumpThreshold
+from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -70,6 +73,41 @@ class BtsmcNode(Node):
                 raise ParameterError(f'parameter {pname}: {exc} (range {spec.range_text()})')
             self.p[pname] = spec.validate(value)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        # Simulated time can jump (a replay that loops, /clock reset): tell the node.
+        self._jump_handle = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
+                          on_clock_change=False),
+            post_callback=self._on_jump)
+
+    def _on_jump(self, jump):
+        if jump.delta.nanoseconds < 0:
+            self.get_logger().warn(f'clock jumped back {-jump.delta.nanoseconds * 1e-9:.3f} s:'
+                                   ' resetting')
+        self.on_time_jump(jump.delta.nanoseconds)
+
+    DIAGNOSTIC_NAME = 'node'
+
+    def start_diagnostics(self, period):
+        """Publish diagnostic_status() on /diagnostics every period (s, node clock)."""
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(period, self._publish_diagnostics)
+
+    def diagnostic_status(self):
+        """Return (level, message, {key: value}); override per node."""
+        return DiagnosticStatus.OK, 'running', {}
+
+    def _publish_diagnostics(self):
+        level, message, values = self.diagnostic_status()
+        name = self.get_fully_qualified_name()
+        st = DiagnosticStatus(level=level, name=f'{name}: {self.DIAGNOSTIC_NAME}',
+                              message=message, hardware_id=name,
+                              values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(arr)
+
+    def on_time_jump(self, delta_ns):
+        """React to a jump of the node clock by delta_ns (negative: backwards)."""
 
     def _on_set_parameters(self, params):
         new = {}

@@ -22,7 +22,7 @@ the loop rate.
 
 import math
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -56,8 +56,10 @@ class ControllerNode(BtsmcNode):
 
     def __init__(self):
         super().__init__('controller')
-        self.counts = {'invalid_odom': 0, 'timeouts': 0, 'nonfinite_cmd': 0,
-                       'stale_reference': 0, 'input_waits': 0, 'steps': 0}
+        self.counts = {'invalid_odom': 0, 'nonfinite_odom': 0, 'wrong_frame': 0,
+                       'stamp_backwards': 0, 'time_jumps': 0, 'gaps': 0, 'timeouts': 0,
+                       'nonfinite_cmd': 0, 'stale_reference': 0, 'input_waits': 0,
+                       'steps': 0}
         self.enabled = True
         self._build()
         self.estimates = {}
@@ -82,7 +84,6 @@ class ControllerNode(BtsmcNode):
                                              CONTROL_QOS)
         self.state_pub = self.create_publisher(Float64MultiArray, 'controller_state',
                                                CONTROL_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS)
         self.create_subscription(TwistStamped, 'disturbance_estimate', self._on_estimate,
                                  CONTROL_QOS)
@@ -95,7 +96,7 @@ class ControllerNode(BtsmcNode):
         self.wait_timer.cancel()
         self.create_timer(1.0, self._resolve_sources, clock=STEADY)
         self.create_timer(min(0.05, self.p['odom_timeout'] / 2.0), self._check_timeout)
-        self.create_timer(self.p['diagnostics_period'], self._publish_diagnostics)
+        self.start_diagnostics(self.p['diagnostics_period'])
         self._resolve_sources()
 
     # -- set-up --------------------------------------------------------------------------
@@ -123,8 +124,8 @@ class ControllerNode(BtsmcNode):
         self.est_topic, self.ref_topic = est, ref
 
     # -- inputs --------------------------------------------------------------------------
-    def _reject(self, why):
-        self.counts['invalid_odom'] += 1
+    def _reject(self, why, counter='invalid_odom'):
+        self.counts[counter] += 1
         self.get_logger().warn(f'{why}: zero velocity', throttle_duration_sec=1.0)
         if self.last_ns is not None:
             self._publish_cmd(0.0, 0.0, self.get_clock().now().to_msg())
@@ -133,16 +134,26 @@ class ControllerNode(BtsmcNode):
         q = odom_state(msg)
         t_ns = stamp_ns(msg.header.stamp)
         if not np.all(np.isfinite(q)):
-            return self._reject('non-finite odometry')
+            return self._reject('non-finite odometry', 'nonfinite_odom')
         if msg.header.frame_id.lstrip('/') != self.p['frame_id']:
             return self._reject(f'odometry in frame {msg.header.frame_id!r}, '
-                                f'expected {self.p["frame_id"]!r}')
+                                f'expected {self.p["frame_id"]!r}', 'wrong_frame')
         if t_ns == self.last_ns and self.last_cmd is not None:
             # The same sample again (lockstep resend): the same answer, nothing recomputed.
             self.cmd_pub.publish(self.last_cmd)
             return
+        limit = int(self.p['odom_timeout'] * 1e9)
         if self.last_ns is not None and t_ns < self.last_ns:
-            return self._reject('odometry stamp went backwards')
+            if self.last_ns - t_ns <= limit:
+                return self._reject('odometry stamp went backwards', 'stamp_backwards')
+            # Far back: time itself jumped (a replay that loops, a /clock reset).
+            self.counts['time_jumps'] += 1
+            self._clean_start(f'time jumped back {(self.last_ns - t_ns) * 1e-9:.3f} s',
+                              restart_reference=True)
+        elif self.last_ns is not None and t_ns - self.last_ns > limit:
+            # A forward jump or gap: the adaptation must not integrate over it.
+            self.counts['gaps'] += 1
+            self._clean_start(f'odometry gap of {(t_ns - self.last_ns) * 1e-9:.3f} s')
         self.last_rx = self.get_clock().now().nanoseconds
         if self.stale:
             self.stale = False
@@ -257,12 +268,26 @@ class ControllerNode(BtsmcNode):
         self.cmd_pub.publish(msg)
         self.last_cmd = msg
 
-    def _clean_start(self, why):
+    def _clean_start(self, why, restart_reference=False):
         self.ctl.reset()
         self.obs.reset()
         self.u_prev = (0.0, 0.0)
         self.last_ns = None
+        self.pending = None
+        self.estimates.clear()
+        self.references.clear()
+        if restart_reference:
+            self.origin_ns = None
+            self.latest_est = self.latest_ref = None
         self.get_logger().info(f'{why}: resuming from a clean state (gains, observer reset)')
+
+    def on_time_jump(self, delta_ns):
+        if delta_ns < 0:
+            self.counts['time_jumps'] += 1
+            self.last_rx = None
+            self.stale = False
+            self._clean_start(f'clock jumped back {-delta_ns * 1e-9:.3f} s',
+                              restart_reference=True)
 
     def _check_timeout(self):
         if self.last_rx is None:
@@ -292,10 +317,10 @@ class ControllerNode(BtsmcNode):
         self.get_logger().info(response.message)
         return response
 
-    def _publish_diagnostics(self):
+    DIAGNOSTIC_NAME = 'barrier SMC'
+
+    def diagnostic_status(self):
         now = self.get_clock().now()
-        st = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: barrier SMC',
-                              hardware_id=self.get_fully_qualified_name())
         vals = {k: str(v) for k, v in self.counts.items()}
         rate = 0.0
         if self.diag_t is not None and now.nanoseconds > self.diag_t:
@@ -315,17 +340,12 @@ class ControllerNode(BtsmcNode):
                 vals[f'K_{ch}'] = f'{self.out.K[i]:.4g}'
                 vals[f's_over_eps_{ch}'] = f'{abs(self.out.s[i]) / eps:.3f}'
         if self.stale:
-            st.level, st.message = DiagnosticStatus.ERROR, 'odometry timed out: stopped'
-        elif self.last_rx is None:
-            st.level, st.message = DiagnosticStatus.WARN, 'waiting for odometry'
-        elif not self.enabled:
-            st.level, st.message = DiagnosticStatus.WARN, 'disabled'
-        else:
-            st.level, st.message = DiagnosticStatus.OK, 'tracking'
-        st.values = [KeyValue(key=k, value=v) for k, v in vals.items()]
-        arr = DiagnosticArray(status=[st])
-        arr.header.stamp = now.to_msg()
-        self.diag_pub.publish(arr)
+            return DiagnosticStatus.ERROR, 'odometry timed out: stopped', vals
+        if self.last_rx is None:
+            return DiagnosticStatus.WARN, 'waiting for odometry', vals
+        if not self.enabled:
+            return DiagnosticStatus.WARN, 'disabled', vals
+        return DiagnosticStatus.OK, 'tracking', vals
 
 
 def main(args=None):

@@ -20,6 +20,7 @@ odometry stamp it answers), which holds whatever order odom and cmd_vel arrive i
 
 import math
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -35,7 +36,8 @@ OBSERVER_PARAMS = ('observer.type', 'observer.L', 'observer.K2', 'observer.K3', 
 
 class ObserverNode(BtsmcNode):
     PARAMS = OBSERVER_PARAMS + ('observer.max_tau', 'input_wait', 'frame_id',
-                                'cmd_vel_stamped')
+                                'cmd_vel_stamped', 'diagnostics_period')
+    DIAGNOSTIC_NAME = 'learning observer'
 
     def __init__(self):
         super().__init__('observer')
@@ -58,11 +60,33 @@ class ObserverNode(BtsmcNode):
         self.wait_timer = self.create_timer(max(self.p['input_wait'], 1e-3),
                                             self._check_pending, clock=STEADY)
         self.wait_timer.cancel()
+        self.samples = 0
+        self.start_diagnostics(self.p['diagnostics_period'])
+
+    def diagnostic_status(self):
+        f = self.last_estimate.twist if self.last_estimate is not None else None
+        vals = {'type': self.p['observer.type'], 'samples': self.samples,
+                'dropped': self.dropped, 'resets': self.resets}
+        if f is not None:
+            vals.update(f1_hat=f'{f.linear.x:.4g}', f2_hat=f'{f.linear.y:.4g}',
+                        f3_hat=f'{f.angular.z:.4g}')
+            return DiagnosticStatus.OK, 'estimating', vals
+        return DiagnosticStatus.WARN, 'waiting for odometry', vals
 
     def on_parameters_changed(self, names):
         self.obs = factory.make_observer(self.p)
         self.last_ns = None
         self.get_logger().info(f'observer rebuilt for {names}: re-learning from zero')
+
+    def on_time_jump(self, delta_ns):
+        if delta_ns < 0:
+            self.resets += 1
+            self.obs.reset()
+            self.last_ns = None
+            self.cmds.clear()
+            self.cmd_since_estimate = True
+            self.pending = None
+            self.get_logger().info('time jumped back: observer reset, re-learning from zero')
 
     def _on_cmd(self, msg):
         tw = msg.twist if isinstance(msg, TwistStamped) else msg
@@ -112,6 +136,9 @@ class ObserverNode(BtsmcNode):
             # The same sample again (lockstep resend): answer it the same way.
             self.est_pub.publish(self.last_estimate)
             return
+        if self.last_ns is not None and (self.last_ns - t_ns) * 1e-9 > self.p['observer.max_tau']:
+            # Far back: time jumped (a replay that loops, a /clock reset). Start again.
+            self.on_time_jump(t_ns - self.last_ns)
         if self.last_ns is not None and t_ns < self.last_ns:
             self.dropped += 1
             self.get_logger().warn('odometry stamp did not advance: sample dropped',
@@ -127,6 +154,7 @@ class ObserverNode(BtsmcNode):
         # The command held since the previous sample: the one stamped with it, if stamped.
         u = self.cmds.pop(prev, self.u) if self.p['cmd_vel_stamped'] else self.u
         f_hat = self.obs.update(q, u, tau)
+        self.samples += 1
         self.cmd_since_estimate = False
         self.last_estimate = fill_rates(TwistStamped(), f_hat, msg.header.stamp,
                                         self.p['frame_id'])

@@ -16,6 +16,7 @@ import datetime
 import importlib
 import struct
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -56,7 +57,8 @@ def message_class(msgtype):
 
 class Recorder(BtsmcNode):
     PARAMS = ('bag.path', 'bag.topics', 'bag.compression', 'bag.max_size', 'bag.max_duration',
-              'cmd_vel_stamped')
+              'cmd_vel_stamped', 'diagnostics_period')
+    DIAGNOSTIC_NAME = 'recorder'
 
     def __init__(self):
         super().__init__('recorder')
@@ -82,6 +84,13 @@ class Recorder(BtsmcNode):
                 self._subscribe(name, msgtype)
         self.create_timer(0.5, self._tick, clock=STEADY)
         self.get_logger().info(f'recording {len(self.wanted)} topics to {path}')
+        self.start_diagnostics(self.p['diagnostics_period'])
+
+    def diagnostic_status(self):
+        vals = {t.name: t.count for t in self.bag.topics.values()}
+        vals['dropped'] = sum(self.lost.values())
+        level = DiagnosticStatus.WARN if vals['dropped'] else DiagnosticStatus.OK
+        return level, f'recording to {self.bag.path}', vals
 
     def on_parameters_changed(self, names):
         raise ValueError('recorder parameters are read at start-up only')
@@ -129,6 +138,10 @@ class Recorder(BtsmcNode):
             t = max(t, self.newest, self.last_t)
             self.last_t = t
         self.bag.write(name, t, data)
+
+    def on_time_jump(self, delta_ns):
+        if delta_ns < 0:
+            self.newest = self.last_t = 0  # log times follow the clock back
 
     def _on_lost(self, name, info):
         self.lost[name] = self.lost.get(name, 0) + int(info.total_count_change)

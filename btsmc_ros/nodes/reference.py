@@ -9,6 +9,7 @@ reference.path_duration seconds. Trajectory time starts at the first odometry
 (reference.start_on_odom) or at node-clock time reference.t0.
 """
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 
@@ -24,7 +25,8 @@ REFERENCE_PARAMS = ('reference.type', 'reference.t0', 'reference.start', 'refere
 class ReferenceNode(BtsmcNode):
     PARAMS = REFERENCE_PARAMS + ('reference.trigger', 'reference.rate',
                                  'reference.start_on_odom', 'reference.path_duration',
-                                 'reference.path_resolution', 'frame_id')
+                                 'reference.path_resolution', 'frame_id', 'diagnostics_period')
+    DIAGNOSTIC_NAME = 'reference'
 
     def __init__(self):
         super().__init__('reference')
@@ -38,6 +40,14 @@ class ReferenceNode(BtsmcNode):
         if not self.p['reference.start_on_odom']:
             self.origin_ns = 0
             self._publish_path()
+        self.start_diagnostics(self.p['diagnostics_period'])
+
+    def diagnostic_status(self):
+        vals = {'type': self.p['reference.type'], 'trigger': self.p['reference.trigger']}
+        if self.origin_ns is None:
+            return DiagnosticStatus.WARN, 'waiting for the first odometry', vals
+        vals['origin_s'] = f'{self.origin_ns * 1e-9:.3f}'
+        return DiagnosticStatus.OK, 'publishing', vals
 
     def _build(self):
         self.ref = factory.make_reference(self.p)
@@ -55,8 +65,14 @@ class ReferenceNode(BtsmcNode):
         s = self.ref.sample(self._t_traj(t_ns))
         self.pub.publish(fill_reference(Odometry(), s, ns_to_stamp(t_ns), self.p['frame_id']))
 
+    def on_time_jump(self, delta_ns):
+        if delta_ns < 0 and self.p['reference.start_on_odom']:
+            self.origin_ns = None  # the trajectory starts again at the next odometry
+
     def _on_odom(self, msg):
         t_ns = stamp_ns(msg.header.stamp)
+        if self.origin_ns is not None and t_ns < self.origin_ns:
+            self.on_time_jump(t_ns - self.origin_ns)
         if self.origin_ns is None:
             self.origin_ns = t_ns
             self.get_logger().info(f'trajectory {self.p["reference.type"]} starts at the first '

@@ -19,6 +19,7 @@ Time (clock.mode):
 
 import math
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
@@ -40,7 +41,7 @@ class SimRobot(BtsmcNode):
               'disturbance.cutoff_hz', 'disturbance.seed', 'clock.mode', 'clock.rate_factor',
               'clock.step_timeout', 'clock.max_resends', 'lockstep.min_odom_subscribers',
               'lockstep.min_clock_subscribers', 'lockstep.start_timeout',
-              'lockstep.settle_time', 'frame_id',
+              'lockstep.settle_time', 'diagnostics_period', 'frame_id',
               'child_frame_id', 'cmd_vel_stamped')
 
     def __init__(self):
@@ -78,9 +79,19 @@ class SimRobot(BtsmcNode):
             factor = p['clock.rate_factor'] if self.mode == 'scaled' else 1.0
             self.create_timer(self.period_ns * 1e-9 / factor, self._timed_tick, clock=STEADY)
         self.start_wall = STEADY.now().nanoseconds
+        self.start_diagnostics(p['diagnostics_period'])
         length = f'{p["sim.duration"]:g} s' if self.n_steps else 'no end'
         self.get_logger().info(
             f'{self.mode} at {p["sim.rate"]:g} Hz, disturbance {p["disturbance.type"]}, {length}')
+
+    DIAGNOSTIC_NAME = 'simulated robot'
+
+    def diagnostic_status(self):
+        vals = {'mode': self.mode, 'step': self.k, 'sim_time_s': f'{self._sim_ns() * 1e-9:.3f}',
+                'command_timeouts': self.timeouts}
+        if not self.started:
+            return DiagnosticStatus.WARN, 'waiting for subscribers', vals
+        return DiagnosticStatus.OK, 'running', vals
 
     def on_parameters_changed(self, names):
         # The plant's set-up is fixed at start; say so instead of silently ignoring.
