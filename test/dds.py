@@ -95,3 +95,35 @@ def wait_for(predicate, timeout, period=0.1):
             return v
         time.sleep(period)
     return predicate()
+
+
+class RosClient:
+    """An rclpy node inside the test process, on the children's domain (own context)."""
+
+    def __init__(self, env, name='test_client'):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        self._saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID',
+                                                      'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+        os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node(name, context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+
+    def spin(self, seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.01)
+
+    def close(self):
+        import rclpy
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+        for k, v in self._saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
