@@ -196,6 +196,8 @@ SPECS = {p.name: p for p in [
        'matches an odometry stamp before the latest one is used', 0.0, 10.0, default=0.05),
     _p('expected_rate', 'float', 'odometry rate the controller expects (Hz): tau of the first '
        'sample, and the loop-rate check in diagnostics', 0.1, 1e5, default=100.0),
+    _p('publish_state', 'bool', 'controller publishes controller_state (for bags and reports)',
+       default=True),
     _p('diagnostics_period', 'float', 'period of /diagnostics (s, node clock)', 0.01, 3600.0,
        default=1.0),
     _p('clock.mode', 'str', 'sim_robot time: realtime (system clock), scaled (simulated '

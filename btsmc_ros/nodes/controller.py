@@ -20,7 +20,9 @@ non-finite command is never sent. Services ~/reset (std_srvs/Trigger) and ~/enab
 the loop rate.
 """
 
+import collections
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
@@ -52,7 +54,8 @@ KEEP = 64  # estimates/references kept by stamp while waiting for their odometry
 class ControllerNode(BtsmcNode):
     PARAMS = TUNING_PARAMS + REFERENCE_PARAMS + (
         'observer.source', 'reference.source', 'odom_timeout', 'input_wait', 'expected_rate',
-        'diagnostics_period', 'frame_id', 'child_frame_id', 'cmd_vel_stamped')
+        'diagnostics_period', 'frame_id', 'child_frame_id', 'cmd_vel_stamped',
+        'publish_state')
 
     def __init__(self):
         super().__init__('controller')
@@ -74,6 +77,8 @@ class ControllerNode(BtsmcNode):
         self.stale = False
         self.out = None
         self.last_cmd = None
+        self.rx_ns = self.input_ns = 0
+        self.latency_us = collections.deque(maxlen=2000)
         self.diag_steps = 0
         self.diag_t = None
         self.sources_logged = False
@@ -161,12 +166,13 @@ class ControllerNode(BtsmcNode):
         if self.pending is not None:
             self._compute(self.pending)  # a newer sample: do not fall behind
         self.pending = msg
-        self.pending_since = STEADY.now().nanoseconds
+        self.pending_since = self.rx_ns = time.perf_counter_ns()
         self._try_compute()
         if self.pending is not None:
             self.wait_timer.reset()
 
     def _on_estimate(self, msg):
+        self.input_ns = time.perf_counter_ns()
         f = rates_of(msg)
         if np.all(np.isfinite(f)):
             self.latest_est = f
@@ -174,6 +180,7 @@ class ControllerNode(BtsmcNode):
             self._try_compute()
 
     def _on_reference(self, msg):
+        self.input_ns = time.perf_counter_ns()
         self.latest_ref = msg
         self._remember(self.references, stamp_ns(msg.header.stamp), msg)
         self._try_compute()
@@ -200,7 +207,7 @@ class ControllerNode(BtsmcNode):
                 self.ref_topic and self.latest_ref is None):
             return
         if self.pending is not None and (
-                STEADY.now().nanoseconds - self.pending_since) * 1e-9 >= self.p['input_wait']:
+                time.perf_counter_ns() - self.pending_since) * 1e-9 >= self.p['input_wait']:
             self.counts['input_waits'] += 1
             self._compute(self.pending)
 
@@ -243,6 +250,9 @@ class ControllerNode(BtsmcNode):
             self._clean_start('non-finite command')
             return
         self._publish_cmd(out.v, out.omega, stamp)
+        # What this node adds: odometry arrival (or the last awaited input) to cmd_vel sent.
+        self.latency_us.append((time.perf_counter_ns() - max(self.rx_ns, self.input_ns))
+                               * 1e-3)
         self.u_prev = (out.v, out.omega)
         self.out = out
         self.counts['steps'] += 1
@@ -253,7 +263,8 @@ class ControllerNode(BtsmcNode):
         m.layout.dim = [MultiArrayDimension(label=','.join(CONTROLLER_STATE_FIELDS),
                                             size=len(state), stride=len(state))]
         m.data = [float(x) for x in state]
-        self.state_pub.publish(m)
+        if self.p['publish_state']:
+            self.state_pub.publish(m)
 
     def _publish_cmd(self, v, omega, stamp):
         if self.p['cmd_vel_stamped']:
@@ -327,6 +338,11 @@ class ControllerNode(BtsmcNode):
             rate = self.diag_steps / ((now.nanoseconds - self.diag_t) * 1e-9)
         self.diag_t, self.diag_steps = now.nanoseconds, 0
         vals['loop_rate_hz'] = f'{rate:.1f}'
+        if self.latency_us:
+            lat = np.array(self.latency_us)
+            vals.update(step_us_p50=f'{np.percentile(lat, 50):.0f}',
+                        step_us_p99=f'{np.percentile(lat, 99):.0f}',
+                        step_us_max=f'{lat.max():.0f}')
         vals['enabled'] = str(self.enabled)
         vals['f_hat_source'] = 'topic' if self.est_topic else self.p['observer.source']
         vals['reference_source'] = 'topic' if self.ref_topic else 'parameters'

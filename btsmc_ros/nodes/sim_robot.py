@@ -59,6 +59,7 @@ class SimRobot(BtsmcNode):
         self.timeouts = 0
         self.resends = 0
         self.settle_until = None
+        self.start_warned = False
         self.done = False
         self.t0_ns = 0
         msg_type = TwistStamped if p['cmd_vel_stamped'] else Twist
@@ -163,10 +164,15 @@ class SimRobot(BtsmcNode):
     def _ready_to_start(self):
         p = self.p
         waited = (STEADY.now().nanoseconds - self.start_wall) * 1e-9
-        ok = (self.count_subscribers('odom') >= p['lockstep.min_odom_subscribers']
-              and self.count_subscribers('/clock') >= p['lockstep.min_clock_subscribers'])
+        # Matched counts at our own publishers: exact, and they follow remapping (a
+        # namespaced /clock), unlike a graph query by name.
+        clock_subs = self.clock_pub.get_subscription_count() if self.clock_pub else 0
+        ok = (self.odom_pub.get_subscription_count() >= p['lockstep.min_odom_subscribers']
+              and clock_subs >= p['lockstep.min_clock_subscribers'])
         if not ok and waited > p['lockstep.start_timeout']:
-            self.get_logger().warn('starting without every expected subscriber')
+            if not self.start_warned:
+                self.start_warned = True
+                self.get_logger().warn('starting without every expected subscriber')
             return True
         return ok
 
