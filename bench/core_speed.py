@@ -1,4 +1,5 @@
-"""Offline core speed: closed-loop steps per second, and the cost per control step of each part.
+"""
+Offline core speed: closed-loop steps per second, and the cost per control step of each part.
 
 Run: .venv/bin/python bench/core_speed.py  (prints a Markdown table)
 """
@@ -10,7 +11,7 @@ import time
 import numpy as np
 
 sys.path.insert(0, str(__import__('pathlib').Path(__file__).resolve().parents[1]))
-from btsmc_ros.core import factory  # noqa: E402
+from btsmc_ros.core import factory  # noqa: E402, I100
 from btsmc_ros.core.model import Plant  # noqa: E402
 from btsmc_ros.core.params import load_preset  # noqa: E402
 from btsmc_ros.core.simulation import simulate  # noqa: E402
@@ -31,8 +32,8 @@ def main():
         t0 = time.perf_counter()
         r = simulate(q)
         wall = time.perf_counter() - t0
-        rows.append((f'closed loop, paper scenario at {rate:g} Hz', f'{r.t.size / wall:,.0f} steps/s',
-                     f'{60.0 / wall:,.0f}x real time'))
+        rows.append((f'closed loop, paper scenario at {rate:g} Hz',
+                     f'{r.t.size / wall:,.0f} steps/s', f'{60.0 / wall:,.0f}x real time'))
     obs = factory.make_observer(p)
     ctl = factory.make_controller(p)
     ref = factory.make_reference(p)

@@ -22,7 +22,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'test'))
-from dds import Procs, RosClient, ros_env, VENV, wait_for  # noqa: E402
+from dds import Procs, ros_env, RosClient, VENV, wait_for  # noqa: E402, I100
 
 
 def cpu_seconds(pid):

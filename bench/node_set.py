@@ -21,30 +21,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'test'))
-from dds import read_bag, ros_env  # noqa: E402
-
-
-def proc_table(pgid):
-    """{pid: (name, cpu_s, rss_mb)} of the processes in a process group."""
-    out = {}
-    tick = os.sysconf('SC_CLK_TCK')
-    for d in Path('/proc').iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            stat = (d / 'stat').read_text()
-            cmd = (d / 'cmdline').read_bytes().split(b'\0')
-        except OSError:
-            continue
-        rest = stat.rsplit(')', 1)[1].split()
-        if int(rest[2]) != pgid:
-            continue
-        name = Path(cmd[1].decode()).name if len(cmd) > 1 and cmd[1] else ''
-        if name not in ('sim_robot', 'reference', 'observer', 'controller', 'recorder'):
-            continue
-        rss = int(rest[21]) * os.sysconf('SC_PAGE_SIZE') / 2**20
-        out[int(d.name)] = (name, (int(rest[11]) + int(rest[12])) / tick, rss)
-    return out
+from dds import proc_table, read_bag, ros_env  # noqa: E402, I100
 
 
 def main():

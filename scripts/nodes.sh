@@ -54,6 +54,11 @@ ov="$logs/nodes_overrides.yaml"
   echo "    observer: {source: topic}"
   echo "    reference: {source: topic}"
   echo "    clock: {mode: $mode}"
+  # Lockstep loses nothing, it only runs late on a loaded machine: wait for the inputs.
+  [ "$mode" = lockstep ] && echo "    input_wait: 2.0"
+  # ... and commands name the step they answer (TwistStamped), so a late answer to a
+  # step sent again is told apart from the answer to this one, by sim_robot and observer.
+  [ "$mode" = lockstep ] && echo "    cmd_vel_stamped: true"
   echo "    sim: {duration: $duration, exit_at_end: $exit_at_end${rate:+, rate: $rate}}"
   [ -n "$rate" ] && echo "    expected_rate: $rate"
   echo "    lockstep: {min_odom_subscribers: $n, min_clock_subscribers: $clock_subs}"

@@ -127,3 +127,29 @@ class RosClient:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+NODE_NAMES = ('sim_robot', 'reference', 'observer', 'controller', 'recorder', 'replay')
+
+
+def proc_table(pgid):
+    """Return {pid: (node name, cpu seconds, rss MB)} of the package's nodes in a group."""
+    out = {}
+    tick = os.sysconf('SC_CLK_TCK')
+    page = os.sysconf('SC_PAGE_SIZE')
+    for d in Path('/proc').iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / 'stat').read_text()
+            cmd = (d / 'cmdline').read_bytes().split(b'\0')
+        except OSError:
+            continue
+        rest = stat.rsplit(')', 1)[1].split()
+        if int(rest[2]) != pgid:
+            continue
+        name = Path(cmd[1].decode()).name if len(cmd) > 1 and cmd[1] else ''
+        if name in NODE_NAMES:
+            out[int(d.name)] = (name, (int(rest[11]) + int(rest[12])) / tick,
+                                int(rest[21]) * page / 2**20)
+    return out

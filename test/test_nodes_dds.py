@@ -205,10 +205,12 @@ def test_diff_drive_example_on_a_twiststamped_robot(procs, tmp_path):
     assert max(max(abs(s[1]), abs(s[2])) for s in late) < 0.05
 
 
-def test_two_robots_in_two_namespaces_do_not_cross_talk(tmp_path):
+def test_four_robots_in_four_namespaces_do_not_cross_talk(tmp_path):
     env = ros_env()  # one domain for both: isolation must come from the namespaces
     runs = {}
-    for ns, pose in (('r1', '[-2.0, 2.0, 0.0]'), ('r2', '[-1.0, 0.5, 0.5]')):
+    poses = {'r1': -2.0, 'r2': -1.0, 'r3': 0.0, 'r4': 1.0}
+    for ns, x0 in poses.items():
+        pose = f'[{x0}, 2.0, 0.0]'
         f = tmp_path / f'{ns}.yaml'
         f.write_text(f'/**:\n  ros__parameters:\n    sim:\n      initial_pose: {pose}\n')
         runs[ns] = subprocess.Popen(
@@ -233,4 +235,4 @@ def test_two_robots_in_two_namespaces_do_not_cross_talk(tmp_path):
         solo[ns] = odom[0].pose.pose.position.x
         state = [m.data for _, _, m in msgs[f'/{ns}/controller_state']]
         assert max(abs(state[-1][1]), abs(state[-1][2])) < 0.05
-    assert solo == {'r1': -2.0, 'r2': -1.0}
+    assert solo == poses

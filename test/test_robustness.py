@@ -3,10 +3,10 @@
 import math
 import subprocess
 
+from btsmc_ros.core import factory
 from btsmc_ros.core.params import load_preset
 from btsmc_ros.core.references import ReferenceSample
-from btsmc_ros.core import factory
-from dds import Procs, RosClient, ROOT, ros_env, VENV, wait_for
+from dds import Procs, ROOT, ros_env, RosClient, VENV, wait_for
 from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
 import pytest

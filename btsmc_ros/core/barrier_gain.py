@@ -17,7 +17,19 @@ BARRIER = 1
 PHASE_NAMES = ('reaching', 'barrier')
 
 
-class AdaptiveBarrierGain:
+class _AdaptiveGain:
+    """State shared by the adaptive gains: phase, reaching gain K_a, counters."""
+
+    def reset(self):
+        """Back to the reaching phase with K_a = K_a0; counters to zero."""
+        self.phase = REACHING
+        self.K_a = self.K_a0
+        self.K = self.K_a0
+        self.caps = 0
+        self.exits = 0
+
+
+class AdaptiveBarrierGain(_AdaptiveGain):
     """
     The gain of one channel.
 
@@ -52,14 +64,6 @@ class AdaptiveBarrierGain:
         self.K_max = float(K_max)
         self.reset()
 
-    def reset(self):
-        """Back to the reaching phase with K_a = K_a0; counters to zero."""
-        self.phase = REACHING
-        self.K_a = self.K_a0
-        self.K = self.K_a0
-        self.caps = 0
-        self.exits = 0
-
     def update(self, s, tau):
         """Return the gain K for the sliding variable s at this sample (interval tau, s)."""
         a = abs(s)
@@ -83,7 +87,7 @@ class AdaptiveBarrierGain:
         return k
 
 
-class ClassicAdaptiveGain:
+class ClassicAdaptiveGain(_AdaptiveGain):
     """Classic adaptive SMC gain (the ASMC baseline): dK/dt = Kbar |s| for all time."""
 
     def __init__(self, adaptation_rate, K_a0, K_max=math.inf, **_unused):
@@ -91,14 +95,6 @@ class ClassicAdaptiveGain:
         self.K_a0 = float(K_a0)
         self.K_max = float(K_max)
         self.reset()
-
-    def reset(self):
-        """K back to K_a0; counters to zero."""
-        self.phase = REACHING
-        self.K_a = self.K_a0
-        self.K = self.K_a0
-        self.caps = 0
-        self.exits = 0
 
     def update(self, s, tau):
         """Return the gain for this sample, then adapt."""

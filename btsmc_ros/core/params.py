@@ -175,8 +175,8 @@ SPECS = {p.name: p for p in [
     _p('observer.source', 'str', 'where the controller takes f_hat from: auto (topic when '
        'published, else internal), topic, internal, none',
        choices=('auto', 'topic', 'internal', 'none'), default='auto'),
-    _p('observer.max_tau', 'float', 'odometry gap (s) above which the observer resets',
-       1e-4, 1e3, default=0.5),
+    _p('observer.max_tau', 'float', 'odometry gap (s) above which the observer resets: its '
+       'discrete update needs L tau < 2 (0.2 s with L = 10)', 1e-4, 1e3, default=0.1),
     _p('reference.source', 'str', 'where the controller takes the reference from: auto '
        '(topic when published, else parameters), topic, internal',
        choices=('auto', 'topic', 'internal'), default='auto'),
@@ -208,7 +208,7 @@ SPECS = {p.name: p for p in [
     _p('clock.step_timeout', 'float', 'lockstep: wall seconds to wait for a command before '
        'sending the step again', 1e-3, 60.0, default=0.25),
     _p('clock.max_resends', 'int', 'lockstep: times a step is sent again before it advances '
-       'holding the last command', 0, 1000, default=4),
+       'holding the last command', 0, 1000, default=20),
     _p('lockstep.min_odom_subscribers', 'int', 'lockstep starts once odom has this many '
        'subscribers', 0, 1000, default=1),
     _p('lockstep.min_clock_subscribers', 'int', 'lockstep starts once /clock has this many '

@@ -15,7 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
-from rclpy.clock import JumpThreshold
+from rclpy.clock import ClockChange, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import SingleThreadedExecutor
@@ -26,8 +26,10 @@ from rclpy.signals import SignalHandlerOptions
 from ..core.params import load_preset, ParameterError, SPECS
 
 # QoS, chosen on purpose: control data is reliable (lockstep must never lose a sample;
-# localhost delivery is cheap) with a short history so a late reader gets fresh data.
-CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+# localhost delivery is cheap). The writer's history must cover the slowest reader: a
+# recorder that falls 10 samples behind on a loaded machine lost samples with depth 10
+# (4 node sets on 2 cores), so 100 (1 s at 100 Hz; a few kB per topic).
+CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 # The path is published once: transient local lets a viewer that joins later get it.
@@ -76,14 +78,23 @@ class BtsmcNode(Node):
         # Simulated time can jump (a replay that loops, /clock reset): tell the node.
         self._jump_handle = self.get_clock().create_jump_callback(
             JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
-                          on_clock_change=False),
+                          on_clock_change=True),
             post_callback=self._on_jump)
 
     def _on_jump(self, jump):
-        if jump.delta.nanoseconds < 0:
-            self.get_logger().warn(f'clock jumped back {-jump.delta.nanoseconds * 1e-9:.3f} s:'
-                                   ' resetting')
-        self.on_time_jump(jump.delta.nanoseconds)
+        # rclpy hands a dict: {'clock_change': ClockChange, 'delta': int ns}.
+        change, delta = jump['clock_change'], int(jump['delta'])
+        try:
+            if change == ClockChange.ROS_TIME_ACTIVATED:
+                self.on_clock_activated()
+            elif change == ClockChange.ROS_TIME_NO_CHANGE and delta < 0:
+                self.get_logger().warn(f'clock jumped back {-delta * 1e-9:.3f} s: resetting')
+                self.on_time_jump(delta)
+        except AttributeError:
+            pass  # during start-up, before the node's own state exists: nothing to reset
+
+    def on_clock_activated(self):
+        """React to the node clock switching from system time to /clock."""
 
     DIAGNOSTIC_NAME = 'node'
 

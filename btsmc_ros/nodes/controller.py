@@ -29,6 +29,7 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.clock import Clock, ClockType
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import SetBool, Trigger
 
@@ -53,7 +54,8 @@ KEEP = 64  # estimates/references kept by stamp while waiting for their odometry
 
 class ControllerNode(BtsmcNode):
     PARAMS = TUNING_PARAMS + REFERENCE_PARAMS + (
-        'observer.source', 'reference.source', 'odom_timeout', 'input_wait', 'expected_rate',
+        'observer.source', 'observer.max_tau', 'reference.source', 'odom_timeout',
+        'input_wait', 'expected_rate',
         'diagnostics_period', 'frame_id', 'child_frame_id', 'cmd_vel_stamped',
         'publish_state')
 
@@ -85,11 +87,15 @@ class ControllerNode(BtsmcNode):
         self.est_topic = self.p['observer.source'] == 'topic'
         self.ref_topic = self.p['reference.source'] == 'topic'
         stamped = self.p['cmd_vel_stamped']
+        # qos_overrides./cmd_vel.publisher.* and qos_overrides./odom.subscription.* let a
+        # robot with other QoS (best-effort odometry, say) be matched from a params file.
+        qos_opts = QoSOverridingOptions.with_default_policies()
         self.cmd_pub = self.create_publisher(TwistStamped if stamped else Twist, 'cmd_vel',
-                                             CONTROL_QOS)
+                                             CONTROL_QOS, qos_overriding_options=qos_opts)
         self.state_pub = self.create_publisher(Float64MultiArray, 'controller_state',
                                                CONTROL_QOS)
-        self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS)
+        self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS,
+                                 qos_overriding_options=qos_opts)
         self.create_subscription(TwistStamped, 'disturbance_estimate', self._on_estimate,
                                  CONTROL_QOS)
         self.create_subscription(Odometry, 'reference', self._on_reference, CONTROL_QOS)
@@ -143,6 +149,8 @@ class ControllerNode(BtsmcNode):
         if msg.header.frame_id.lstrip('/') != self.p['frame_id']:
             return self._reject(f'odometry in frame {msg.header.frame_id!r}, '
                                 f'expected {self.p["frame_id"]!r}', 'wrong_frame')
+        if self.pending is not None and stamp_ns(self.pending.header.stamp) == t_ns:
+            return  # the sample we are waiting on, sent again: keep waiting
         if t_ns == self.last_ns and self.last_cmd is not None:
             # The same sample again (lockstep resend): the same answer, nothing recomputed.
             self.cmd_pub.publish(self.last_cmd)
@@ -222,6 +230,8 @@ class ControllerNode(BtsmcNode):
         tau = 1.0 / self.p['expected_rate'] if self.last_ns is None else (
             t_ns - self.last_ns) * 1e-9
         self.last_ns = t_ns
+        if tau > self.p['observer.max_tau'] and not self.est_topic:
+            self.obs.reset()  # the observer's discrete update is unstable over long gaps
         if self.est_topic:
             f_hat = self.estimates.pop(t_ns, self.latest_est)
             f_hat = np.zeros(3) if f_hat is None else f_hat

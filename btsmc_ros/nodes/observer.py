@@ -25,6 +25,7 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.clock import Clock, ClockType
+from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from .common import BtsmcNode, CONTROL_QOS, run
 from .convert import fill_rates, odom_state, quat_of_yaw, stamp_ns
@@ -52,7 +53,9 @@ class ObserverNode(BtsmcNode):
         self.dropped = 0
         self.resets = 0
         msg_type = TwistStamped if self.p['cmd_vel_stamped'] else Twist
-        self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS)
+        self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS,
+                                 qos_overriding_options=QoSOverridingOptions
+                                 .with_default_policies())
         self.create_subscription(msg_type, 'cmd_vel', self._on_cmd, CONTROL_QOS)
         self.est_pub = self.create_publisher(TwistStamped, 'disturbance_estimate', CONTROL_QOS)
         self.state_pub = self.create_publisher(Odometry, 'state_estimate', CONTROL_QOS)
@@ -108,6 +111,8 @@ class ObserverNode(BtsmcNode):
             self._process(self.pending)
 
     def _on_odom(self, msg):
+        if self.pending is not None and self.pending.header.stamp == msg.header.stamp:
+            return  # the sample we are waiting on, sent again: keep waiting
         if self.pending is not None:
             # A newer sample arrived while waiting: process the old one with what we have.
             self._process(self.pending)

@@ -34,6 +34,7 @@ KNOWN_TYPES = {
     'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray', 'clock': 'rosgraph_msgs/msg/Clock',
 }
 LATCHED = {'reference_path'}
+LAG_BOUND_NS = 1_000_000_000  # how far this node's /clock may lag the publishers'
 
 
 def has_header(msgtype):
@@ -134,7 +135,11 @@ class Recorder(BtsmcNode):
             # this node's clock can lag the publishers' by several steps. A header stamp
             # is a lower bound of the current time: keep the log times in scenario order.
             if name in self.stamped:
-                self.newest = max(self.newest, header_stamp_ns(data))
+                s = header_stamp_ns(data)
+                # Only stamps a little ahead of this clock are its lag; a stamp far off
+                # is another time base (sim_robot's diagnostics carry system time).
+                if t <= s <= t + LAG_BOUND_NS:
+                    self.newest = max(self.newest, s)
             t = max(t, self.newest, self.last_t)
             self.last_t = t
         self.bag.write(name, t, data)
@@ -142,6 +147,10 @@ class Recorder(BtsmcNode):
     def on_time_jump(self, delta_ns):
         if delta_ns < 0:
             self.newest = self.last_t = 0  # log times follow the clock back
+
+    def on_clock_activated(self):
+        # Until the first /clock the node clock reads system time: forget what it said.
+        self.newest = self.last_t = 0
 
     def _on_lost(self, name, info):
         self.lost[name] = self.lost.get(name, 0) + int(info.total_count_change)

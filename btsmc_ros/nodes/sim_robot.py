@@ -26,7 +26,7 @@ from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from .common import BtsmcNode, CONTROL_QOS, run
-from .convert import fill_rates, ns_to_stamp, quat_of_yaw
+from .convert import fill_rates, ns_to_stamp, quat_of_yaw, stamp_ns
 from ..core import factory
 from ..core.model import Plant
 
@@ -58,6 +58,7 @@ class SimRobot(BtsmcNode):
         self.started = False
         self.timeouts = 0
         self.resends = 0
+        self.stale_cmds = 0
         self.settle_until = None
         self.start_warned = False
         self.done = False
@@ -89,7 +90,7 @@ class SimRobot(BtsmcNode):
 
     def diagnostic_status(self):
         vals = {'mode': self.mode, 'step': self.k, 'sim_time_s': f'{self._sim_ns() * 1e-9:.3f}',
-                'command_timeouts': self.timeouts}
+                'command_timeouts': self.timeouts, 'stale_commands': self.stale_cmds}
         if not self.started:
             return DiagnosticStatus.WARN, 'waiting for subscribers', vals
         return DiagnosticStatus.OK, 'running', vals
@@ -104,6 +105,12 @@ class SimRobot(BtsmcNode):
         v, w = tw.linear.x, tw.angular.z
         if not (math.isfinite(v) and math.isfinite(w)):
             self.get_logger().warn('non-finite cmd_vel ignored', throttle_duration_sec=1.0)
+            return
+        if (self.mode == 'lockstep' and isinstance(msg, TwistStamped)
+                and stamp_ns(msg.header.stamp) != self.t0_ns + self._sim_ns()):
+            # A stamped command names the step it answers: a late answer to an earlier
+            # step (after a resend) must not drive this one.
+            self.stale_cmds += 1
             return
         self.u = (v, w)
         self.got_cmd = True
