@@ -101,12 +101,13 @@ def test_killed_recorder_leaves_a_bag_that_repair_restores(tmp_path):
     assert sum(len(v) for v in mcap_messages(bag).values()) == n_before
 
 
-def _replay_and_record(src, tmp_path, name, rate):
+def _replay_and_record(src, tmp_path, name, rate, stamped=True):
     procs = Procs(ros_env(), tmp_path / name / 'logs')
     out = tmp_path / name / 'bag'
     try:
+        # Lockstep bags carry TwistStamped commands (nodes.sh sets cmd_vel_stamped).
         rec = procs.start('recorder', B / 'recorder', '--ros-args', '-p', 'use_sim_time:=true',
-                          '-p', f'bag.path:={out}')
+                          '-p', f'bag.path:={out}', '-p', f'cmd_vel_stamped:={stamped}')
         time.sleep(1.0)
         rep = procs.start('replay', B / 'replay', '--ros-args', '-p', f'replay.bag:={src}',
                           '-p', f'replay.rate:={rate}', '-p', 'replay.wait_subscribers:=1')

@@ -82,8 +82,11 @@ class BtsmcNode(Node):
             post_callback=self._on_jump)
 
     def _on_jump(self, jump):
-        # rclpy hands a dict: {'clock_change': ClockChange, 'delta': int ns}.
-        change, delta = jump['clock_change'], int(jump['delta'])
+        # rclpy's shim hands a TimeJump (its type hint says a dict; accept both).
+        if isinstance(jump, dict):
+            change, delta = jump['clock_change'], int(jump['delta'])
+        else:
+            change, delta = jump.clock_change, jump.delta.nanoseconds
         try:
             if change == ClockChange.ROS_TIME_ACTIVATED:
                 self.on_clock_activated()

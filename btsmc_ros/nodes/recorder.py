@@ -72,6 +72,7 @@ class Recorder(BtsmcNode):
         self.types = {}
         self.lost = {}
         self.stamped = set()
+        self.type_warned = set()
         self.newest = 0
         self.last_t = 0
         self.sim_time = self.get_parameter('use_sim_time').value
@@ -160,6 +161,17 @@ class Recorder(BtsmcNode):
 
     def _tick(self):
         self.bag.flush()
+        for name in self.subs:
+            # Subscribed early with the type the package uses. A process cannot take the
+            # same topic with a second type (the middleware refuses), so say what to set.
+            if name in self.bag.topics or name in self.type_warned:
+                continue
+            types = sorted({i.topic_type for i in self.get_publishers_info_by_topic(name)})
+            if types and self.types[name] not in types:
+                self.type_warned.add(name)
+                self.get_logger().error(
+                    f'{name} is published as {types[0]}, recording as {self.types[name]}: '
+                    'nothing will be recorded (set cmd_vel_stamped to match)')
         missing = [n for n in self.wanted if n not in self.subs]
         if missing:
             for name, types in self.get_topic_names_and_types():
