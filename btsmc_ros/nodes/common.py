@@ -26,10 +26,14 @@ from rclpy.signals import SignalHandlerOptions
 from ..core.params import load_preset, ParameterError, SPECS
 
 # QoS, chosen on purpose: control data is reliable (lockstep must never lose a sample;
-# localhost delivery is cheap). The writer's history must cover the slowest reader: a
-# recorder that falls 10 samples behind on a loaded machine lost samples with depth 10
-# (4 node sets on 2 cores), so 100 (1 s at 100 Hz; a few kB per topic).
-CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+# localhost delivery is cheap). Readers keep 10: a controller must act on fresh data, not
+# on a backlog. A writer's history must cover its slowest reader, the recorder, which on
+# a loaded machine (4 node sets on 2 cores) fell 10, then 100 samples behind and lost
+# them: writers keep 1000 (10 s at 100 Hz, under 1 MB a topic).
+CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+PUBLISH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 # The path is published once: transient local lets a viewer that joins later get it.
@@ -206,4 +210,4 @@ def run(node_factory, args=None):
     return rc
 
 
-__all__ = ['BtsmcNode', 'CONTROL_QOS', 'LATCHED_QOS', 'run', 'use_sim_time']
+__all__ = ['BtsmcNode', 'CONTROL_QOS', 'LATCHED_QOS', 'PUBLISH_QOS', 'run', 'use_sim_time']

@@ -33,7 +33,7 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import SetBool, Trigger
 
-from .common import BtsmcNode, CONTROL_QOS, run
+from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run
 from .convert import (CONTROLLER_STATE_FIELDS, odom_state, rates_of, reference_sample,
                       stamp_ns)
 from .observer import OBSERVER_PARAMS
@@ -91,9 +91,9 @@ class ControllerNode(BtsmcNode):
         # robot with other QoS (best-effort odometry, say) be matched from a params file.
         qos_opts = QoSOverridingOptions.with_default_policies()
         self.cmd_pub = self.create_publisher(TwistStamped if stamped else Twist, 'cmd_vel',
-                                             CONTROL_QOS, qos_overriding_options=qos_opts)
+                                             PUBLISH_QOS, qos_overriding_options=qos_opts)
         self.state_pub = self.create_publisher(Float64MultiArray, 'controller_state',
-                                               CONTROL_QOS)
+                                               PUBLISH_QOS)
         self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS,
                                  qos_overriding_options=qos_opts)
         self.create_subscription(TwistStamped, 'disturbance_estimate', self._on_estimate,

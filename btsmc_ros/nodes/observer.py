@@ -27,7 +27,7 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
-from .common import BtsmcNode, CONTROL_QOS, run
+from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run
 from .convert import fill_rates, odom_state, quat_of_yaw, stamp_ns
 from ..core import factory
 
@@ -57,8 +57,8 @@ class ObserverNode(BtsmcNode):
                                  qos_overriding_options=QoSOverridingOptions
                                  .with_default_policies())
         self.create_subscription(msg_type, 'cmd_vel', self._on_cmd, CONTROL_QOS)
-        self.est_pub = self.create_publisher(TwistStamped, 'disturbance_estimate', CONTROL_QOS)
-        self.state_pub = self.create_publisher(Odometry, 'state_estimate', CONTROL_QOS)
+        self.est_pub = self.create_publisher(TwistStamped, 'disturbance_estimate', PUBLISH_QOS)
+        self.state_pub = self.create_publisher(Odometry, 'state_estimate', PUBLISH_QOS)
         # A watchdog that runs only while a sample waits for its command.
         self.wait_timer = self.create_timer(max(self.p['input_wait'], 1e-3),
                                             self._check_pending, clock=STEADY)

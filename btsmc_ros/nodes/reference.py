@@ -13,7 +13,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 
-from .common import BtsmcNode, CONTROL_QOS, LATCHED_QOS, run
+from .common import BtsmcNode, CONTROL_QOS, LATCHED_QOS, PUBLISH_QOS, run
 from .convert import fill_reference, ns_to_stamp, quat_of_yaw, stamp_ns
 from ..core import factory
 
@@ -31,7 +31,7 @@ class ReferenceNode(BtsmcNode):
     def __init__(self):
         super().__init__('reference')
         self.origin_ns = None
-        self.pub = self.create_publisher(Odometry, 'reference', CONTROL_QOS)
+        self.pub = self.create_publisher(Odometry, 'reference', PUBLISH_QOS)
         self.path_pub = self.create_publisher(Path, 'reference_path', LATCHED_QOS)
         self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS)
         self._build()

@@ -25,7 +25,7 @@ from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from .common import BtsmcNode, CONTROL_QOS, run
+from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run
 from .convert import fill_rates, ns_to_stamp, quat_of_yaw, stamp_ns
 from ..core import factory
 from ..core.model import Plant
@@ -65,11 +65,11 @@ class SimRobot(BtsmcNode):
         self.t0_ns = 0
         msg_type = TwistStamped if p['cmd_vel_stamped'] else Twist
         self.create_subscription(msg_type, 'cmd_vel', self._on_cmd, CONTROL_QOS)
-        self.odom_pub = self.create_publisher(Odometry, 'odom', CONTROL_QOS)
-        self.dist_pub = self.create_publisher(TwistStamped, 'disturbance', CONTROL_QOS)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', PUBLISH_QOS)
+        self.dist_pub = self.create_publisher(TwistStamped, 'disturbance', PUBLISH_QOS)
         self.clock_pub = None
         if self.mode != 'realtime':
-            self.clock_pub = self.create_publisher(ClockMsg, '/clock', CONTROL_QOS)
+            self.clock_pub = self.create_publisher(ClockMsg, '/clock', PUBLISH_QOS)
         if self.mode == 'lockstep':
             # Start-up check every 50 ms; then a watchdog reset at every step that fires
             # only when a command is late.
