@@ -121,12 +121,12 @@ def main():
           '| in node p50 / p99 / max (ms) | controller CPU (% of a core) | sustained |')
     print('|---|---|---|---|---|---|')
     for r in rows:
-        ok = r['answered'] >= 0.999 * r['sent'] and r['p99'] < 1000.0 / r['rate']
+        ok = r['answered'] == r['sent']
         n50, n99, nmax = r['node']
         print(f'| {r["rate"]:g} | {r["answered"]}/{r["sent"]} | {r["p50"]:.2f} / {r["p99"]:.2f} / '
               f'{r["max"]:.2f} | {n50:.3f} / {n99:.3f} / {nmax:.3f} | {r["cpu"]:.0f} '
               f'| {"yes" if ok else "no"} |')
-    print('\nsustained: at least 99.9 % answered and round-trip p99 below one period.')
+    print('\nsustained: every odometry sample answered (no missed samples).')
 
 
 if __name__ == '__main__':
