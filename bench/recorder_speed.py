@@ -87,7 +87,7 @@ def main():
     rows = [run_rate(float(r), a.seconds) for r in a.rates.split(',')]
     print(f'Machine: {platform.machine()}, {os.cpu_count()} cores, Python '
           f'{platform.python_version()}; {a.seconds:g} s per rate\n')
-    print('written: every message in the bag, the recorder\'s own /diagnostics included.\n')
+    print("written: every message in the bag, the recorder's own /diagnostics included.\n")
     print('| rate (Hz) | published | achieved (msg/s) | written | lost (middleware) '
           '| recorder CPU (% of a core) |')
     print('|---|---|---|---|---|---|')
