@@ -22,13 +22,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'test'))
-from dds import Procs, ros_env, RosClient, VENV, wait_for  # noqa: E402, I100
-
-
-def cpu_seconds(pid):
-    """User + system CPU seconds of a process, from /proc."""
-    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+from dds import cpu_seconds, Procs, ros_env, RosClient, VENV, wait_for  # noqa: E402, I100
 
 
 def run_rate(rate, seconds, logdir):

@@ -19,13 +19,9 @@ import time
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'test'))
-from dds import Procs, read_bag, ros_env, RosClient, VENV, wait_for  # noqa: E402, I100
+from dds import (cpu_seconds, Procs, read_bag, ros_env, RosClient, VENV,  # noqa: E402, I100
+                 wait_for)
 import yaml  # noqa: E402, I100
-
-
-def cpu_seconds(pid):
-    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def messages():

@@ -153,3 +153,9 @@ def proc_table(pgid):
             out[int(d.name)] = (name, (int(rest[11]) + int(rest[12])) / tick,
                                 int(rest[21]) * page / 2**20)
     return out
+
+
+def cpu_seconds(pid):
+    """Return the user + system CPU seconds of a process, from /proc."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
