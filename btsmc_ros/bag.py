@@ -42,7 +42,9 @@ def qos_dict(reliability='reliable', durability='volatile', history='keep_last',
 
 
 @dataclass
-class _Topic:
+class TopicRecord:
+    """One topic of a bag: name, type, offered QoS, RIHS01 hash, definition, count."""
+
     name: str
     msgtype: str
     qos: list
@@ -129,7 +131,7 @@ class BagWriter:
         if msgtype not in ts.fielddefs:
             raise KeyError(f'message type {msgtype} is not a ROS 2 Jazzy type known here')
         msgdef, _ = ts.generate_msgdef(msgtype, ros_version=2)
-        t = _Topic(name, msgtype, qos or [qos_dict()], ts.hash_rihs01(msgtype), msgdef)
+        t = TopicRecord(name, msgtype, qos or [qos_dict()], ts.hash_rihs01(msgtype), msgdef)
         self.topics[name] = t
         self._register(t)
 

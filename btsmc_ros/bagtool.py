@@ -22,7 +22,7 @@ from mcap.writer import CompressionType, Writer
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 import yaml
 
-from .bag import _Topic, build_metadata, qos_dict, typestore, write_metadata
+from .bag import build_metadata, qos_dict, TopicRecord, typestore, write_metadata
 
 QOS_KEYS = {'history', 'depth', 'reliability', 'durability', 'deadline', 'lifespan',
             'liveliness', 'liveliness_lease_duration', 'avoid_ros_namespace_conventions'}
@@ -239,8 +239,8 @@ def repair(bag):
                 qos = yaml.safe_load(ch.metadata.get('offered_qos_profiles', '') or '[]')
                 h = ch.metadata.get('topic_type_hash') or (
                     typestore().hash_rihs01(mtype) if mtype in typestore().fielddefs else '')
-                topics[ch.topic] = _Topic(ch.topic, mtype, qos or [qos_dict()], h,
-                                          schema.data.decode() if schema else '')
+                msgdef = schema.data.decode() if schema else ''
+                topics[ch.topic] = TopicRecord(ch.topic, mtype, qos or [qos_dict()], h, msgdef)
             n = sc.counts.get(cid, 0)
             topics[ch.topic].count += n
             rec['count'] += n

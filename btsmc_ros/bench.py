@@ -17,6 +17,7 @@ import platform
 import sys
 import time
 
+from btsmc_ros.core.metrics import jsonable
 from btsmc_ros.core.params import load_preset
 from btsmc_ros.core.simulation import simulate
 
@@ -108,14 +109,6 @@ def _parse_list(text, cast=str):
     return tuple(cast(x) for x in text.split(',') if x)
 
 
-def _jsonable(x):
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, list):
-        return [_jsonable(v) for v in x]
-    return x
-
-
 def main(argv=None):
     """Entry point of btsmc-bench."""
     ap = argparse.ArgumentParser(prog='btsmc-bench', description=__doc__.splitlines()[0])
@@ -163,7 +156,7 @@ def main(argv=None):
         doc = {'scenario': {'name': 'paper', 'duration_s': a.duration or 60.0,
                             'disturbance_onset_s': 30.0, 'odom_noise_std': noise,
                             'machine': machine()},
-               'runs': [{k: _jsonable(v) for k, v in r.items()} for r in records]}
+               'runs': [jsonable(r) for r in records]}
         with open(a.json, 'w') as fh:
             json.dump(doc, fh, indent=1)
     return 0

@@ -15,13 +15,11 @@ import sys
 
 import numpy as np
 
-from .core.metrics import compute_metrics
-from .core.model import wrap_angle
+from .core.controller import STATE_FIELDS
+from .core.metrics import compute_metrics, jsonable
+from .core.model import wrap_angle, yaw_from_quaternion
 from .core.params import load_preset
 
-STATE_FIELDS = ('stamp', 's1', 's2', 's3', 'theta_d', 'thetad_dot', 'K1', 'K2', 'K3',
-                'phase1', 'phase2', 'phase3', 'v', 'omega', 'f1_hat', 'f2_hat', 'f3_hat',
-                'xd', 'yd', 'clipped')
 NEEDED = ('odom', 'controller_state')
 
 
@@ -33,8 +31,8 @@ def _stamp(h):
     return h.stamp.sec * 1_000_000_000 + h.stamp.nanosec
 
 
-def _yaw(q):
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+def _xyzw(q):
+    return q.x, q.y, q.z, q.w
 
 
 def read_series(bag, namespace=''):
@@ -64,7 +62,8 @@ def read_series(bag, namespace=''):
     out['cmd_log_t'] = np.array(log_t['cmd_vel'], dtype=np.int64)
     out['cmd'] = np.array([[m.linear.x, m.angular.z] for m in cmds]).reshape(-1, 2)
     out['odom_q'] = np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
-                               _yaw(m.pose.pose.orientation)] for m in odom])
+                               yaw_from_quaternion(*_xyzw(m.pose.pose.orientation))]
+                              for m in odom])
     st = np.array([list(m.data) for m in rows['controller_state']])
     out['state'] = {f: st[:, i] for i, f in enumerate(STATE_FIELDS)} if st.size else {}
     for name in ('disturbance', 'disturbance_estimate'):
@@ -315,19 +314,9 @@ def report(bag, out, preset='recommended', namespace='', title=None, variants=No
         figs, re = reestimate(series, variants, onset)
         m['reestimate'] = figs
         files.append(plot_reestimate(re, out, title, onset))
-    (out / 'metrics.json').write_text(json.dumps(_clean(m), indent=1))
+    (out / 'metrics.json').write_text(json.dumps(jsonable(m), indent=1))
     (out / 'report.md').write_text(markdown(m, title, files))
     return m
-
-
-def _clean(x):
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, list):
-        return [_clean(v) for v in x]
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
-    return x
 
 
 def main(argv=None):

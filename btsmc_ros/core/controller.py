@@ -24,6 +24,13 @@ from .model import wrap
 from .switching import MODES, switching_term
 
 
+# Layout of the controller_state topic (std_msgs/Float64MultiArray), one definition for
+# the node that writes it and the report that reads it.
+STATE_FIELDS = ('stamp', 's1', 's2', 's3', 'theta_d', 'thetad_dot', 'K1', 'K2', 'K3',
+                'phase1', 'phase2', 'phase3', 'v', 'omega', 'f1_hat', 'f2_hat', 'f3_hat',
+                'xd', 'yd', 'clipped')
+
+
 @dataclass
 class ControlOutput:
     """One control step's result: the command and what produced it."""

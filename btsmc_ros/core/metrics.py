@@ -34,6 +34,17 @@ def _max_abs(x, mask):
     return [float(v) for v in np.max(np.abs(x[mask]), axis=0)]
 
 
+def jsonable(x):
+    """Return x with every non-finite float replaced by None (JSON has no NaN), recursively."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, list):
+        return [jsonable(v) for v in x]
+    if isinstance(x, dict):
+        return {k: jsonable(v) for k, v in x.items()}
+    return x
+
+
 def total_variation_rate(t, x):
     """Total variation of x per second: sum |x_k+1 - x_k| / (t_end - t_start)."""
     if len(t) < 2 or t[-1] <= t[0]:

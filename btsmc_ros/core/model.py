@@ -28,6 +28,11 @@ def wrap(a):
     return w - math.pi
 
 
+def yaw_from_quaternion(x, y, z, w):
+    """Yaw (rad), the rotation about z, of a unit quaternion (x, y, z, w)."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
 def input_matrix(q):
     """Return S(q), shape (3, 2), for the state q = [x, y, theta]."""
     th = q[2]

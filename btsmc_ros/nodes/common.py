@@ -15,7 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
-from rclpy.clock import ClockChange, JumpThreshold
+from rclpy.clock import Clock, ClockChange, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import SingleThreadedExecutor
@@ -24,6 +24,10 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from ..core.params import load_preset, ParameterError, SPECS
+
+# Transport watchdogs (waiting for a message) run on the steady clock, never on the node
+# clock: simulated time stands still while a lockstep step waits.
+STEADY = Clock(clock_type=ClockType.STEADY_TIME)
 
 # QoS, chosen on purpose: control data is reliable (lockstep must never lose a sample;
 # localhost delivery is cheap). Readers keep 10: a controller must act on fresh data, not
@@ -153,11 +157,6 @@ class BtsmcNode(Node):
         """Last words before the process ends (e.g. a zero command, closing a bag)."""
 
 
-def use_sim_time(node):
-    """Return True when the node runs on /clock."""
-    return node.get_parameter('use_sim_time').value
-
-
 def make_executor():
     """
     Return the executor: rclpy's EventsExecutor unless BTSMC_EXECUTOR=single.
@@ -210,4 +209,4 @@ def run(node_factory, args=None):
     return rc
 
 
-__all__ = ['BtsmcNode', 'CONTROL_QOS', 'LATCHED_QOS', 'PUBLISH_QOS', 'run', 'use_sim_time']
+__all__ = ['BtsmcNode', 'CONTROL_QOS', 'LATCHED_QOS', 'PUBLISH_QOS', 'run', 'STEADY']

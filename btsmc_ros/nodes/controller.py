@@ -28,21 +28,19 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
-from rclpy.clock import Clock, ClockType
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import SetBool, Trigger
 
-from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run
-from .convert import (CONTROLLER_STATE_FIELDS, odom_state, rates_of, reference_sample,
-                      stamp_ns)
+from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run, STEADY
+from .convert import odom_state, rates_of, reference_sample, stamp_ns
 from .observer import OBSERVER_PARAMS
 from .reference import REFERENCE_PARAMS
 from ..core import factory
 from ..core.barrier_gain import PHASE_NAMES
+from ..core.controller import STATE_FIELDS
 from ..core.observer import NullObserver
 
-STEADY = Clock(clock_type=ClockType.STEADY_TIME)
 TUNING_PARAMS = OBSERVER_PARAMS + (
     'gain.law', 'gain.adaptation_rate', 'gain.K_a0', 'gain.F', 'gain.eps', 'gain.barrier',
     'gain.K_max', 'switching.mode', 'switching.phi', 'theta_d_rate.method',
@@ -270,7 +268,7 @@ class ControllerNode(BtsmcNode):
         state = [t_ns * 1e-9, *out.s, out.theta_d, out.thetad_dot, *out.K, *out.phase,
                  out.v, out.omega, *f_hat, ref.pos[0], ref.pos[1], float(out.clipped)]
         m = Float64MultiArray()
-        m.layout.dim = [MultiArrayDimension(label=','.join(CONTROLLER_STATE_FIELDS),
+        m.layout.dim = [MultiArrayDimension(label=','.join(STATE_FIELDS),
                                             size=len(state), stride=len(state))]
         m.data = [float(x) for x in state]
         if self.p['publish_state']:

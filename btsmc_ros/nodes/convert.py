@@ -11,12 +11,8 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Quaternion
 import numpy as np
 
+from ..core.model import yaw_from_quaternion
 from ..core.references import ReferenceSample
-
-CONTROLLER_STATE_FIELDS = (
-    'stamp', 's1', 's2', 's3', 'theta_d', 'thetad_dot', 'K1', 'K2', 'K3',
-    'phase1', 'phase2', 'phase3', 'v', 'omega', 'f1_hat', 'f2_hat', 'f3_hat',
-    'xd', 'yd', 'clipped')
 
 
 def stamp_ns(stamp):
@@ -32,7 +28,7 @@ def ns_to_stamp(ns):
 
 def yaw_of(q):
     """Yaw (rad) of a geometry_msgs/Quaternion (REP-103: rotation about z)."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    return yaw_from_quaternion(q.x, q.y, q.z, q.w)
 
 
 def quat_of_yaw(yaw):

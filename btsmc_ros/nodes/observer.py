@@ -24,14 +24,12 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
-from rclpy.clock import Clock, ClockType
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
-from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run
+from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run, STEADY
 from .convert import fill_rates, odom_state, quat_of_yaw, stamp_ns
 from ..core import factory
 
-STEADY = Clock(clock_type=ClockType.STEADY_TIME)
 OBSERVER_PARAMS = ('observer.type', 'observer.L', 'observer.K2', 'observer.K3', 'observer.k1')
 
 

@@ -17,14 +17,12 @@ import importlib
 import struct
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .common import BtsmcNode, run
+from .common import BtsmcNode, run, STEADY
 from ..bag import BagWriter, qos_dict, typestore
 
-STEADY = Clock(clock_type=ClockType.STEADY_TIME)
 KNOWN_TYPES = {
     'odom': 'nav_msgs/msg/Odometry', 'cmd_vel': 'geometry_msgs/msg/Twist',
     'reference': 'nav_msgs/msg/Odometry', 'reference_path': 'nav_msgs/msg/Path',

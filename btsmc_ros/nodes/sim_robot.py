@@ -22,15 +22,12 @@ import math
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run
+from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run, STEADY
 from .convert import fill_rates, ns_to_stamp, quat_of_yaw, stamp_ns
 from ..core import factory
 from ..core.model import Plant
-
-STEADY = Clock(clock_type=ClockType.STEADY_TIME)
 
 
 class SimRobot(BtsmcNode):
@@ -53,7 +50,6 @@ class SimRobot(BtsmcNode):
         self.plant = Plant(p['sim.initial_pose'], factory.make_disturbance(p), p['sim.max_step'])
         self.k = 0
         self.u = (0.0, 0.0)
-        self.got_cmd = False
         self.waiting_since = None
         self.started = False
         self.timeouts = 0
@@ -113,7 +109,6 @@ class SimRobot(BtsmcNode):
             self.stale_cmds += 1
             return
         self.u = (v, w)
-        self.got_cmd = True
         if self.mode == 'lockstep' and self.started and self.waiting_since is not None:
             self._advance_and_publish()
 
@@ -152,7 +147,6 @@ class SimRobot(BtsmcNode):
         if self.n_steps and self.k > self.n_steps:
             self._finish()
             return
-        self.got_cmd = False
         self.resends = 0
         self.waiting_since = STEADY.now().nanoseconds
         if self.mode == 'lockstep':
