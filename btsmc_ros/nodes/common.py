@@ -10,6 +10,7 @@ validator: an invalid value is refused with its name, value and range.
 import os
 import signal
 import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -156,6 +157,12 @@ class BtsmcNode(Node):
     def on_shutdown(self):
         """Last words before the process ends (e.g. a zero command, closing a bag)."""
 
+    DRAIN_SECONDS = 0.0
+
+    def activity(self):
+        """Return a counter of work taken in; run() drains the queue while it moves."""
+        return 0
+
 
 def make_executor():
     """
@@ -195,6 +202,14 @@ def run(node_factory, args=None):
         executor.add_node(node)
         while rclpy.ok() and not stop['flag'] and not getattr(node, 'done', False):
             executor.spin_once(timeout_sec=0.05)
+        # A node that counts what it takes in (the recorder) first takes what is queued.
+        drain_until = time.monotonic() + getattr(node, 'DRAIN_SECONDS', 0.0)
+        last, idle_since = node.activity(), time.monotonic()
+        while rclpy.ok() and time.monotonic() < drain_until and \
+                time.monotonic() - idle_since < 0.3:
+            executor.spin_once(timeout_sec=0.05)
+            if node.activity() != last:
+                last, idle_since = node.activity(), time.monotonic()
         rc = getattr(node, 'exit_code', 0)
     except ParameterError as exc:
         sys.stderr.write(f'[ERROR] invalid parameter: {exc}\n')

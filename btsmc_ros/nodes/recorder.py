@@ -180,6 +180,13 @@ class Recorder(BtsmcNode):
                         self.get_logger().error(f'cannot record {name}: {exc}')
                         self.wanted.remove(name)
 
+    # On SIGINT/SIGTERM messages already delivered may still be queued (a loaded machine
+    # lagged by half a second): take them before closing, for up to this long.
+    DRAIN_SECONDS = 5.0
+
+    def activity(self):
+        return sum(t.count for t in self.bag.topics.values())
+
     def on_shutdown(self):
         lost = sum(self.lost.values())
         self.bag.custom_data = {'dropped_messages': str(lost)}
