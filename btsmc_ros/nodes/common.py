@@ -218,6 +218,10 @@ def run(node_factory, args=None):
         if node is not None:
             try:
                 node.on_shutdown()
+                # Samples a slow reader (a recorder on a loaded machine) has not taken yet
+                # die with their writer: let them be acknowledged first, briefly.
+                for pub in node.publishers:
+                    pub.wait_for_all_acked(Duration(seconds=1.0))
             finally:
                 node.destroy_node()
         rclpy.try_shutdown()
