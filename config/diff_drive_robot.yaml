@@ -1,11 +1,15 @@
-# Example: the controller alone on a real robot driven by ros2_control's
-# diff_drive_controller (Jazzy), which takes geometry_msgs/TwistStamped on cmd_vel.
+# The real-robot preset: the controller alone on a differential drive, e.g. one driven by
+# ros2_control's diff_drive_controller (Jazzy), which takes geometry_msgs/TwistStamped.
 #
 #   ros2 run btsmc_ros controller --ros-args --params-file config/diff_drive_robot.yaml \
 #     -r odom:=/diff_drive_controller/odom -r cmd_vel:=/diff_drive_controller/cmd_vel
 #
 # Every parameter not set here keeps its value from config/recommended.yaml.
-controller:
+# The law (docs/method.md, measured in docs/robustness.md): learning-observer feed-forward,
+# a desired heading from the smooth part only, a signed speed along the heading, a
+# boundary layer whose slope the robot can follow, the adaptive barrier gain frozen while a
+# command is limited, and the pose predicted over the commands still in flight.
+/**:
   ros__parameters:
     cmd_vel_stamped: true        # diff_drive_controller's use_stamped_vel is on in Jazzy
     frame_id: odom               # must match the odometry's header.frame_id
@@ -14,6 +18,12 @@ controller:
     odom_timeout: 0.3            # s without odometry -> zero velocity
     observer:
       source: internal           # no observer node: the learning observer runs inside
+      # Per-sample gains, tuned at 50 Hz with one sample of command delay: a slow observer
+      # (2 1/s) that also filters the odometry noise for the law (control.state).
+      L: [2.0, 2.0, 2.0]
+      K2: [0.1, 0.1, 0.1]
+      K3: [0.05, 0.05, 0.05]
+      k1: 1.0
     reference:
       source: internal           # no reference node: follow this trajectory
       type: circle               # from the robot's start pose (0, 0, 0) heading +x
@@ -21,13 +31,29 @@ controller:
       radius: 1.0
       phase: -1.5707963
       omega: 0.2                 # 0.2 m/s along the circle
+    control:
+      theta_d: smooth            # heading from feed-forward, f_hat and k_p s only
+      state: estimate            # act on the observer's filtered pose
+      blend: 0.0
+      k_p: 2.0                   # 1/s
+      k_theta: 4.0               # 1/s
+    theta_d_rate:
+      method: analytic           # from the reference's derivatives: nothing differenced
     switching:
-      # Implicit switching removes the error in one sample, which assumes the robot applies
-      # a new velocity within that sample. With acceleration limits (here, or the robot's
-      # own limiter) it cannot, and tracking fails (measured: errors of ~1 m at 50 Hz).
-      # A boundary layer the robot can follow works: 0.2 m gives a 5 1/s linear gain.
       mode: sat
-      phi: 0.2
+      phi: 0.05
+      max_slope: 3.0             # 1/s: the layer widens as the gain grows
+    gain:
+      law: barrier
+      adaptation_rate: 10.0
+      K_a0: 1.0
+      F: 0.05
+      eps: 0.05
+      K_max: 2.0
+      freeze_when_limited: true  # anti-windup
+    compensation:                # the robot's command path, as far as you know it
+      delay: 0.02                # s from cmd_vel to the wheels (one 50 Hz sample)
+      lag: 0.05                  # s, wheel servo velocity time constant
     limits:                      # the robot's, not the paper's
       v_max: 0.5
       omega_max: 1.5

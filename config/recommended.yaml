@@ -12,18 +12,29 @@
       K3: [1.0, 1.0, 1.0]
       k1: 1.0
     gain:
-      law: barrier          # barrier | classic (ASMC baseline)
+      law: barrier          # barrier | classic (ASMC baseline) | fixed
       adaptation_rate: 1000.0
       K_a0: 10.0
       F: 0.05
       eps: 0.05
       barrier: definite     # definite | semidefinite
       K_max: 1000.0
+      freeze_when_limited: false
     switching:
       mode: implicit        # implicit | sign | sat
       phi: 0.01
+      max_slope: 0.0
+    control:
+      theta_d: full         # full (the paper) | smooth
+      state: measured       # measured | estimate
+      blend: 0.0
+      k_p: 0.0
+      k_theta: 0.0
+    compensation:           # the robot's command path as the controller models it
+      delay: 0.0            # s between cmd_vel and the wheels
+      lag: 0.0              # servo velocity time constant (s)
     theta_d_rate:
-      method: filter        # filter | levant | none
+      method: filter        # filter | levant | analytic | none
       time_constant: 0.02
       lipschitz: 50.0
     limits:                 # 0 disables; the paper scenario needs |v| up to about 5.5 m/s
@@ -32,7 +43,7 @@
       a_max: 0.0
       alpha_max: 0.0
     controller:
-      type: barrier_smc     # barrier_smc | kanayama
+      type: barrier_smc     # barrier_smc | kanayama | kanayama_ff
     kanayama:
       k_x: 5.0
       k_y: 25.0
@@ -55,6 +66,22 @@
       max_step: 0.001
       odom_noise_std: [0.0, 0.0, 0.0]
       seed: 0
+    robot:                  # the simulated robot (sim_robot, offline runs)
+      model: unicycle       # unicycle | diff_drive
+      delay: 0
+      wheel_radius: 0.1
+      track: 0.5
+      radius_error: [0.0, 0.0]
+      track_error: 0.0
+      mass: 22.6
+      inertia: 0.8
+      servo_time_constant: 0.0
+      torque_max: 0.0
+      lateral_damping: 0.0
+    push:                   # a push on the diff drive (world frame)
+      force: [0.0, 0.0, 0.0]
+      start: 0.0
+      end: 0.0
     disturbance:
       type: paper           # paper | none | constant | step | sinusoid | noise
       start: 30.0

@@ -106,3 +106,16 @@ class ClassicAdaptiveGain(_AdaptiveGain):
             self.caps += 1
         self.K = k
         return k
+
+
+class FixedGain(_AdaptiveGain):
+    """A constant gain K_a0 (the fixed-gain baseline: no adaptation, no barrier)."""
+
+    def __init__(self, K_a0, **_unused):
+        self.K_a0 = float(K_a0)
+        self.K_max = math.inf
+        self.reset()
+
+    def update(self, s, tau):
+        """Return K_a0."""
+        return self.K_a0

@@ -16,7 +16,7 @@ from .limits import Limits
 from .model import wrap
 
 
-def kanayama_law(q, ref, k_x, k_y, k_th):
+def kanayama_law(q, ref, k_x, k_y, k_th, heading=None, speed=None, heading_rate=None):
     """
     Kanayama's law; return (v, omega, (e_x, e_y, e_th)).
 
@@ -24,26 +24,55 @@ def kanayama_law(q, ref, k_x, k_y, k_th):
     e_x = cos th dx + sin th dy, e_y = -sin th dx + cos th dy, e_th = wrap(th_r - th),
     with dx = x_r - x, dy = y_r - y. Then
     v = v_r cos e_th + k_x e_x, omega = omega_r + v_r (k_y e_y + k_th sin e_th).
+    ``heading``, ``speed`` and ``heading_rate`` replace the reference's own th_r, v_r,
+    omega_r when given (the feed-forward variant).
     """
     th = q[2]
     dx, dy = ref.pos[0] - q[0], ref.pos[1] - q[1]
     c, s = math.cos(th), math.sin(th)
     e_x = c * dx + s * dy
     e_y = -s * dx + c * dy
-    e_th = wrap(ref.heading - th)
-    v_r, w_r = ref.speed, ref.heading_rate
+    th_r = ref.heading if heading is None else heading
+    e_th = wrap(th_r - th)
+    v_r = ref.speed if speed is None else speed
+    w_r = ref.heading_rate if heading_rate is None else heading_rate
     v = v_r * math.cos(e_th) + k_x * e_x
     omega = w_r + v_r * (k_y * e_y + k_th * math.sin(e_th))
     return v, omega, (e_x, e_y, e_th)
 
 
-class Kanayama:
-    """Kanayama's controller with the BarrierSMC interface (f_hat is not used)."""
+def feedforward_reference(ref, f_hat):
+    """
+    Return the reference as a robot that cancels f_hat drives it: xd_dot - f_hat.
 
-    def __init__(self, k_x=5.0, k_y=25.0, k_th=10.0, limits=None):
+    Returns (pos, heading, speed, heading_rate) for Kanayama's law: the heading and
+    speed of (xd_dot - f1_hat, yd_dot - f2_hat), and the heading rate minus f3_hat.
+    """
+    vx, vy = ref.vel[0] - f_hat[0], ref.vel[1] - f_hat[1]
+    ax, ay = ref.acc
+    sp2 = vx * vx + vy * vy
+    rate = 0.0 if sp2 < 1e-12 else (vx * ay - vy * ax) / sp2
+    return math.atan2(vy, vx), math.sqrt(sp2), rate - f_hat[2]
+
+
+class Kanayama:
+    """
+    Kanayama's controller with the BarrierSMC interface.
+
+    With ``feedforward`` the reference velocity is corrected by the observer's f_hat
+    (feedforward_reference); without, f_hat is not used.
+    """
+
+    def __init__(self, k_x=5.0, k_y=25.0, k_th=10.0, limits=None, feedforward=False):
         self.k_x, self.k_y, self.k_th = float(k_x), float(k_y), float(k_th)
         self.limits = limits or Limits()
+        self.feedforward = bool(feedforward)
+        self.gains = ()
         self.reset()
+
+    def hold(self, v=0.0, omega=0.0):
+        """Record a command sent by someone else (a stop)."""
+        self.v_prev, self.omega_prev = float(v), float(omega)
 
     gain_caps = 0
     barrier_exits = 0
@@ -56,7 +85,12 @@ class Kanayama:
 
     def compute(self, q, ref, f_hat, tau):
         """Return the ControlOutput; s holds the world-frame errors against the path heading."""
-        v, omega, _ = kanayama_law(q, ref, self.k_x, self.k_y, self.k_th)
+        if self.feedforward:
+            heading, speed, rate = feedforward_reference(ref, f_hat)
+            v, omega, _ = kanayama_law(q, ref, self.k_x, self.k_y, self.k_th,
+                                       heading, speed, rate)
+        else:
+            v, omega, _ = kanayama_law(q, ref, self.k_x, self.k_y, self.k_th)
         v, omega, clipped = self.limits.apply(v, omega, self.v_prev, self.omega_prev, tau)
         self.clips += clipped
         self.v_prev, self.omega_prev = v, omega

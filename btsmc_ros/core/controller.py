@@ -1,17 +1,34 @@
 """
-Barrier sliding mode controller (SPEC section 4).
+Barrier sliding mode controller: the paper's law and the real-robot form of it.
 
-Sliding variables and control law, with f_hat from the learning observer:
+Sliding variables and position channels, with f_hat from the learning observer:
 
     s1 = x - x_d,  s2 = y - y_d
-    u1 = xd_dot - f1_hat - K(t, s1) sw(s1)
-    u2 = yd_dot - f2_hat - K(t, s2) sw(s2)
-    theta_d = atan2(u2, u1),  v = hypot(u1, u2)
-    s3 = wrap(theta - theta_d)
-    omega = thetad_dot - f3_hat - K(t, s3) sw(s3)
+    u_i = xd_dot_i - f_hat_i - k_p s_i - K(t, s_i) sw(s_i)          (i = 1, 2)
 
-The paper writes v = u1 / cos(theta_d); that equals hypot(u1, u2) but is singular at
-u1 = 0, so hypot is used. thetad_dot comes from a numerical differentiator.
+``theta_d = 'full'`` is the paper's law as written (k_p = 0 there):
+
+    theta_d = atan2(u2, u1),  v = hypot(u1, u2)
+
+``theta_d = 'smooth'`` forms the desired heading from the smooth part only, so that the
+switching terms never turn it, and puts the whole (u1, u2) into a signed speed along
+the heading (a robot that overshoots backs up instead of turning round):
+
+    a_i = xd_dot_i - f_hat_i - k_p s_i,   theta_d = atan2(a2, a1)
+    v = u1 cos(theta) + u2 sin(theta)
+
+Heading channel, both forms:
+
+    s3 = wrap(theta - theta_d)
+    omega = thetad_dot - f3_hat - k_theta s3 - K(t, s3) sw(s3)
+
+thetad_dot comes from a numerical differentiator of theta_d ('filter', 'levant'), or,
+for the smooth form, analytically ('analytic'): d/dt atan2(a2, a1) with
+a_dot = xd_ddot - k_p (p_dot - xd_dot), p_dot estimated as v h(theta) + f_hat.
+Nothing measured is differenced, so odometry noise is not amplified by 1/tau.
+
+Anti-windup: while the previous command was limited, the gains do not adapt
+(``freeze_when_limited``); the limits themselves are applied last (limits.py).
 """
 
 from dataclasses import dataclass, field
@@ -23,6 +40,8 @@ from .limits import Limits
 from .model import wrap
 from .switching import MODES, switching_term
 
+THETA_D_FORMS = ('full', 'smooth')
+SPEED_FLOOR = 0.05  # m/s: below this |w| the path tangent steers the desired heading
 
 # Layout of the controller_state topic (std_msgs/Float64MultiArray), one definition for
 # the node that writes it and the report that reads it.
@@ -45,9 +64,24 @@ class ControlOutput:
     clipped: bool = False
 
 
+def reachable(fb, s, acc_max):
+    """
+    Limit a feedback rate fb on an error s to what an acceleration limit can stop in time.
+
+    A robot that may change its rate by at most acc_max (per second) can remove an
+    error s without overshoot only at rates up to sqrt(2 acc_max |s|); a larger
+    correction overshoots and, with the rate limit in the loop, becomes a limit cycle.
+    Half that braking distance is kept for the delay. acc_max = 0: no limit.
+    """
+    if acc_max <= 0.0:
+        return fb
+    cap = math.sqrt(acc_max * abs(s))
+    return max(-cap, min(cap, fb))
+
+
 class BarrierSMC:
     """
-    The barrier SMC (or, with ClassicAdaptiveGain, the ASMC baseline).
+    The barrier SMC (or, with ClassicAdaptiveGain / FixedGain, the ASMC / fixed baselines).
 
     Parameters
     ----------
@@ -57,31 +91,62 @@ class BarrierSMC:
         'implicit', 'sign' or 'sat' (see switching.py).
     phi : float
         Boundary-layer width for 'sat' (m or rad).
-    rate : object
-        theta_d differentiator with ``update(angle, tau)`` (differentiator.py).
+    rate : object or None
+        theta_d differentiator with ``update(angle, tau)`` (differentiator.py); None for
+        the analytic rate of the smooth form.
     limits : Limits
         Optional velocity and acceleration limits.
+    theta_d : str
+        'full' (the paper's) or 'smooth' (see the module docstring).
+    k_p : float
+        Linear position gain (1/s).
+    k_theta : float
+        Linear heading gain (1/s).
+    max_slope : float
+        Largest slope K / phi of the 'sat' boundary layer (1/s); 0 = no bound. The layer
+        widens to K / max_slope when the gain grows, so the loop gain stays one that a
+        robot with lag and delay can follow.
+    freeze_when_limited : bool
+        Hold the gains while the last command was limited (anti-windup).
 
     """
 
-    def __init__(self, gains, switching, phi, rate, limits=None):
+    def __init__(self, gains, switching, phi, rate, limits=None, theta_d='full', k_p=0.0,
+                 k_theta=0.0, max_slope=0.0, freeze_when_limited=False):
         if switching not in MODES:
             raise ValueError(f'switching mode must be one of {MODES}, got {switching!r}')
+        if theta_d not in THETA_D_FORMS:
+            raise ValueError(f'theta_d must be one of {THETA_D_FORMS}, got {theta_d!r}')
+        if rate is None and theta_d != 'smooth':
+            raise ValueError("the analytic theta_d rate needs theta_d='smooth'")
         self.gains = list(gains)
         self.switching = switching
         self.phi = float(phi)
         self.rate = rate
         self.limits = limits or Limits()
+        self.theta_d_form = theta_d
+        self.k_p, self.k_theta = float(k_p), float(k_theta)
+        self.max_slope = float(max_slope)
+        self.freeze_when_limited = bool(freeze_when_limited)
         self.reset()
 
     def reset(self):
         """Gains back to the reaching phase, differentiator and last command cleared."""
         for g in self.gains:
             g.reset()
-        self.rate.reset()
+        if self.rate is not None:
+            self.rate.reset()
         self.v_prev = 0.0
         self.omega_prev = 0.0
+        self.theta_d_prev = None
+        self.sigma = 1.0
+        self.limited = False
         self.clips = 0
+
+    def hold(self, v=0.0, omega=0.0):
+        """Record a command sent by someone else (a stop): the rate limits start from it."""
+        self.v_prev, self.omega_prev = float(v), float(omega)
+        self.limited = False
 
     @property
     def gain_caps(self):
@@ -93,24 +158,92 @@ class BarrierSMC:
         """Count the times any channel's |s| reached eps in the barrier phase."""
         return sum(g.exits for g in self.gains)
 
+    def _switch(self, K, s, tau):
+        phi = self.phi
+        if self.switching == 'sat' and self.max_slope > 0.0:
+            phi = max(phi, K / self.max_slope)
+        return switching_term(self.switching, K, s, tau, phi)
+
+    @staticmethod
+    def _gain(g, s, tau, frozen):
+        # A frozen gain still changes phase with |s|; it only stops integrating.
+        return g.update(s, 0.0 if frozen else tau)
+
     def compute(self, q, ref, f_hat, tau):
         """Return the ControlOutput for state q (3,), ReferenceSample ref, f_hat (3,), tau (s)."""
-        sw, phi = self.switching, self.phi
         gx, gy, gth = self.gains
+        frozen = self.freeze_when_limited and self.limited
         s1 = q[0] - ref.pos[0]
         s2 = q[1] - ref.pos[1]
-        k1 = gx.update(s1, tau)
-        k2 = gy.update(s2, tau)
-        u1 = ref.vel[0] - f_hat[0] - switching_term(sw, k1, s1, tau, phi)
-        u2 = ref.vel[1] - f_hat[1] - switching_term(sw, k2, s2, tau, phi)
-        theta_d = math.atan2(u2, u1)
-        v = math.hypot(u1, u2)
-        thetad_dot = self.rate.update(theta_d, tau)
+        k1 = self._gain(gx, s1, tau, frozen)
+        k2 = self._gain(gy, s2, tau, frozen)
+        w1, w2 = self._switch(k1, s1, tau), self._switch(k2, s2, tau)
+        if self.theta_d_form == 'full':
+            u1 = ref.vel[0] - f_hat[0] - self.k_p * s1 - w1
+            u2 = ref.vel[1] - f_hat[1] - self.k_p * s2 - w2
+            theta_d = math.atan2(u2, u1)
+            v = math.hypot(u1, u2)
+            a1 = a2 = 0.0
+        else:
+            c, s = math.cos(q[2]), math.sin(q[2])
+            a1, a2 = self._smooth_direction(q, ref, f_hat, s1, s2)
+            theta_d = math.atan2(a2, a1)
+            # Along the heading: the correction no larger than the robot can brake from.
+            e_along = s1 * c + s2 * s
+            fb_along = (self.k_p * s1 + w1) * c + (self.k_p * s2 + w2) * s
+            v = (ref.vel[0] - f_hat[0]) * c + (ref.vel[1] - f_hat[1]) * s - reachable(
+                fb_along, e_along, self.limits.a_max)
+        if self.rate is None:
+            thetad_dot = self._analytic_rate(q, ref, f_hat, a1, a2)
+        else:
+            thetad_dot = self.rate.update(theta_d, tau)
+        self.theta_d_prev = theta_d
         s3 = wrap(q[2] - theta_d)
-        k3 = gth.update(s3, tau)
-        omega = thetad_dot - f_hat[2] - switching_term(sw, k3, s3, tau, phi)
+        k3 = self._gain(gth, s3, tau, frozen)
+        fb = self.k_theta * s3 + self._switch(k3, s3, tau)
+        if self.theta_d_form == 'smooth':
+            fb = reachable(fb, s3, self.limits.alpha_max)
+        omega = thetad_dot - f_hat[2] - fb
         v, omega, clipped = self.limits.apply(v, omega, self.v_prev, self.omega_prev, tau)
         self.clips += clipped
+        self.limited = clipped
         self.v_prev, self.omega_prev = v, omega
         return ControlOutput(v, omega, np.array([s1, s2, s3]), theta_d, thetad_dot,
                              np.array([k1, k2, k3]), (gx.phase, gy.phase, gth.phase), clipped)
+
+    def _smooth_direction(self, q, ref, f_hat, s1, s2):
+        """
+        Return the direction (a1, a2) the heading should take: sigma w + beta t_r.
+
+        w = xd_dot - f_hat - k_p s is the velocity the wheels must add; the robot faces
+        along it, or against it (sigma = -1, driving backwards) when w points back along
+        the path (a push from behind faster than the reference). Where |w| falls below
+        SPEED_FLOOR the path tangent t_r is blended in, so that a vanishing w does not
+        leave the heading to the noise.
+        """
+        w1 = ref.vel[0] - f_hat[0] - self.k_p * s1
+        w2 = ref.vel[1] - f_hat[1] - self.k_p * s2
+        sp = math.hypot(ref.vel[0], ref.vel[1])
+        if sp > 1e-6:
+            t1, t2 = ref.vel[0] / sp, ref.vel[1] / sp
+        else:
+            th = q[2] if self.theta_d_prev is None else self.theta_d_prev
+            t1, t2 = math.cos(th), math.sin(th)
+        along = w1 * t1 + w2 * t2
+        # Hysteresis: turn round only when w clearly points the other way.
+        if along * self.sigma < -0.5 * SPEED_FLOOR:
+            self.sigma = -self.sigma
+        beta = max(0.0, SPEED_FLOOR - math.hypot(w1, w2))
+        return self.sigma * w1 + beta * t1, self.sigma * w2 + beta * t2
+
+    def _analytic_rate(self, q, ref, f_hat, a1, a2):
+        n2 = a1 * a1 + a2 * a2
+        if n2 <= SPEED_FLOOR * SPEED_FLOOR:
+            return 0.0
+        # p_dot from the last command and the estimate: no measured quantity differenced.
+        c, s = math.cos(q[2]), math.sin(q[2])
+        pd1 = self.v_prev * c + f_hat[0]
+        pd2 = self.v_prev * s + f_hat[1]
+        da1 = self.sigma * (ref.acc[0] - self.k_p * (pd1 - ref.vel[0]))
+        da2 = self.sigma * (ref.acc[1] - self.k_p * (pd2 - ref.vel[1]))
+        return (a1 * da2 - a2 * da1) / n2

@@ -3,12 +3,15 @@
 import math
 
 from . import disturbances, references
-from .barrier_gain import AdaptiveBarrierGain, ClassicAdaptiveGain
+from .barrier_gain import AdaptiveBarrierGain, ClassicAdaptiveGain, FixedGain
 from .baselines import Kanayama
 from .controller import BarrierSMC
 from .differentiator import make_differentiator
 from .limits import Limits
 from .observer import LearningObserver, NullObserver
+from .robots import DiffDriveRobot, UnicycleRobot
+
+GAIN_LAWS = {'barrier': AdaptiveBarrierGain, 'classic': ClassicAdaptiveGain, 'fixed': FixedGain}
 
 
 def make_observer(p):
@@ -27,21 +30,40 @@ def make_limits(p):
 
 
 def make_gain(p):
-    """Build one channel's gain: the adaptive barrier gain, or the classic one (gain.law)."""
-    cls = AdaptiveBarrierGain if p['gain.law'] == 'barrier' else ClassicAdaptiveGain
-    return cls(adaptation_rate=p['gain.adaptation_rate'], K_a0=p['gain.K_a0'], F=p['gain.F'],
-               eps=p['gain.eps'], barrier=p['gain.barrier'], K_max=p['gain.K_max'])
+    """Build one channel's gain: adaptive barrier, classic adaptive or fixed (gain.law)."""
+    return GAIN_LAWS[p['gain.law']](
+        adaptation_rate=p['gain.adaptation_rate'], K_a0=p['gain.K_a0'], F=p['gain.F'],
+        eps=p['gain.eps'], barrier=p['gain.barrier'], K_max=p['gain.K_max'])
 
 
 def make_controller(p):
-    """Build the tracking controller named by controller.type."""
-    if p['controller.type'] == 'kanayama':
+    """Build the tracking law named by controller.type."""
+    if p['controller.type'] in ('kanayama', 'kanayama_ff'):
         return Kanayama(p['kanayama.k_x'], p['kanayama.k_y'], p['kanayama.k_th'],
-                        make_limits(p))
-    rate = make_differentiator(p['theta_d_rate.method'], p['theta_d_rate.time_constant'],
-                               p['theta_d_rate.lipschitz'])
+                        make_limits(p), feedforward=p['controller.type'] == 'kanayama_ff')
+    method = p['theta_d_rate.method']
+    rate = None if method == 'analytic' else make_differentiator(
+        method, p['theta_d_rate.time_constant'], p['theta_d_rate.lipschitz'])
     return BarrierSMC([make_gain(p) for _ in range(3)], p['switching.mode'],
-                      p['switching.phi'], rate, make_limits(p))
+                      p['switching.phi'], rate, make_limits(p), theta_d=p['control.theta_d'],
+                      k_p=p['control.k_p'], k_theta=p['control.k_theta'],
+                      max_slope=p['switching.max_slope'],
+                      freeze_when_limited=p['gain.freeze_when_limited'])
+
+
+def make_robot(p):
+    """Build the simulated robot named by robot.model, at sim.initial_pose."""
+    dist = make_disturbance(p)
+    if p['robot.model'] == 'unicycle':
+        return UnicycleRobot(p['sim.initial_pose'], dist, p['sim.max_step'], p['robot.delay'])
+    return DiffDriveRobot(
+        p['sim.initial_pose'], dist, wheel_radius=p['robot.wheel_radius'],
+        track=p['robot.track'], radius_error=p['robot.radius_error'],
+        track_error=p['robot.track_error'], mass=p['robot.mass'], inertia=p['robot.inertia'],
+        servo_time_constant=p['robot.servo_time_constant'], torque_max=p['robot.torque_max'],
+        lateral_damping=p['robot.lateral_damping'], push=p['push.force'],
+        push_start=p['push.start'], push_end=p['push.end'] or math.inf,
+        max_step=p['sim.max_step'], delay=p['robot.delay'])
 
 
 def disturbance_spec(p):

@@ -98,9 +98,24 @@ class LearningObserver:
         self.samples += 1
         return self.f_hat.copy()
 
+    def estimate(self, blend=0.0):
+        """
+        Return the filtered pose: position q_hat_k + blend e_k, heading measured; shape (3,).
+
+        q_hat_k is the observer's prediction of this sample; blend = 1 gives the
+        measurement back, 0 the prediction (odometry noise filtered by L tau). The
+        heading is the measured one: a lagging heading in the law makes the
+        rate-limited heading loop oscillate, and heading noise is what odometry has least.
+        """
+        q = self.q_hat + blend * self.e
+        q[2] = self.q_prev[2]  # heading as measured: its noise is small, its lag is not
+        return q
+
 
 class NullObserver:
     """No observer: f_hat = 0 (the 'no observer' baseline)."""
+
+    samples = 0
 
     def reset(self):
         """Nothing to forget."""

@@ -104,8 +104,8 @@ SPECS = {p.name: p for p in [
        0.0, 1e4),
     _p('observer.k1', 'float', 'learning forgetting factor k1 (1 removes the bias)', 0.0, 1.0),
     # Adaptive barrier gain (SPEC section 4).
-    _p('gain.law', 'str', 'barrier (proposed) or classic adaptive SMC (ASMC baseline)',
-       choices=('barrier', 'classic')),
+    _p('gain.law', 'str', 'barrier (proposed), classic adaptive SMC (ASMC baseline) or '
+       'fixed (K = K_a0, no adaptation)', choices=('barrier', 'classic', 'fixed')),
     _p('gain.adaptation_rate', 'float', 'Kbar: dK_a/dt = Kbar |s| in the reaching phase',
        0.0, 1e7),
     _p('gain.K_a0', 'float', 'initial reaching-phase gain K_a(0)', POS, 1e7),
@@ -114,12 +114,27 @@ SPECS = {p.name: p for p in [
     _p('gain.barrier', 'str', 'barrier function: F/(eps-|s|) or F|s|/(eps-|s|)',
        choices=('definite', 'semidefinite')),
     _p('gain.K_max', 'float', 'cap on every channel gain', POS, 1e9),
+    _p('gain.freeze_when_limited', 'bool', 'anti-windup: hold the gains while the last '
+       'command was limited'),
     # Switching and theta_d rate.
     _p('switching.mode', 'str', 'switching function: implicit, sign (paper) or sat',
        choices=('implicit', 'sign', 'sat')),
     _p('switching.phi', 'float', 'boundary-layer width for sat (m or rad)', POS, 10.0),
-    _p('theta_d_rate.method', 'str', 'theta_d differentiator',
-       choices=('filter', 'levant', 'none')),
+    _p('switching.max_slope', 'float', 'sat: largest slope K/phi of the boundary layer '
+       '(1/s), the layer widening as K grows; 0 = no bound', 0.0, 1e6),
+    # Control-law form (controller.py).
+    _p('control.theta_d', 'str', 'desired heading from the full (u1, u2) with v = hypot '
+       '(the paper) or from the smooth part with a signed v along the heading',
+       choices=('full', 'smooth')),
+    _p('control.state', 'str', 'pose the law acts on: the measured odometry, or the '
+       "learning observer's estimate (odometry noise filtered)",
+       choices=('measured', 'estimate')),
+    _p('control.blend', 'float', 'estimate: share of the measurement in the pose '
+       '(q_hat + blend (q - q_hat)); 1 = measured', 0.0, 1.0),
+    _p('control.k_p', 'float', 'linear position gain k_p (1/s)', 0.0, 1e4),
+    _p('control.k_theta', 'float', 'linear heading gain k_theta (1/s)', 0.0, 1e4),
+    _p('theta_d_rate.method', 'str', 'theta_d rate: differentiators, analytic (smooth form '
+       'only) or none', choices=('filter', 'levant', 'analytic', 'none')),
     _p('theta_d_rate.time_constant', 'float', 'low-pass time constant of the filter (s)',
        0.0, 10.0),
     _p('theta_d_rate.lipschitz', 'float', 'Levant bound on |theta_d second derivative| '
@@ -129,8 +144,16 @@ SPECS = {p.name: p for p in [
     _p('limits.omega_max', 'float', 'max |omega| (rad/s), 0 = none', 0.0, 1e3),
     _p('limits.a_max', 'float', 'max |dv/dt| (m/s^2), 0 = none', 0.0, 1e4),
     _p('limits.alpha_max', 'float', 'max |domega/dt| (rad/s^2), 0 = none', 0.0, 1e4),
+    # The robot's command path as the controller models it (actuation.py).
+    _p('compensation.delay', 'float', 'transport delay of cmd_vel to the wheels (s), '
+       'rounded to whole odometry periods of 1/expected_rate: the observer uses the command '
+       'that acted, the pose is predicted over the commands in flight', 0.0, 10.0),
+    _p('compensation.lag', 'float', "velocity time constant of the robot's servos (s), "
+       'for the same model; 0 = none', 0.0, 10.0),
     # Controller choice (baselines) and Kanayama gains.
-    _p('controller.type', 'str', 'tracking law', choices=('barrier_smc', 'kanayama')),
+    _p('controller.type', 'str', 'tracking law: the barrier SMC, Kanayama (1990), or '
+       "Kanayama with the observer's feed-forward",
+       choices=('barrier_smc', 'kanayama', 'kanayama_ff')),
     _p('kanayama.k_x', 'float', 'Kanayama k_x (1/s)', 0.0, 1e4),
     _p('kanayama.k_y', 'float', 'Kanayama k_y (1/m^2)', 0.0, 1e4),
     _p('kanayama.k_th', 'float', 'Kanayama k_theta (1/m)', 0.0, 1e4),
@@ -153,6 +176,25 @@ SPECS = {p.name: p for p in [
     _p('sim.max_step', 'float', 'largest plant integration sub-step (s)', 1e-6, 1.0),
     _p('sim.odom_noise_std', 'float[3]', 'odometry noise std [m, m, rad]', 0.0, 1e3),
     _p('sim.seed', 'int', 'seed for odometry noise', 0, 2**31 - 1),
+    # Simulated robot (robots.py): the paper's unicycle or a wheel-level diff drive.
+    _p('robot.model', 'str', 'simulated robot', choices=('unicycle', 'diff_drive')),
+    _p('robot.delay', 'int', 'transport delay of commands (control samples)', 0, 100),
+    _p('robot.wheel_radius', 'float', 'nominal wheel radius (m)', POS, 10.0),
+    _p('robot.track', 'float', 'nominal track, wheel to wheel (m)', POS, 100.0),
+    _p('robot.radius_error', 'float[2]', 'true radius error of the left, right wheel '
+       '(fraction)', -0.5, 0.5),
+    _p('robot.track_error', 'float', 'true track error (fraction)', -0.5, 0.5),
+    _p('robot.mass', 'float', 'mass (kg)', POS, 1e5),
+    _p('robot.inertia', 'float', 'yaw inertia (kg m^2)', POS, 1e6),
+    _p('robot.servo_time_constant', 'float', 'wheel velocity servo time constant (s); '
+       '0 = ideal', 0.0, 10.0),
+    _p('robot.torque_max', 'float', 'wheel torque limit (N m); 0 = none', 0.0, 1e5),
+    _p('robot.lateral_damping', 'float', 'sideways tyre force per sliding speed (N s/m); '
+       '0 = no sliding', 0.0, 1e7),
+    _p('push.force', 'float[3]', 'world-frame push on the diff drive [Fx (N), Fy (N), '
+       'Mz (N m)]', -1e5, 1e5),
+    _p('push.start', 'float', 'push onset (s)', 0.0, 1e9),
+    _p('push.end', 'float', 'push end (s); 0 = never', 0.0, 1e9),
     _p('disturbance.type', 'str', 'injected disturbance profile',
        choices=('paper', 'none', 'constant', 'step', 'sinusoid', 'noise')),
     _p('disturbance.start', 'float', 'disturbance onset (s)', 0.0, 1e9),
@@ -200,6 +242,12 @@ SPECS = {p.name: p for p in [
        default=True),
     _p('diagnostics_period', 'float', 'period of /diagnostics (s, node clock)', 0.01, 3600.0,
        default=1.0),
+    _p('diagnostics.band_time', 'float', 'WARN when a position |s| stays above eps this long '
+       '(s)', 0.0, 3600.0, default=1.0),
+    _p('diagnostics.limited_share', 'float', 'WARN when more than this share of the last '
+       "second's commands were limited", 0.0, 1.0, default=0.5),
+    _p('diagnostics.error_limit', 'float', 'ERROR when the position error exceeds this (m)',
+       POS, 1e6, default=0.5),
     _p('clock.mode', 'str', 'sim_robot time: realtime (system clock), scaled (simulated '
        'time at rate_factor), lockstep (advance once the command for the step arrived)',
        choices=('realtime', 'scaled', 'lockstep'), default='realtime'),

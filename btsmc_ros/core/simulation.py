@@ -1,22 +1,22 @@
 """
-Offline closed-loop simulation of plant, observer and controller.
-
-The control rate is separate from the plant's integration step; odometry noise optional.
+Offline closed-loop simulation: a simulated robot and the tracking loop.
 
 Per control sample k at t_k = k tau:
-    measure q_k (plus noise) -> f_hat_k = observer.update(q_k, u_{k-1}, tau)
-    -> u_k = controller.compute(q_k, ref(t_k), f_hat_k, tau) -> plant holds u_k for tau.
+    measure q_k (plus noise) -> loop.step(t_k, q_k) (observer, prediction, law, limits)
+    -> the robot receives u_k (and applies it after its own delay) over tau.
 This is the order the ROS node set runs in lockstep, so both give the same figures.
+The robot is integrated at sim.max_step; robot.model picks the paper's unicycle or the
+wheel-level differential drive (robots.py).
 """
 
 from dataclasses import dataclass, field
-import math
 
 import numpy as np
 
 from . import factory
 from .metrics import compute_metrics
-from .model import Plant, wrap_angle
+from .model import wrap_angle
+from .tracking import TrackingLoop
 
 DIVERGED_ERROR = 1e3  # m or rad: a run past this is reported as diverged and stopped
 
@@ -42,6 +42,8 @@ class SimResult:
     barrier_exits: int = 0
     clips: int = 0
     params: dict = field(default_factory=dict)
+    limited: np.ndarray = None  # (N,) bool, the command was limited
+    health: np.ndarray = None   # (N,) level 0 OK, 1 WARN, 2 ERROR
 
     @property
     def errors(self):
@@ -57,12 +59,18 @@ class SimResult:
         return np.column_stack([self.q[:, 0] - self.ref[:, 0], self.q[:, 1] - self.ref[:, 1],
                                 th])
 
+    @property
+    def position_error(self):
+        """Return |p - p_d| of the true pose against the reference at the same time (N,)."""
+        return np.hypot(self.q[:, 0] - self.ref[:, 0], self.q[:, 1] - self.ref[:, 1])
+
     def metrics(self, onset=None, eps=None):
         """Section-6 metrics of this run, plus the event counts and divergence flag."""
         p = self.params
         onset = p.get('disturbance.start', 30.0) if onset is None else onset
         eps = p.get('gain.eps', 0.05) if eps is None else eps
-        e = self.path_errors if p.get('controller.type') == 'kanayama' else self.errors
+        kan = str(p.get('controller.type', '')).startswith('kanayama')
+        e = self.path_errors if kan else self.errors
         end = p.get('sim.duration', float(self.t[-1]) if self.t.size else 0.0)
         m = compute_metrics(self.t, e, self.v, self.omega, self.f, self.f_hat, onset=onset,
                             eps=eps, f_window=(onset + 1.0, end), end=end)
@@ -77,28 +85,28 @@ def simulate(params, progress=None):
     Run the scenario described by the flat parameter dict ``params`` (params.py).
 
     Returns a SimResult; a diverging run stops early with ``diverged=True`` and keeps
-    its samples up to that point.
+    its samples up to that point. The reference recorded per sample is the one at the
+    sample's own time (what the robot is judged against), not the predicted one.
     """
-    p = params
-    rate = p['sim.rate']
+    p = dict(params)
+    rate = p['expected_rate'] = p['sim.rate']  # the loop runs at the odometry rate
     tau = 1.0 / rate
     n = int(round(p['sim.duration'] * rate)) + 1
-    dist = factory.make_disturbance(p)
+    robot = factory.make_robot(p)
     ref = factory.make_reference(p)
-    obs = factory.make_observer(p)
-    ctl = factory.make_controller(p)
-    plant = Plant(p['sim.initial_pose'], dist, p['sim.max_step'])
+    loop = TrackingLoop(p, observer=p['observer.type'] != 'none')
     noise_std = np.asarray(p['sim.odom_noise_std'], dtype=float)
     rng = np.random.default_rng(p['sim.seed'])
     use_noise = bool(np.any(noise_std > 0.0))
     ts = np.arange(n) * tau
-    f_all = dist.values(ts)
+    f_all = robot.disturbance.values(ts)
 
     cols = {k: np.zeros((n, 3)) for k in ('q', 'q_meas', 'f_hat', 'K', 'phase')}
     refp = np.zeros((n, 2))
     theta_d, heading, v_arr, w_arr = (np.zeros(n) for _ in range(4))
-    u_prev = (0.0, 0.0)
-    q = plant.q.copy()
+    limited = np.zeros(n, dtype=bool)
+    health = np.zeros(n, dtype=np.int8)
+    q = robot.q.copy()
     diverged = False
     k = 0
     for k in range(n):
@@ -106,23 +114,25 @@ def simulate(params, progress=None):
         qm = q + rng.normal(0.0, noise_std) if use_noise else q
         if use_noise:
             qm[2] = wrap_angle(qm[2])
-        f_hat = obs.update(qm, u_prev, tau)
+        st = loop.step(t, qm)
+        out = st.out
         r = ref.sample(t)
-        out = ctl.compute(qm, r, f_hat, tau)
-        cols['q'][k], cols['q_meas'][k], cols['f_hat'][k] = q, qm, f_hat
-        cols['K'][k], cols['phase'][k] = out.K, out.phase
-        refp[k], theta_d[k], heading[k] = r.pos, out.theta_d, r.heading
-        v_arr[k], w_arr[k] = out.v, out.omega
-        if not (math.isfinite(out.v) and math.isfinite(out.omega)) or np.any(
-                np.abs(out.s[:2]) > DIVERGED_ERROR):
+        cols['q'][k], cols['q_meas'][k], cols['f_hat'][k] = q, qm, st.f_hat
+        refp[k], heading[k] = r.pos, r.heading
+        v_arr[k], w_arr[k] = st.v, st.omega
+        if out is not None:
+            cols['K'][k], cols['phase'][k], theta_d[k] = out.K, out.phase, out.theta_d
+            limited[k] = out.clipped
+        health[k] = loop.health.level
+        if not st.ok or np.any(np.abs(q[:2] - r.pos) > DIVERGED_ERROR):
             diverged = True
             break
-        u_prev = (out.v, out.omega)
-        q = plant.advance(t, u_prev, tau)
+        q = robot.step(t, (st.v, st.omega), tau)
         if progress is not None and k % 1000 == 0:
             progress(k / n)
     m = k + 1
+    ctl = loop.ctl
     return SimResult(ts[:m], cols['q'][:m], cols['q_meas'][:m], refp[:m], theta_d[:m],
                      heading[:m], f_all[:m], cols['f_hat'][:m], v_arr[:m], w_arr[:m],
                      cols['K'][:m], cols['phase'][:m], diverged, ctl.gain_caps,
-                     ctl.barrier_exits, ctl.clips, dict(p))
+                     ctl.barrier_exits, ctl.clips, dict(p), limited[:m], health[:m])

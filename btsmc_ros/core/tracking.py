@@ -1,0 +1,198 @@
+"""
+The tracking loop: one odometry sample in, one command out. No ROS.
+
+Everything the controller node and the offline simulation do per sample lives here, so
+both behave alike and the safety behaviour is tested without DDS:
+
+- validity: a non-finite pose stops the robot; a stamp that goes backwards a little is
+  refused (stop); far back (more than ``odom_timeout``) is a time jump and a gap forward
+  is a gap: both give a clean start (gains, observer, command model reset);
+- tau from the stamps (the first sample uses 1 / expected_rate); the observer restarts
+  over an interval longer than ``observer.max_tau`` (its discrete update is unstable
+  there);
+- f_hat from the loop's own learning observer, driven by the velocity that acted over
+  the interval (actuation.py), or from outside (an observer node);
+- the reference from outside, or from reference.* with time starting at the first
+  sample; both sampled ``compensation.delay`` samples ahead, where the pose is predicted;
+- the control law (controller.py or a baseline) and its limits;
+- enable/disable: while disabled (and on every refused sample) zero is sent, and the
+  command model, the rate limits and the observer are told so, so that nothing learned
+  from a command that never acted is fed forward on re-enable;
+- health (health.py) and per-reason counters.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from . import factory
+from .actuation import CommandModel
+from .health import Health
+from .observer import NullObserver
+from .references import ReferenceSample
+
+COUNTERS = ('nonfinite_odom', 'stamp_backwards', 'time_jumps', 'gaps', 'nonfinite_cmd',
+            'observer_resets', 'disabled_steps', 'steps')
+
+
+@dataclass
+class Step:
+    """What the loop did with one sample."""
+
+    v: float
+    omega: float
+    status: str                 # 'ok', 'disabled', or why the sample was refused
+    out: object = None          # ControlOutput when the law ran
+    f_hat: np.ndarray = None
+    ref: ReferenceSample = None  # the reference the law tracked (at the predicted time)
+    q_pred: np.ndarray = None
+
+    @property
+    def ok(self):
+        """True when the law produced this command."""
+        return self.status == 'ok'
+
+
+def delay_samples(p):
+    """compensation.delay (s) in whole odometry periods of 1 / expected_rate."""
+    return int(round(p['compensation.delay'] * p['expected_rate']))
+
+
+def shifted(ref, h):
+    """Extrapolate a ReferenceSample h seconds ahead (second order)."""
+    if h == 0.0:
+        return ref
+    return ReferenceSample(ref.t + h, ref.pos + h * ref.vel + 0.5 * h * h * ref.acc,
+                           ref.vel + h * ref.acc, ref.acc)
+
+
+class TrackingLoop:
+    """
+    The controller's per-sample loop, built from a flat validated parameter dict.
+
+    Parameters
+    ----------
+    params : dict
+        As params.load_preset returns (observer.*, gain.*, switching.*, control.*,
+        compensation.*, limits.*, controller.type, reference.*, diagnostics.*,
+        odom_timeout, expected_rate, observer.max_tau).
+    observer : bool
+        Run the loop's own learning observer (False: f_hat comes with each sample, or
+        is zero when none is given).
+
+    """
+
+    def __init__(self, params, observer=True):
+        self.p = dict(params)
+        p = self.p
+        self.ctl = factory.make_controller(p)
+        self.obs = factory.make_observer(p) if observer else NullObserver()
+        self.ref = factory.make_reference(p)
+        self.model = CommandModel(delay_samples(p), p['compensation.lag'])
+        self.health = Health(p['gain.eps'], p['diagnostics.band_time'],
+                             p['diagnostics.limited_share'], p['diagnostics.error_limit'])
+        self.counts = dict.fromkeys(COUNTERS, 0)
+        self.enabled = True
+        self.origin = None
+        self.last_t = None
+        self.last = None
+        self.events = []  # (what, why) of clean starts since the caller last looked
+
+    # -- state -----------------------------------------------------------------------------
+    def clean_start(self, why, restart_reference=False):
+        """Reset gains, observer, command model and health; optionally restart time."""
+        self.ctl.reset()
+        self.obs.reset()
+        self.model.reset()
+        self.health.reset()
+        self.last_t = None
+        if restart_reference:
+            self.origin = None
+        self.events.append(('clean_start', why))
+
+    def set_enabled(self, enabled):
+        """Enable or disable; disabling sends zero from the next sample on."""
+        enabled = bool(enabled)
+        if enabled and not self.enabled:
+            # The robot was held at zero: start from rest and learn afresh.
+            self.ctl.reset()
+            self.obs.reset()
+            self.model.reset()
+            self.health.reset()
+        self.enabled = enabled
+
+    def stopped(self):
+        """Tell the loop that zero was sent outside step() (a time-out): nothing in flight."""
+        self.model.hold((0.0, 0.0))
+        self.ctl.hold(0.0, 0.0)
+
+    def _refuse(self, status, counter):
+        self.counts[counter] += 1
+        self.stopped()
+        return Step(0.0, 0.0, status)
+
+    # -- the step ----------------------------------------------------------------------------
+    def step(self, t, q, f_hat=None, ref=None):
+        """
+        Process the odometry sample q = [x, y, theta] (m, m, rad) stamped t (s).
+
+        ``f_hat`` (3,) from an observer node, when there is one; ``ref`` a ReferenceSample
+        at time t from a reference node, when there is one. Returns a Step.
+        """
+        p = self.p
+        q = np.asarray(q, dtype=float)
+        if not np.all(np.isfinite(q)) or not math.isfinite(t):
+            return self._refuse('non-finite odometry', 'nonfinite_odom')
+        limit = p['odom_timeout']
+        if self.last_t is not None and t <= self.last_t:
+            if self.last_t - t <= limit:
+                return self._refuse('odometry stamp went backwards', 'stamp_backwards')
+            self.counts['time_jumps'] += 1
+            self.clean_start(f'time jumped back {self.last_t - t:.3f} s',
+                             restart_reference=True)
+        elif self.last_t is not None and t - self.last_t > limit:
+            self.counts['gaps'] += 1
+            self.clean_start(f'odometry gap of {t - self.last_t:.3f} s')
+        if self.origin is None:
+            self.origin = t
+        tau = 1.0 / p['expected_rate'] if self.last_t is None else t - self.last_t
+        self.last_t = t
+        acted = self.model.advance(tau)
+        if tau > p['observer.max_tau'] and self.obs.samples:
+            self.counts['observer_resets'] += 1
+            self.obs.reset()
+        own = self.obs.update(q, acted, tau)
+        f_hat = own if f_hat is None else np.asarray(f_hat, dtype=float)
+        if not self.enabled:
+            self.counts['disabled_steps'] += 1
+            self.stopped()
+            return Step(0.0, 0.0, 'disabled', f_hat=f_hat)
+        horizon = self.model.delay * tau
+        q_ctl = q
+        if p.get('control.state', 'measured') == 'estimate' and self.obs.samples > 1:
+            q_ctl = self.obs.estimate(p.get('control.blend', 0.0))
+        q_pred, _ = self.model.predict(q_ctl, f_hat, tau)
+        if ref is None:
+            r = self.ref.sample(t - self.origin + horizon)
+        else:
+            r = shifted(ref, horizon)
+        out = self.ctl.compute(q_pred, r, f_hat, tau)
+        if not (math.isfinite(out.v) and math.isfinite(out.omega)):
+            self.counts['nonfinite_cmd'] += 1
+            self.clean_start('non-finite command')
+            self.stopped()
+            return Step(0.0, 0.0, 'non-finite command', out, f_hat, r, q_pred)
+        self.model.send((out.v, out.omega))
+        self.counts['steps'] += 1
+        gains = self.ctl.gains if hasattr(self.ctl, 'gains') else ()
+        k_max = min((getattr(g, 'K_max', math.inf) for g in gains), default=math.inf)
+        self.health.update(t, out.s, out.clipped, out.K, k_max)
+        self.last = Step(out.v, out.omega, 'ok', out, f_hat, r, q_pred)
+        return self.last
+
+    def state_row(self, t, step):
+        """Return the controller_state row (controller.STATE_FIELDS) of a Step at time t (s)."""
+        out, r = step.out, step.ref
+        return [t, *out.s, out.theta_d, out.thetad_dot, *out.K, *out.phase, step.v,
+                step.omega, *step.f_hat, r.pos[0], r.pos[1], float(out.clipped)]
