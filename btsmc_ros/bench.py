@@ -9,6 +9,7 @@ the same figures (schema in docs/results.md).
 
 import argparse
 from concurrent.futures import as_completed, ProcessPoolExecutor
+import functools
 import itertools
 import json
 import math
@@ -105,6 +106,61 @@ def machine():
             f', {platform.system()} {platform.release()}')
 
 
+def _pool_map(fn, runs, jobs):
+    """Run fn over runs on a process pool, showing progress on stderr; keep the order."""
+    records = [None] * len(runs)
+    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+        futs = {pool.submit(fn, r): i for i, r in enumerate(runs)}
+        done = 0
+        for fut in as_completed(futs):
+            i = futs[fut]
+            records[i] = fut.result()
+            done += 1
+            bar = '#' * (20 * done // len(runs))
+            sys.stderr.write(f'\r[{bar:<20}] {done}/{len(runs)} {runs[i]["name"]:<44}')
+            sys.stderr.flush()
+    return records
+
+
+def zoo_main(a, ap):
+    """btsmc-bench --zoo: run the robot zoo, print its tables, write JSON."""
+    from . import zoo
+    sel = {}
+    for name, allowed in (('effects', zoo.EFFECTS), ('references', zoo.REFERENCES),
+                          ('disturbances', zoo.DISTURBANCES)):
+        val = getattr(a, name)
+        if val:
+            sel[name] = _parse_list(val)
+            bad = [x for x in sel[name] if x not in allowed]
+            if bad:
+                ap.error(f'--{name}: {bad} not in {tuple(allowed)}')
+    ctl = [c for c in _parse_list(a.controllers) if c in zoo.CONTROLLERS]
+    if a.controllers != ','.join(CONTROLLERS):
+        bad = [c for c in _parse_list(a.controllers) if c not in zoo.CONTROLLERS]
+        if bad:
+            ap.error(f'--controllers: {bad} not in {tuple(zoo.CONTROLLERS)}')
+    else:
+        ctl = None
+    rates = _parse_list(a.rates, float) if a.rates != ','.join(str(int(r)) for r in RATES) \
+        else None
+    runs = zoo.plan(rates=rates, controllers=ctl, **sel)
+    t0 = time.perf_counter()
+    records = _pool_map(zoo.run_one, runs, a.jobs)
+    sys.stderr.write(f'\ndone in {time.perf_counter() - t0:.1f} s on {machine()}\n')
+    print(f'Robot zoo, {len(runs)} runs, measured on {machine()}.')
+    print(zoo.markdown(records))
+    print(zoo.markdown_quality(records))
+    print('\n### Real-robot targets on the "all" rows\n')
+    print('\n'.join(zoo.targets(records)))
+    if a.json:
+        doc = {'zoo': {'duration_s': zoo.DURATION, 'window_s': zoo.WINDOW,
+                       'effects': zoo.EFFECT_TEXT, 'machine': machine()},
+               'runs': [jsonable(r) for r in records]}
+        with open(a.json, 'w') as fh:
+            json.dump(doc, fh, indent=1)
+    return 0
+
+
 def _parse_list(text, cast=str):
     return tuple(cast(x) for x in text.split(',') if x)
 
@@ -123,7 +179,15 @@ def main(argv=None):
     ap.add_argument('--duration', type=float, default=None, help='override scenario length (s)')
     ap.add_argument('--jobs', type=int, default=os.cpu_count() or 1)
     ap.add_argument('--json', default=None, metavar='PATH', help='write the figures as JSON')
+    ap.add_argument('--zoo', action='store_true',
+                    help='the robot zoo instead (docs/robustness.md): every law on robots '
+                    'from the ideal unicycle to a realistic differential drive')
+    ap.add_argument('--effects', default=None, help='zoo: rows, comma separated')
+    ap.add_argument('--references', default=None, help='zoo: references, comma separated')
+    ap.add_argument('--disturbances', default=None, help='zoo: disturbances, comma separated')
     a = ap.parse_args(argv)
+    if a.zoo:
+        return zoo_main(a, ap)
     for name, allowed in (('controllers', CONTROLLERS), ('observers', OBSERVERS),
                           ('presets', None), ('switching', SWITCHING)):
         bad = [x for x in _parse_list(getattr(a, name)) if allowed and x not in allowed]
@@ -138,18 +202,9 @@ def main(argv=None):
                 _parse_list(a.presets), _parse_list(a.switching), _parse_list(a.rates, float))
     if not runs:
         ap.error('no run fits the selection')
-    records = [None] * len(runs)
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=max(1, a.jobs)) as pool:
-        futs = {pool.submit(run_one, r, noise, a.duration): i for i, r in enumerate(runs)}
-        done = 0
-        for fut in as_completed(futs):
-            i = futs[fut]
-            records[i] = fut.result()
-            done += 1
-            bar = '#' * (20 * done // len(runs))
-            sys.stderr.write(f'\r[{bar:<20}] {done}/{len(runs)} {runs[i]["name"]:<44}')
-            sys.stderr.flush()
+    records = _pool_map(functools.partial(run_one, noise_std=noise, duration=a.duration),
+                        runs, a.jobs)
     sys.stderr.write(f'\ndone in {time.perf_counter() - t0:.1f} s on {machine()}\n')
     print(markdown_table(records))
     if a.json:

@@ -77,7 +77,7 @@ class UnicycleRobot:
 
     @property
     def q(self):
-        """True pose [x, y, theta], shape (3,)."""
+        """Return the true pose [x, y, theta], shape (3,)."""
         return self.plant.q
 
     def body_velocity(self, t):

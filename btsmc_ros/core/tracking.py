@@ -50,7 +50,7 @@ class Step:
 
     @property
     def ok(self):
-        """True when the law produced this command."""
+        """Tell whether the law produced this command."""
         return self.status == 'ok'
 
 

@@ -1,0 +1,216 @@
+"""
+The robot zoo: every tracking law on robots from the ideal unicycle to a realistic one.
+
+Rows add one effect at a time to the wheel-level differential drive (robots.py), then all
+of them at once; each runs at 50 and 100 Hz on three references (the real-robot
+preset's 1 m circle, a lemniscate, the paper's curve) under three disturbances (none,
+the paper's kinematic one from 30 s, a push from 10 s). Columns are the tracking laws,
+each from its preset. Figures: max and RMS position error |p - p_d| of the true pose over
+the last 10 s, command total variation, share of limited commands, divergence.
+
+Used by ``btsmc-bench --zoo`` (docs/robustness.md) and by the tests.
+"""
+
+import itertools
+import math
+
+import numpy as np
+
+from .core.params import load_preset
+from .core.references import from_spec
+from .core.simulation import simulate
+
+DURATION = 40.0  # s; the paper's disturbance starts at 30 s, the push at 10 s
+WINDOW = 10.0    # s at the end over which the errors are taken
+NOISE = [0.002, 0.002, 0.002]
+CALIBRATION = {'robot.radius_error': [0.03, -0.01], 'robot.track_error': 0.03}
+SERVO = {'robot.servo_time_constant': 0.05}
+LIMITS = {'robot.torque_max': 5.0, 'limits.v_max': 0.5, 'limits.omega_max': 1.5,
+          'limits.a_max': 1.0, 'limits.alpha_max': 3.0}
+EFFECTS = {
+    'ideal': {},
+    'noise': {'sim.odom_noise_std': NOISE},
+    'delay1': {'robot.delay': 1},
+    'delay2': {'robot.delay': 2},
+    'servo': SERVO,
+    'limits': LIMITS,
+    'calibration': CALIBRATION,
+    'all': {'sim.odom_noise_std': NOISE, 'robot.delay': 1, **SERVO, **LIMITS, **CALIBRATION},
+}
+EFFECT_TEXT = {
+    'ideal': 'ideal servos, no error (the kinematic unicycle)',
+    'noise': '+ odometry noise 2 mm, 2 mm, 0.002 rad',
+    'delay1': '+ 1 sample of command delay',
+    'delay2': '+ 2 samples of command delay',
+    'servo': '+ 50 ms wheel servo lag',
+    'limits': '+ controller limits (0.5 m/s, 1.5 rad/s, 1 m/s^2, 3 rad/s^2) and 5 N m wheel '
+              'torque',
+    'calibration': '+ wheel radii +3 % / -1 %, track +3 %',
+    'all': 'all of the above (1 sample of delay)',
+}
+REFERENCES = {
+    'circle': {'reference.type': 'circle', 'reference.center': [0.0, 1.0],
+               'reference.radius': 1.0, 'reference.phase': -math.pi / 2,
+               'reference.omega': 0.2, 'sim.initial_pose': [0.0, 0.0, 0.0]},
+    'lemniscate': {'reference.type': 'lemniscate', 'reference.center': [0.0, 0.0],
+                   'reference.size': 1.5, 'reference.omega': 0.15,
+                   'sim.initial_pose': [0.0, 0.0, math.atan2(1.0, 1.0)]},
+    'paper': {'reference.type': 'paper', 'sim.initial_pose': [-2.0, 2.0, 0.0]},
+}
+DISTURBANCES = {
+    'none': {'disturbance.type': 'none'},
+    'paper': {'disturbance.type': 'paper', 'disturbance.start': 30.0},
+    'push': {'disturbance.type': 'none', 'push.force': [0.0, 40.0, 2.0], 'push.start': 10.0},
+}
+# Columns: (name, preset, overrides). The real-robot preset's observer drives the
+# Kanayama feed-forward column, so that column differs from Kanayama by f_hat alone.
+CONTROLLERS = {
+    'real_robot': ('diff_drive_robot', {}),
+    'recommended': ('recommended', {}),
+    'paper_literal': ('paper', {}),
+    'asmc': ('diff_drive_robot', {'gain.law': 'classic'}),
+    'fixed_gain': ('diff_drive_robot', {'gain.law': 'fixed', 'gain.K_a0': 1.0}),
+    'kanayama': ('diff_drive_robot', {'controller.type': 'kanayama'}),
+    'kanayama_ff': ('diff_drive_robot', {'controller.type': 'kanayama_ff'}),
+}
+RATES = (50.0, 100.0)
+ROBOT = {'robot.model': 'diff_drive', 'robot.lateral_damping': 1000.0,
+         'sim.duration': DURATION}
+
+
+def required_speed(ref_over, dist_over):
+    """Largest |xd_dot - f| (m/s) of a reference/disturbance pair: what v_max must allow."""
+    from .core.disturbances import from_spec as dist_from_spec
+    from .core.factory import disturbance_spec, reference_spec
+    p = load_preset('recommended', {**ref_over, **dist_over})
+    ref = from_spec(reference_spec(p))
+    ts = np.arange(0.0, DURATION, 0.05)
+    f = dist_from_spec(disturbance_spec(p)).values(ts)
+    vel = np.array([ref.sample(t).vel for t in ts])
+    return float(np.max(np.hypot(vel[:, 0] - f[:, 0], vel[:, 1] - f[:, 1])))
+
+
+def plan(effects=None, rates=None, references=None, disturbances=None, controllers=None):
+    """Return the runs (dicts) of the zoo for the selection (None: everything)."""
+    runs = []
+    for e, r, ref, d, c in itertools.product(effects or EFFECTS, rates or RATES,
+                                            references or REFERENCES,
+                                            disturbances or DISTURBANCES,
+                                            controllers or CONTROLLERS):
+        runs.append({'name': f'{e}/{int(r)}Hz/{ref}/{d}/{c}', 'effect': e, 'rate_hz': r,
+                     'reference': ref, 'disturbance': d, 'controller': c})
+    return runs
+
+
+def run_params(run):
+    """The full parameter set of one planned run."""
+    preset, ctl_over = CONTROLLERS[run['controller']]
+    over = dict(ROBOT)
+    over.update(REFERENCES[run['reference']])
+    over.update(DISTURBANCES[run['disturbance']])
+    over.update(EFFECTS[run['effect']])
+    over['sim.rate'] = run['rate_hz']
+    if 'limits.v_max' in over:
+        # A robot that cannot go as fast as the task needs fails every law alike; give it
+        # 1.5 times the speed the reference and the disturbance ask for.
+        need = required_speed(REFERENCES[run['reference']], DISTURBANCES[run['disturbance']])
+        over['limits.v_max'] = max(over['limits.v_max'], 1.5 * need)
+    p = load_preset(preset, ctl_over)
+    # The robot, scenario and effects are the zoo's; the law and its tuning the preset's,
+    # except the limits of the 'limits' rows, which every law gets alike.
+    p.update({k: v for k, v in over.items()})
+    if 'limits.v_max' not in over:
+        p.update({'limits.v_max': 0.0, 'limits.omega_max': 0.0, 'limits.a_max': 0.0,
+                  'limits.alpha_max': 0.0})
+    return load_preset('recommended', p)
+
+
+def run_one(run):
+    """Simulate one planned run; return its JSON record."""
+    p = run_params(run)
+    res = simulate(p)
+    t = res.t
+    rec = dict(run)
+    rec['theta_d'] = p['control.theta_d']
+    rec['switching'] = p['switching.mode']
+    rec['preset'] = CONTROLLERS[run['controller']][0]
+    win = t >= DURATION - WINDOW
+    if res.diverged or not win.any():
+        rec.update(max_error_m=None, rms_error_m=None, tv_v=None, tv_omega=None,
+                   limited_share=None, diverged=True, diverged_at_s=float(t[-1]))
+        return rec
+    e = res.position_error[win]
+    tw = t[win]
+    span = max(tw[-1] - tw[0], 1e-9)
+    rec.update(max_error_m=float(e.max()), rms_error_m=float(np.sqrt(np.mean(e * e))),
+               tv_v=float(np.abs(np.diff(res.v[win])).sum() / span),
+               tv_omega=float(np.abs(np.diff(res.omega[win])).sum() / span),
+               limited_share=float(res.limited[win].mean()),
+               warn_share=float((res.health[win] > 0).mean()),
+               diverged=False, diverged_at_s=None)
+    return rec
+
+
+def _cell(r):
+    if r is None:
+        return '-'
+    if r['diverged']:
+        return 'div.'
+    return f"{1000 * r['max_error_m']:.1f} ({1000 * r['rms_error_m']:.1f})"
+
+
+def markdown(records):
+    """Render the zoo as Markdown: one table per rate, cells max (RMS) error in mm."""
+    by = {(r['effect'], r['rate_hz'], r['reference'], r['disturbance'], r['controller']): r
+          for r in records}
+    cols = [c for c in CONTROLLERS if any(k[4] == c for k in by)]
+    out = []
+    for rate in sorted({k[1] for k in by}):
+        out.append(f'\n### {int(rate)} Hz: max (RMS) position error over the last '
+                   f'{WINDOW:g} s, mm\n')
+        out.append('| effect | reference | disturbance | ' + ' | '.join(cols) + ' |')
+        out.append('|' + '---|' * (3 + len(cols)))
+        for e, ref, d in itertools.product(EFFECTS, REFERENCES, DISTURBANCES):
+            if not any((e, rate, ref, d, c) in by for c in cols):
+                continue
+            cells = [_cell(by.get((e, rate, ref, d, c))) for c in cols]
+            out.append(f'| {e} | {ref} | {d} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(out)
+
+
+def markdown_quality(records, effect='all'):
+    """Command total variation and limited share on one effect row, per controller."""
+    rows = [r for r in records if r['effect'] == effect and not r['diverged']]
+    if not rows:
+        return ''
+    out = [f'\n### Commands on the "{effect}" rows: TV v (m/s/s), TV omega (rad/s/s), '
+           'limited share, WARN share\n',
+           '| rate | reference | disturbance | controller | TV v | TV omega | limited | WARN |',
+           '|---|---|---|---|---|---|---|---|']
+    for r in rows:
+        out.append(f"| {int(r['rate_hz'])} | {r['reference']} | {r['disturbance']} | "
+                   f"{r['controller']} | {r['tv_v']:.2f} | {r['tv_omega']:.2f} | "
+                   f"{r['limited_share']:.2f} | {r['warn_share']:.2f} |")
+    return '\n'.join(out)
+
+
+def targets(records):
+    """Check the real-robot targets against Kanayama; return lines of text."""
+    by = {(r['effect'], r['rate_hz'], r['reference'], r['disturbance'], r['controller']): r
+          for r in records}
+    lines = []
+    for (e, rate, ref, d, c), r in sorted(by.items()):
+        if c != 'real_robot' or e != 'all':
+            continue
+        k = by.get((e, rate, ref, d, 'kanayama'))
+        if k is None or r['diverged'] or k['diverged']:
+            lines.append(f'- all/{int(rate)} Hz/{ref}/{d}: diverged '
+                         f"(real_robot {r['diverged']}, kanayama {k and k['diverged']})")
+            continue
+        ratio = r['max_error_m'] / k['max_error_m']
+        bound = 0.6 if d == 'none' else 0.25
+        ok = ratio <= bound and r['max_error_m'] <= 0.02
+        lines.append(f'- all/{int(rate)} Hz/{ref}/{d}: {1000 * r["max_error_m"]:.1f} mm against '
+                     f'Kanayama {1000 * k["max_error_m"]:.1f} mm, ratio {ratio:.2f} (target '
+                     f'<= {bound}, <= 20 mm): {"met" if ok else "MISSED"}')
+    return lines
