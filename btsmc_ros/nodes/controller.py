@@ -36,14 +36,16 @@ from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run, STEADY
 from .convert import odom_state, rates_of, reference_sample, stamp_ns
 from .observer import OBSERVER_PARAMS
 from .reference import REFERENCE_PARAMS
-from ..core import factory
 from ..core.barrier_gain import PHASE_NAMES
 from ..core.controller import STATE_FIELDS
-from ..core.observer import NullObserver
+from ..core.health import ERROR, LEVEL_NAMES, OK, WARN
+from ..core.tracking import TrackingLoop
 
 TUNING_PARAMS = OBSERVER_PARAMS + (
     'gain.law', 'gain.adaptation_rate', 'gain.K_a0', 'gain.F', 'gain.eps', 'gain.barrier',
-    'gain.K_max', 'switching.mode', 'switching.phi', 'theta_d_rate.method',
+    'gain.K_max', 'gain.freeze_when_limited', 'switching.mode', 'switching.phi',
+    'switching.max_slope', 'control.theta_d', 'control.state', 'control.blend', 'control.k_p',
+    'control.k_theta', 'compensation.delay', 'compensation.lag', 'theta_d_rate.method',
     'theta_d_rate.time_constant', 'theta_d_rate.lipschitz', 'limits.v_max',
     'limits.omega_max', 'limits.a_max', 'limits.alpha_max', 'controller.type',
     'kanayama.k_x', 'kanayama.k_y', 'kanayama.k_th')
@@ -54,7 +56,8 @@ class ControllerNode(BtsmcNode):
     PARAMS = TUNING_PARAMS + REFERENCE_PARAMS + (
         'observer.source', 'observer.max_tau', 'reference.source', 'odom_timeout',
         'input_wait', 'expected_rate',
-        'diagnostics_period', 'frame_id', 'child_frame_id', 'cmd_vel_stamped',
+        'diagnostics_period', 'diagnostics.band_time', 'diagnostics.limited_share',
+        'diagnostics.error_limit', 'frame_id', 'child_frame_id', 'cmd_vel_stamped',
         'publish_state')
 
     def __init__(self):
@@ -72,7 +75,6 @@ class ControllerNode(BtsmcNode):
         self.pending = None
         self.pending_since = 0
         self.last_ns = None
-        self.origin_ns = None
         self.last_rx = None
         self.stale = False
         self.out = None
@@ -110,11 +112,8 @@ class ControllerNode(BtsmcNode):
 
     # -- set-up --------------------------------------------------------------------------
     def _build(self):
-        self.ctl = factory.make_controller(self.p)
-        none = self.p['observer.source'] == 'none'
-        self.obs = NullObserver() if none else factory.make_observer(self.p)
-        self.ref = factory.make_reference(self.p)
-        self.u_prev = (0.0, 0.0)
+        self.loop = TrackingLoop(self.p, observer=self.p['observer.source'] != 'none')
+        self.loop.set_enabled(self.enabled)
 
     def on_parameters_changed(self, names):
         self._build()
@@ -136,6 +135,7 @@ class ControllerNode(BtsmcNode):
     def _reject(self, why, counter='invalid_odom'):
         self.counts[counter] += 1
         self.get_logger().warn(f'{why}: zero velocity', throttle_duration_sec=1.0)
+        self.loop.stopped()
         if self.last_ns is not None:
             self._publish_cmd(0.0, 0.0, self.get_clock().now().to_msg())
 
@@ -223,18 +223,11 @@ class ControllerNode(BtsmcNode):
         self.wait_timer.cancel()
         t_ns = stamp_ns(msg.header.stamp)
         q = odom_state(msg)
-        if self.origin_ns is None:
-            self.origin_ns = t_ns
-        tau = 1.0 / self.p['expected_rate'] if self.last_ns is None else (
-            t_ns - self.last_ns) * 1e-9
         self.last_ns = t_ns
-        if tau > self.p['observer.max_tau'] and not self.est_topic:
-            self.obs.reset()  # the observer's discrete update is unstable over long gaps
+        f_ext = ref_ext = None
         if self.est_topic:
-            f_hat = self.estimates.pop(t_ns, self.latest_est)
-            f_hat = np.zeros(3) if f_hat is None else f_hat
-        else:
-            f_hat = self.obs.update(q, self.u_prev, tau)
+            f_ext = self.estimates.pop(t_ns, self.latest_est)
+            f_ext = np.zeros(3) if f_ext is None else f_ext
         if self.ref_topic:
             rmsg = self.references.pop(t_ns, self.latest_ref)
             if rmsg is None:
@@ -242,37 +235,52 @@ class ControllerNode(BtsmcNode):
             if abs(stamp_ns(rmsg.header.stamp) - t_ns) * 1e-9 > self.p['odom_timeout']:
                 self.counts['stale_reference'] += 1
                 return self._reject('reference is stale')
-            ref = reference_sample(rmsg, t_ns)
-        else:
-            ref = self.ref.sample((t_ns - self.origin_ns) * 1e-9)
+            ref_ext = reference_sample(rmsg, t_ns)
+        step = self.loop.step(t_ns * 1e-9, q, f_ext, ref_ext)
+        for _, why in self.loop.events:
+            self.get_logger().info(f'{why}: resuming from a clean state (gains, observer reset)')
+        self.loop.events.clear()
         stamp = msg.header.stamp
-        if not self.enabled:
+        if step.status == 'disabled':
             self._publish_cmd(0.0, 0.0, stamp)
             return
-        out = self.ctl.compute(q, ref, f_hat, tau)
-        if not (math.isfinite(out.v) and math.isfinite(out.omega)):
-            self.counts['nonfinite_cmd'] += 1
-            self.get_logger().error('non-finite command: zero velocity and reset',
-                                    throttle_duration_sec=1.0)
+        if not step.ok:
+            if step.status == 'non-finite command':
+                self.counts['nonfinite_cmd'] += 1
+                self.get_logger().error('non-finite command: zero velocity and reset',
+                                        throttle_duration_sec=1.0)
+            else:
+                self.get_logger().warn(f'{step.status}: zero velocity',
+                                       throttle_duration_sec=1.0)
             self._publish_cmd(0.0, 0.0, stamp)
-            self._clean_start('non-finite command')
             return
-        self._publish_cmd(out.v, out.omega, stamp)
+        self._publish_cmd(step.v, step.omega, stamp)
         # What this node adds: odometry arrival (or the last awaited input) to cmd_vel sent.
         self.latency_us.append((time.perf_counter_ns() - max(self.rx_ns, self.input_ns))
                                * 1e-3)
-        self.u_prev = (out.v, out.omega)
-        self.out = out
+        self.out = step.out
         self.counts['steps'] += 1
         self.diag_steps += 1
-        state = [t_ns * 1e-9, *out.s, out.theta_d, out.thetad_dot, *out.K, *out.phase,
-                 out.v, out.omega, *f_hat, ref.pos[0], ref.pos[1], float(out.clipped)]
-        m = Float64MultiArray()
-        m.layout.dim = [MultiArrayDimension(label=','.join(STATE_FIELDS),
-                                            size=len(state), stride=len(state))]
-        m.data = [float(x) for x in state]
+        self._log_health()
         if self.p['publish_state']:
+            state = self.loop.state_row(t_ns * 1e-9, step)
+            m = Float64MultiArray()
+            m.layout.dim = [MultiArrayDimension(label=','.join(STATE_FIELDS),
+                                                size=len(state), stride=len(state))]
+            m.data = [float(x) for x in state]
             self.state_pub.publish(m)
+
+    def _log_health(self):
+        h = self.loop.health
+        if not h.changed:
+            return
+        text = f'tracking {LEVEL_NAMES[h.level]}: {h.message}'
+        if h.level == ERROR:
+            self.get_logger().error(text)
+        elif h.level == WARN:
+            self.get_logger().warn(text)
+        else:
+            self.get_logger().info('tracking OK again')
 
     def _publish_cmd(self, v, omega, stamp):
         if self.p['cmd_vel_stamped']:
@@ -288,15 +296,13 @@ class ControllerNode(BtsmcNode):
         self.last_cmd = msg
 
     def _clean_start(self, why, restart_reference=False):
-        self.ctl.reset()
-        self.obs.reset()
-        self.u_prev = (0.0, 0.0)
+        self.loop.clean_start(why, restart_reference)
+        self.loop.events.clear()
         self.last_ns = None
         self.pending = None
         self.estimates.clear()
         self.references.clear()
         if restart_reference:
-            self.origin_ns = None
             self.latest_est = self.latest_ref = None
         self.get_logger().info(f'{why}: resuming from a clean state (gains, observer reset)')
 
@@ -318,6 +324,7 @@ class ControllerNode(BtsmcNode):
                 self.counts['timeouts'] += 1
                 self.get_logger().warn(f'no odometry for {age:.2f} s (odom_timeout '
                                        f'{self.p["odom_timeout"]} s): zero velocity')
+            self.loop.stopped()
             self._publish_cmd(0.0, 0.0, self.get_clock().now().to_msg())
 
     # -- services and diagnostics ---------------------------------------------------------
@@ -329,6 +336,7 @@ class ControllerNode(BtsmcNode):
 
     def _on_enable(self, request, response):
         self.enabled = bool(request.data)
+        self.loop.set_enabled(self.enabled)
         if not self.enabled:
             self._publish_cmd(0.0, 0.0, self.get_clock().now().to_msg())
         response.success = True
@@ -354,9 +362,12 @@ class ControllerNode(BtsmcNode):
         vals['enabled'] = str(self.enabled)
         vals['f_hat_source'] = 'topic' if self.est_topic else self.p['observer.source']
         vals['reference_source'] = 'topic' if self.ref_topic else 'parameters'
-        ctl = self.ctl
+        ctl, h = self.loop.ctl, self.loop.health
         vals.update(gain_caps=str(ctl.gain_caps), barrier_exits=str(ctl.barrier_exits),
                     velocity_clips=str(ctl.clips))
+        vals.update({f'loop_{k}': str(v) for k, v in self.loop.counts.items()})
+        vals.update(position_error_m=f'{h.position_error:.4f}',
+                    limited_share_1s=f'{h.share:.2f}', tracking=h.message)
         if self.out is not None:
             eps = self.p['gain.eps']
             for i, ch in enumerate(('x', 'y', 'theta')):
@@ -369,7 +380,9 @@ class ControllerNode(BtsmcNode):
             return DiagnosticStatus.WARN, 'waiting for odometry', vals
         if not self.enabled:
             return DiagnosticStatus.WARN, 'disabled', vals
-        return DiagnosticStatus.OK, 'tracking', vals
+        level = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN,
+                 ERROR: DiagnosticStatus.ERROR}[h.level]
+        return level, h.message, vals
 
 
 def main(args=None):

@@ -3,8 +3,10 @@ sim_robot: the core's disturbed unicycle behind standard cmd_vel/odom topics.
 
 Subscribes cmd_vel (Twist, or TwistStamped with cmd_vel_stamped), integrates the plant at
 sim.max_step with the latest command held, and publishes odom (nav_msgs/Odometry, frame
-`odom`, child `base_link`, twist in `base_link`, REP-105) and the ground-truth
-`disturbance` at sim.rate.
+`odom`, child `base_link`, twist in `base_link`, REP-105; with sim.odom_noise_std), the
+noise-free `ground_truth` (same type) and the true `disturbance` at sim.rate.
+robot.model picks the paper's unicycle or the wheel-level differential drive
+(core/robots.py: servos, torque limit, calibration error, delay, push).
 
 Time (clock.mode):
 - realtime: steps on a wall timer, stamps from the system clock, no /clock;
@@ -22,12 +24,13 @@ import math
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
+import numpy as np
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run, STEADY
 from .convert import fill_rates, ns_to_stamp, quat_of_yaw, stamp_ns
 from ..core import factory
-from ..core.model import Plant
+from ..core.model import wrap
 
 
 class SimRobot(BtsmcNode):
@@ -39,7 +42,11 @@ class SimRobot(BtsmcNode):
               'clock.step_timeout', 'clock.max_resends', 'lockstep.min_odom_subscribers',
               'lockstep.min_clock_subscribers', 'lockstep.start_timeout',
               'lockstep.settle_time', 'diagnostics_period', 'frame_id',
-              'child_frame_id', 'cmd_vel_stamped')
+              'child_frame_id', 'cmd_vel_stamped', 'sim.odom_noise_std', 'sim.seed',
+              'robot.model', 'robot.delay', 'robot.wheel_radius', 'robot.track',
+              'robot.radius_error', 'robot.track_error', 'robot.mass', 'robot.inertia',
+              'robot.servo_time_constant', 'robot.torque_max', 'robot.lateral_damping',
+              'push.force', 'push.start', 'push.end')
 
     def __init__(self):
         super().__init__('sim_robot')
@@ -47,8 +54,11 @@ class SimRobot(BtsmcNode):
         self.mode = p['clock.mode']
         self.period_ns = int(round(1e9 / p['sim.rate']))
         self.n_steps = int(round(p['sim.duration'] * 1e9 / self.period_ns))
-        self.plant = Plant(p['sim.initial_pose'], factory.make_disturbance(p), p['sim.max_step'])
+        self.robot = factory.make_robot(p)
+        self.noise = np.asarray(p['sim.odom_noise_std'], dtype=float)
+        self.rng = np.random.default_rng(p['sim.seed'])
         self.k = 0
+        self._meas_k = self._meas_q = None
         self.u = (0.0, 0.0)
         self.waiting_since = None
         self.started = False
@@ -63,6 +73,7 @@ class SimRobot(BtsmcNode):
         self.create_subscription(msg_type, 'cmd_vel', self._on_cmd, CONTROL_QOS)
         self.odom_pub = self.create_publisher(Odometry, 'odom', PUBLISH_QOS)
         self.dist_pub = self.create_publisher(TwistStamped, 'disturbance', PUBLISH_QOS)
+        self.truth_pub = self.create_publisher(Odometry, 'ground_truth', PUBLISH_QOS)
         self.clock_pub = None
         if self.mode != 'realtime':
             self.clock_pub = self.create_publisher(ClockMsg, '/clock', PUBLISH_QOS)
@@ -80,7 +91,8 @@ class SimRobot(BtsmcNode):
         self.start_diagnostics(p['diagnostics_period'])
         length = f'{p["sim.duration"]:g} s' if self.n_steps else 'no end'
         self.get_logger().info(
-            f'{self.mode} at {p["sim.rate"]:g} Hz, disturbance {p["disturbance.type"]}, {length}')
+            f'{self.mode} at {p["sim.rate"]:g} Hz, robot {p["robot.model"]}, disturbance '
+            f'{p["disturbance.type"]}, {length}')
 
     DIAGNOSTIC_NAME = 'simulated robot'
 
@@ -116,6 +128,16 @@ class SimRobot(BtsmcNode):
     def _sim_ns(self):
         return self.k * self.period_ns
 
+    def _measured(self):
+        """The odometry pose of this step: the true pose plus noise, drawn once per step."""
+        if self._meas_k != self.k:
+            q = self.robot.q.copy()
+            if np.any(self.noise > 0.0):
+                q = q + self.rng.normal(0.0, self.noise)
+                q[2] = wrap(q[2])
+            self._meas_k, self._meas_q = self.k, q
+        return self._meas_q
+
     def _publish_step(self):
         """Publish /clock (simulated modes), odom and disturbance for the current step."""
         t_ns = self._sim_ns()
@@ -124,8 +146,8 @@ class SimRobot(BtsmcNode):
         else:
             stamp = ns_to_stamp(self.t0_ns + t_ns)
             self.clock_pub.publish(ClockMsg(clock=stamp))
-        q = self.plant.q
-        f = self.plant.disturbance.value(t_ns * 1e-9)
+        q = self._measured()
+        f = self.robot.disturbance.value(t_ns * 1e-9)
         odom = Odometry()
         odom.header.stamp = stamp
         odom.header.frame_id = self.p['frame_id']
@@ -133,16 +155,22 @@ class SimRobot(BtsmcNode):
         odom.pose.pose.position.x = float(q[0])
         odom.pose.pose.position.y = float(q[1])
         odom.pose.pose.orientation = quat_of_yaw(q[2])
-        # Twist in the body frame (REP-105): the held command plus the disturbance.
-        c, s = math.cos(q[2]), math.sin(q[2])
-        odom.twist.twist.linear.x = float(self.u[0] + c * f[0] + s * f[1])
-        odom.twist.twist.linear.y = float(-s * f[0] + c * f[1])
-        odom.twist.twist.angular.z = float(self.u[1] + f[2])
+        # Twist in the body frame (REP-105): what the robot does, disturbance included.
+        vx, vy, wz = self.robot.body_velocity(t_ns * 1e-9)
+        odom.twist.twist.linear.x = float(vx)
+        odom.twist.twist.linear.y = float(vy)
+        odom.twist.twist.angular.z = float(wz)
         self.odom_pub.publish(odom)
+        truth = Odometry(header=odom.header, child_frame_id=odom.child_frame_id)
+        qt = self.robot.q
+        truth.pose.pose.position.x, truth.pose.pose.position.y = float(qt[0]), float(qt[1])
+        truth.pose.pose.orientation = quat_of_yaw(qt[2])
+        truth.twist = odom.twist
+        self.truth_pub.publish(truth)
         self.dist_pub.publish(fill_rates(TwistStamped(), f, stamp, self.p['frame_id']))
 
     def _advance_and_publish(self):
-        self.plant.advance(self._sim_ns() * 1e-9, self.u, self.period_ns * 1e-9)
+        self.robot.step(self._sim_ns() * 1e-9, self.u, self.period_ns * 1e-9)
         self.k += 1
         if self.n_steps and self.k > self.n_steps:
             self._finish()
