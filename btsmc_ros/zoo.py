@@ -60,7 +60,10 @@ REFERENCES = {
 DISTURBANCES = {
     'none': {'disturbance.type': 'none'},
     'paper': {'disturbance.type': 'paper', 'disturbance.start': 30.0},
-    'push': {'disturbance.type': 'none', 'push.force': [0.0, 40.0, 2.0], 'push.start': 10.0},
+    # 40 N sideways in the world frame and 2 N m of yaw (a low-friction tyre); the tyres
+    # slide sideways against 1000 N s/m.
+    'push': {'disturbance.type': 'none', 'push.force': [0.0, 40.0, 2.0], 'push.start': 10.0,
+             'robot.lateral_damping': 1000.0},
 }
 # Columns: (name, preset, overrides). The real-robot preset's observer drives the
 # Kanayama feed-forward column, so that column differs from Kanayama by f_hat alone.
@@ -74,8 +77,7 @@ CONTROLLERS = {
     'kanayama_ff': ('diff_drive_robot', {'controller.type': 'kanayama_ff'}),
 }
 RATES = (50.0, 100.0)
-ROBOT = {'robot.model': 'diff_drive', 'robot.lateral_damping': 1000.0,
-         'sim.duration': DURATION}
+ROBOT = {'robot.model': 'diff_drive', 'sim.duration': DURATION}
 
 
 def required_speed(ref_over, dist_over):
@@ -93,17 +95,16 @@ def required_speed(ref_over, dist_over):
 def plan(effects=None, rates=None, references=None, disturbances=None, controllers=None):
     """Return the runs (dicts) of the zoo for the selection (None: everything)."""
     runs = []
-    for e, r, ref, d, c in itertools.product(effects or EFFECTS, rates or RATES,
-                                            references or REFERENCES,
-                                            disturbances or DISTURBANCES,
-                                            controllers or CONTROLLERS):
+    grid = itertools.product(effects or EFFECTS, rates or RATES, references or REFERENCES,
+                             disturbances or DISTURBANCES, controllers or CONTROLLERS)
+    for e, r, ref, d, c in grid:
         runs.append({'name': f'{e}/{int(r)}Hz/{ref}/{d}/{c}', 'effect': e, 'rate_hz': r,
                      'reference': ref, 'disturbance': d, 'controller': c})
     return runs
 
 
 def run_params(run):
-    """The full parameter set of one planned run."""
+    """Return the full parameter set of one planned run."""
     preset, ctl_over = CONTROLLERS[run['controller']]
     over = dict(ROBOT)
     over.update(REFERENCES[run['reference']])
@@ -118,7 +119,7 @@ def run_params(run):
     p = load_preset(preset, ctl_over)
     # The robot, scenario and effects are the zoo's; the law and its tuning the preset's,
     # except the limits of the 'limits' rows, which every law gets alike.
-    p.update({k: v for k, v in over.items()})
+    p.update(over)
     if 'limits.v_max' not in over:
         p.update({'limits.v_max': 0.0, 'limits.omega_max': 0.0, 'limits.a_max': 0.0,
                   'limits.alpha_max': 0.0})

@@ -79,4 +79,3 @@ def test_real_robot_preset_holds_the_zoo_bound_over_dds(procs, tmp_path):
     cmds = [m for _, _, m in msgs['/diff_drive_controller/cmd_vel']]
     assert max(abs(m.twist.linear.x) for m in cmds) <= 0.5 + 1e-12
     assert all(math.isfinite(m.twist.angular.z) for m in cmds)
-

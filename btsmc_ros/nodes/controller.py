@@ -21,7 +21,6 @@ the loop rate.
 """
 
 import collections
-import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus

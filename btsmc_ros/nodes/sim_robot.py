@@ -129,7 +129,7 @@ class SimRobot(BtsmcNode):
         return self.k * self.period_ns
 
     def _measured(self):
-        """The odometry pose of this step: the true pose plus noise, drawn once per step."""
+        """Return the odometry pose of this step: the true pose plus noise, drawn once per step."""
         if self._meas_k != self.k:
             q = self.robot.q.copy()
             if np.any(self.noise > 0.0):
