@@ -1,0 +1,79 @@
+"""The tracking loop, command model and health monitor, without DDS."""
+
+import math
+
+from btsmc_ros.core.actuation import CommandModel
+from btsmc_ros.core.health import ERROR, Health, OK, WARN
+from btsmc_ros.core.params import load_preset
+from btsmc_ros.core.tracking import TrackingLoop
+import numpy as np
+import pytest
+
+
+def _loop(**over):
+    p = load_preset('diff_drive_robot', over)
+    p['expected_rate'] = 50.0
+    return TrackingLoop(p)
+
+
+def test_command_model_delays_and_lags_by_hand():
+    m = CommandModel(delay=1, lag=0.05)
+    assert m.advance(0.02) == pytest.approx([0.0, 0.0])
+    m.send((1.0, 0.5))          # acts from the next interval on
+    assert m.advance(0.02) == pytest.approx([0.0, 0.0])  # the zero in flight acted
+    m.send((1.0, 0.5))
+    a = math.exp(-0.02 / 0.05)
+    mean = 1.0 - (0.05 / 0.02) * (1.0 - a)   # first-order lag from rest, averaged
+    assert m.advance(0.02) == pytest.approx([mean, 0.5 * mean])
+    assert m.velocity == pytest.approx([1.0 - a, 0.5 * (1.0 - a)])
+
+
+def test_prediction_drives_the_commands_in_flight():
+    m = CommandModel(delay=2, lag=0.0)
+    m.send((1.0, 0.0))
+    q, _ = m.predict([0.0, 0.0, 0.0], np.zeros(3), 0.1)
+    assert q == pytest.approx([0.1, 0.0, 0.0])  # one zero, then 1 m/s for 0.1 s
+
+
+def test_disabled_loop_learns_nothing_and_restarts_from_rest():
+    loop = _loop()
+    q = np.zeros(3)
+    for k in range(50):
+        loop.step(0.02 * k, q)
+    loop.set_enabled(False)
+    seen = []
+    for k in range(50, 200):       # 3 s disabled, the robot standing still
+        st = loop.step(0.02 * k, q)
+        assert (st.v, st.omega) == (0.0, 0.0) and st.status == 'disabled'
+        seen.append(st.f_hat)
+    # The observer is told that zeros went out, and the robot stands: what it learned while
+    # the commands did not move the robot decays (fed the stale last command instead, it
+    # would converge to f_hat = -S(q) u_prev and feed that forward on re-enable).
+    assert np.linalg.norm(seen[-1]) < 0.2 * np.linalg.norm(seen[0])
+    loop.set_enabled(True)
+    st = loop.step(0.02 * 200, q)
+    assert st.ok and np.all(st.f_hat == 0.0)  # re-enabled from a clean observer
+    assert abs(st.v) <= 1.0 * 0.02 + 1e-12   # a_max from rest, not from a stale command
+
+
+def test_refused_samples_send_zero_and_gaps_restart():
+    loop = _loop()
+    loop.step(0.0, [0.0, 0.0, 0.0])
+    assert loop.step(0.02, [math.nan, 0.0, 0.0]).status == 'non-finite odometry'
+    assert loop.step(0.0, [0.0, 0.0, 0.0]).status == 'odometry stamp went backwards'
+    st = loop.step(5.0, [0.0, 0.0, 0.0])
+    assert st.ok and loop.counts['gaps'] == 1
+    assert loop.counts['nonfinite_odom'] == 1 and loop.counts['stamp_backwards'] == 1
+
+
+def test_health_levels_and_reasons():
+    h = Health(eps=0.05, band_time=1.0, limited_share=0.5, error_limit=0.5)
+    for k in range(60):
+        h.update(0.02 * k, [0.01, 0.0, 0.0], False, [1.0, 1.0, 1.0], 2.0)
+    assert h.level == OK and h.message == 'tracking'
+    for k in range(60, 200):
+        h.update(0.02 * k, [0.1, 0.0, 0.0], k % 4 != 0, [1.0, 1.0, 1.0], 2.0)
+    assert h.level == WARN and '|s| above eps' in h.message and 'limited' in h.message
+    h.update(4.0, [0.6, 0.0, 0.0], False, [2.0, 1.0, 1.0], 2.0)
+    assert h.level == ERROR and 'position error 0.600 m' in h.message
+    assert 'gain at K_max on x' in h.message
