@@ -134,15 +134,15 @@ def zoo_main(a, ap):
             bad = [x for x in sel[name] if x not in allowed]
             if bad:
                 ap.error(f'--{name}: {bad} not in {tuple(allowed)}')
-    ctl = [c for c in _parse_list(a.controllers) if c in zoo.CONTROLLERS]
+    # --controllers and --rates keep the paper table's defaults: those mean "all" here.
+    ctl = rates = None
     if a.controllers != ','.join(CONTROLLERS):
-        bad = [c for c in _parse_list(a.controllers) if c not in zoo.CONTROLLERS]
+        ctl = _parse_list(a.controllers)
+        bad = [c for c in ctl if c not in zoo.CONTROLLERS]
         if bad:
             ap.error(f'--controllers: {bad} not in {tuple(zoo.CONTROLLERS)}')
-    else:
-        ctl = None
-    rates = _parse_list(a.rates, float) if a.rates != ','.join(str(int(r)) for r in RATES) \
-        else None
+    if a.rates != ','.join(str(int(r)) for r in RATES):
+        rates = _parse_list(a.rates, float)
     runs = zoo.plan(rates=rates, controllers=ctl, **sel)
     t0 = time.perf_counter()
     records = _pool_map(zoo.run_one, runs, a.jobs)

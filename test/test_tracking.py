@@ -31,7 +31,7 @@ def test_command_model_delays_and_lags_by_hand():
 def test_prediction_drives_the_commands_in_flight():
     m = CommandModel(delay=2, lag=0.0)
     m.send((1.0, 0.0))
-    q, _ = m.predict([0.0, 0.0, 0.0], np.zeros(3), 0.1)
+    q = m.predict([0.0, 0.0, 0.0], np.zeros(3), 0.1)
     assert q == pytest.approx([0.1, 0.0, 0.0])  # one zero, then 1 m/s for 0.1 s
 
 

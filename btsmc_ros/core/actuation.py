@@ -87,7 +87,7 @@ class CommandModel:
         Predict the pose when the next command starts acting, delay samples of tau ahead.
 
         Integrates the unicycle with the commands in flight through the lag and f_hat
-        (world frame, shape (3,)). Returns (q_pred (3,), velocity (2,) then).
+        (world frame, shape (3,)). Returns q_pred, shape (3,).
         """
         q = np.array(q, dtype=float)
         u_act = self.velocity.copy()
@@ -99,4 +99,4 @@ class CommandModel:
             q[1] += tau * (mean[0] * math.sin(th_mid) + f_hat[1])
             q[2] = wrap(q[2] + tau * (mean[1] + f_hat[2]))
             u_act = u_end
-        return q, u_act
+        return q

@@ -46,12 +46,26 @@ class Step:
     out: object = None          # ControlOutput when the law ran
     f_hat: np.ndarray = None
     ref: ReferenceSample = None  # the reference the law tracked (at the predicted time)
-    q_pred: np.ndarray = None
 
     @property
     def ok(self):
         """Tell whether the law produced this command."""
         return self.status == 'ok'
+
+
+def stamp_check(last, t, limit):
+    """
+    Classify the stamp t against the previous one, last (None before the first sample).
+
+    Returns 'ok'; 'backwards' for t <= last within ``limit`` (refused); 'jump' for a jump
+    back further than limit (time itself restarted); 'gap' for a step forward larger than
+    limit. Any unit, the same for all three (s, or integer ns for exact comparisons).
+    """
+    if last is None:
+        return 'ok'
+    if t <= last:
+        return 'backwards' if last - t <= limit else 'jump'
+    return 'gap' if t - last > limit else 'ok'
 
 
 def delay_samples(p):
@@ -96,8 +110,10 @@ class TrackingLoop:
         self.enabled = True
         self.origin = None
         self.last_t = None
-        self.last = None
-        self.events = []  # (what, why) of clean starts since the caller last looked
+        self.use_estimate = p['control.state'] == 'estimate'
+        # Constant for the loop's life: the cap health compares each gain with.
+        self.gain_cap = min((g.K_max for g in self.ctl.gains), default=math.inf)
+        self.events = []  # why of each clean start since the caller last looked
 
     # -- state -----------------------------------------------------------------------------
     def clean_start(self, why, restart_reference=False):
@@ -109,7 +125,7 @@ class TrackingLoop:
         self.last_t = None
         if restart_reference:
             self.origin = None
-        self.events.append(('clean_start', why))
+        self.events.append(why)
 
     def set_enabled(self, enabled):
         """Enable or disable; disabling sends zero from the next sample on."""
@@ -144,14 +160,14 @@ class TrackingLoop:
         q = np.asarray(q, dtype=float)
         if not np.all(np.isfinite(q)) or not math.isfinite(t):
             return self._refuse('non-finite odometry', 'nonfinite_odom')
-        limit = p['odom_timeout']
-        if self.last_t is not None and t <= self.last_t:
-            if self.last_t - t <= limit:
-                return self._refuse('odometry stamp went backwards', 'stamp_backwards')
+        kind = stamp_check(self.last_t, t, p['odom_timeout'])
+        if kind == 'backwards':
+            return self._refuse('odometry stamp went backwards', 'stamp_backwards')
+        if kind == 'jump':
             self.counts['time_jumps'] += 1
             self.clean_start(f'time jumped back {self.last_t - t:.3f} s',
                              restart_reference=True)
-        elif self.last_t is not None and t - self.last_t > limit:
+        elif kind == 'gap':
             self.counts['gaps'] += 1
             self.clean_start(f'odometry gap of {t - self.last_t:.3f} s')
         if self.origin is None:
@@ -170,9 +186,9 @@ class TrackingLoop:
             return Step(0.0, 0.0, 'disabled', f_hat=f_hat)
         horizon = self.model.delay * tau
         q_ctl = q
-        if p.get('control.state', 'measured') == 'estimate' and self.obs.samples > 1:
-            q_ctl = self.obs.estimate(p.get('control.blend', 0.0))
-        q_pred, _ = self.model.predict(q_ctl, f_hat, tau)
+        if self.use_estimate and self.obs.samples > 1:
+            q_ctl = self.obs.estimate(p['control.blend'])
+        q_pred = self.model.predict(q_ctl, f_hat, tau)
         if ref is None:
             r = self.ref.sample(t - self.origin + horizon)
         else:
@@ -182,14 +198,11 @@ class TrackingLoop:
             self.counts['nonfinite_cmd'] += 1
             self.clean_start('non-finite command')
             self.stopped()
-            return Step(0.0, 0.0, 'non-finite command', out, f_hat, r, q_pred)
+            return Step(0.0, 0.0, 'non-finite command', out, f_hat, r)
         self.model.send((out.v, out.omega))
         self.counts['steps'] += 1
-        gains = self.ctl.gains if hasattr(self.ctl, 'gains') else ()
-        k_max = min((getattr(g, 'K_max', math.inf) for g in gains), default=math.inf)
-        self.health.update(t, out.s, out.clipped, out.K, k_max)
-        self.last = Step(out.v, out.omega, 'ok', out, f_hat, r, q_pred)
-        return self.last
+        self.health.update(t, out.s, out.clipped, out.K, self.gain_cap)
+        return Step(out.v, out.omega, 'ok', out, f_hat, r)
 
     def state_row(self, t, step):
         """Return the controller_state row (controller.STATE_FIELDS) of a Step at time t (s)."""

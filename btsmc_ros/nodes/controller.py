@@ -38,7 +38,7 @@ from .reference import REFERENCE_PARAMS
 from ..core.barrier_gain import PHASE_NAMES
 from ..core.controller import STATE_FIELDS
 from ..core.health import ERROR, LEVEL_NAMES, OK, WARN
-from ..core.tracking import TrackingLoop
+from ..core.tracking import stamp_check, TrackingLoop
 
 TUNING_PARAMS = OBSERVER_PARAMS + (
     'gain.law', 'gain.adaptation_rate', 'gain.K_a0', 'gain.F', 'gain.eps', 'gain.barrier',
@@ -152,15 +152,16 @@ class ControllerNode(BtsmcNode):
             # The same sample again (lockstep resend): the same answer, nothing recomputed.
             self.cmd_pub.publish(self.last_cmd)
             return
-        limit = int(self.p['odom_timeout'] * 1e9)
-        if self.last_ns is not None and t_ns < self.last_ns:
-            if self.last_ns - t_ns <= limit:
-                return self._reject('odometry stamp went backwards', 'stamp_backwards')
+        # The loop's own check, here at arrival, so the node's stores are reset with it.
+        kind = stamp_check(self.last_ns, t_ns, int(self.p['odom_timeout'] * 1e9))
+        if kind == 'backwards':
+            return self._reject('odometry stamp went backwards', 'stamp_backwards')
+        if kind == 'jump':
             # Far back: time itself jumped (a replay that loops, a /clock reset).
             self.counts['time_jumps'] += 1
             self._clean_start(f'time jumped back {(self.last_ns - t_ns) * 1e-9:.3f} s',
                               restart_reference=True)
-        elif self.last_ns is not None and t_ns - self.last_ns > limit:
+        elif kind == 'gap':
             # A forward jump or gap: the adaptation must not integrate over it.
             self.counts['gaps'] += 1
             self._clean_start(f'odometry gap of {(t_ns - self.last_ns) * 1e-9:.3f} s')
@@ -236,7 +237,7 @@ class ControllerNode(BtsmcNode):
                 return self._reject('reference is stale')
             ref_ext = reference_sample(rmsg, t_ns)
         step = self.loop.step(t_ns * 1e-9, q, f_ext, ref_ext)
-        for _, why in self.loop.events:
+        for why in self.loop.events:
             self.get_logger().info(f'{why}: resuming from a clean state (gains, observer reset)')
         self.loop.events.clear()
         stamp = msg.header.stamp
