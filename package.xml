@@ -20,6 +20,7 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <!-- recorder, btsmc-report: not rosdep keys on every platform; see README (pip). -->
   <exec_depend>python3-matplotlib</exec_depend>
 

@@ -107,18 +107,29 @@ def machine():
 
 
 def _pool_map(fn, runs, jobs):
-    """Run fn over runs on a process pool, showing progress on stderr; keep the order."""
+    """
+    Run fn over runs on a process pool, showing progress on stderr; keep the order.
+
+    The progress bar (tqdm) is drawn on a terminal only: a CI log or a redirected stderr
+    stays quiet. Without tqdm installed there is no bar, nothing else changes.
+    """
     records = [None] * len(runs)
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        tqdm = None
+    show = tqdm is not None and sys.stderr.isatty()
+    bar = tqdm(total=len(runs), unit='run', file=sys.stderr, leave=False) if show else None
     with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
         futs = {pool.submit(fn, r): i for i, r in enumerate(runs)}
-        done = 0
         for fut in as_completed(futs):
             i = futs[fut]
             records[i] = fut.result()
-            done += 1
-            bar = '#' * (20 * done // len(runs))
-            sys.stderr.write(f'\r[{bar:<20}] {done}/{len(runs)} {runs[i]["name"]:<44}')
-            sys.stderr.flush()
+            if bar is not None:
+                bar.set_postfix_str(runs[i]['name'], refresh=False)
+                bar.update()
+    if bar is not None:
+        bar.close()
     return records
 
 
@@ -126,11 +137,13 @@ def zoo_main(a, ap):
     """btsmc-bench --zoo: run the robot zoo, print its tables, write JSON."""
     from . import zoo
     sel = {}
-    for name, allowed in (('effects', zoo.EFFECTS), ('references', zoo.REFERENCES),
+    for name, allowed in (('effects', zoo.ALL_EFFECTS), ('references', zoo.REFERENCES),
                           ('disturbances', zoo.DISTURBANCES)):
         val = getattr(a, name)
         if val:
             sel[name] = _parse_list(val)
+            if name == 'effects' and 'stress' in sel[name]:
+                sel[name] = tuple(x for x in sel[name] if x != 'stress') + tuple(zoo.STRESS)
             bad = [x for x in sel[name] if x not in allowed]
             if bad:
                 ap.error(f'--{name}: {bad} not in {tuple(allowed)}')
@@ -146,7 +159,7 @@ def zoo_main(a, ap):
     runs = zoo.plan(rates=rates, controllers=ctl, **sel)
     t0 = time.perf_counter()
     records = _pool_map(zoo.run_one, runs, a.jobs)
-    sys.stderr.write(f'\ndone in {time.perf_counter() - t0:.1f} s on {machine()}\n')
+    sys.stderr.write(f'done in {time.perf_counter() - t0:.1f} s on {machine()}\n')
     print(f'Robot zoo, {len(runs)} runs, measured on {machine()}.')
     print(zoo.markdown(records))
     print(zoo.markdown_quality(records))
@@ -182,7 +195,8 @@ def main(argv=None):
     ap.add_argument('--zoo', action='store_true',
                     help='the robot zoo instead (docs/robustness.md): every law on robots '
                     'from the ideal unicycle to a realistic differential drive')
-    ap.add_argument('--effects', default=None, help='zoo: rows, comma separated')
+    ap.add_argument('--effects', default=None,
+                    help='zoo: rows, comma separated; "stress" adds the harsher all_* rows')
     ap.add_argument('--references', default=None, help='zoo: references, comma separated')
     ap.add_argument('--disturbances', default=None, help='zoo: disturbances, comma separated')
     a = ap.parse_args(argv)
@@ -205,7 +219,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     records = _pool_map(functools.partial(run_one, noise_std=noise, duration=a.duration),
                         runs, a.jobs)
-    sys.stderr.write(f'\ndone in {time.perf_counter() - t0:.1f} s on {machine()}\n')
+    sys.stderr.write(f'done in {time.perf_counter() - t0:.1f} s on {machine()}\n')
     print(markdown_table(records))
     if a.json:
         doc = {'scenario': {'name': 'paper', 'duration_s': a.duration or 60.0,

@@ -1,7 +1,7 @@
 """
 btsmc-report: SPEC section-6 metrics and plots from a recorded bag (no DDS needed).
 
-Reads any rosbag2 folder with the package's topics (rosbags reader: MCAP or sqlite3),
+Reads any rosbag2 bag with the package's topics (bags/reader.py: MCAP or sqlite3),
 rebuilds the time series on the controller's sample stamps and writes, into --out:
 metrics.json, report.md and PNG plots (path against reference; errors with the +-eps
 band and the disturbance onset; f against f_hat per channel; v and omega).
@@ -15,12 +15,22 @@ import sys
 
 import numpy as np
 
+from .bags.reader import BagError, open_bag
 from .core.controller import STATE_FIELDS
 from .core.metrics import compute_metrics, jsonable
 from .core.model import wrap_angle, yaw_from_quaternion
 from .core.params import load_preset
 
 NEEDED = ('odom', 'controller_state')
+EXPECTED_TYPES = {
+    'odom': ('nav_msgs/msg/Odometry',),
+    'controller_state': ('std_msgs/msg/Float64MultiArray',),
+    'disturbance': ('geometry_msgs/msg/TwistStamped',),
+    'disturbance_estimate': ('geometry_msgs/msg/TwistStamped',),
+    'reference': ('nav_msgs/msg/Odometry',),
+    'cmd_vel': ('geometry_msgs/msg/Twist', 'geometry_msgs/msg/TwistStamped'),
+    'diagnostics': ('diagnostic_msgs/msg/DiagnosticArray',),
+}
 
 
 class BagContentError(ValueError):
@@ -37,23 +47,37 @@ def _xyzw(q):
 
 def read_series(bag, namespace=''):
     """Return a dict of numpy arrays from the bag's package topics (stamps in ns)."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import get_typestore, Stores
+    from .bags.writer import typestore
     ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
     want = {f'{ns}/{n}': n for n in ('odom', 'controller_state', 'disturbance',
                                      'disturbance_estimate', 'reference', 'cmd_vel')}
     want['/diagnostics'] = 'diagnostics'  # always absolute
     rows = {n: [] for n in want.values()}
     log_t = {n: [] for n in want.values()}
-    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as rd:
-        have = sorted(c.topic for c in rd.connections)
-        conns = [c for c in rd.connections if c.topic in want]
-        missing = [n for n in NEEDED if f'{ns}/{n}' not in have]
-        if missing:
-            raise BagContentError(f'bag {bag} has no topic {missing}; it has {have}')
-        for c, t, raw in rd.messages(connections=conns):
-            rows[want[c.topic]].append(rd.deserialize(raw, c.msgtype))
-            log_t[want[c.topic]].append(t)
+    rd = open_bag(bag)
+    have = sorted(rd.topics)
+    missing = [n for n in NEEDED if f'{ns}/{n}' not in have]
+    if missing:
+        raise BagContentError(f"{bag}: no topic {missing} (the package's topics); it has "
+                              f'{have}')
+    store = typestore()
+    types = {}
+    for name in want:
+        if name in rd.topics:
+            types[name] = rd.topics[name].msgtype
+            expect = EXPECTED_TYPES[want[name]]
+            if types[name] not in expect:
+                raise BagContentError(f'{bag}: topic {name} has type {types[name]}, expected '
+                                      f'{" or ".join(expect)}')
+    for t, name, raw in rd.messages([n for n in want if n in rd.topics]):
+        try:
+            msg = store.deserialize_cdr(raw, types[name])
+        except Exception as exc:  # noqa: B902 - a damaged message raises anything
+            raise BagContentError(f'{bag}: a {types[name]} message on {name} at {t} ns does '
+                                  f'not decode ({type(exc).__name__}); the bag is damaged: '
+                                  f'try: btsmc-bag check --repair {bag}') from None
+        rows[want[name]].append(msg)
+        log_t[want[name]].append(t)
     out = {}
     odom = rows['odom']
     out['odom_t'] = np.array([_stamp(m.header) for m in odom], dtype=np.int64)
@@ -348,7 +372,7 @@ def main(argv=None):
             variants[name] = ([gl] * 3, [g2] * 3, [g3] * 3, gk)
     try:
         m = report(a.bag, out, a.preset, a.namespace, variants=variants)
-    except (BagContentError, FileNotFoundError) as exc:
+    except (BagContentError, BagError, FileNotFoundError) as exc:
         sys.stderr.write(f'btsmc-report: {exc}\n')
         return 2
     for k, v in m.items():

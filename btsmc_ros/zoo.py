@@ -48,6 +48,26 @@ EFFECT_TEXT = {
     'calibration': '+ wheel radii +3 % / -1 %, track +3 %',
     'all': 'all of the above (1 sample of delay)',
 }
+# Stress rows: the 'all' robot with one effect made harsher, to show where the real-robot
+# law stops holding (btsmc-bench --zoo --effects stress).
+ALL = EFFECTS['all']
+STRESS = {
+    'all_servo100': {**ALL, 'robot.servo_time_constant': 0.10},
+    'all_servo150': {**ALL, 'robot.servo_time_constant': 0.15},
+    'all_delay3': {**ALL, 'robot.delay': 3},
+    'all_noise5mm': {**ALL, 'sim.odom_noise_std': [0.005, 0.005, 0.005]},
+    'all_torque2': {**ALL, 'robot.torque_max': 2.0},
+    'all_calib5': {**ALL, 'robot.radius_error': [0.05, -0.03], 'robot.track_error': 0.05},
+}
+EFFECT_TEXT.update({
+    'all_servo100': "'all' with a 100 ms servo time constant",
+    'all_servo150': "'all' with a 150 ms servo time constant",
+    'all_delay3': "'all' with 3 samples of delay (compensation still set for 1)",
+    'all_noise5mm': "'all' with 5 mm, 5 mm, 0.005 rad odometry noise",
+    'all_torque2': "'all' with a 2 N m wheel torque limit",
+    'all_calib5': "'all' with radii +5 % / -3 %, track +5 %",
+})
+ALL_EFFECTS = {**EFFECTS, **STRESS}
 REFERENCES = {
     'circle': {'reference.type': 'circle', 'reference.center': [0.0, 1.0],
                'reference.radius': 1.0, 'reference.phase': -math.pi / 2,
@@ -65,16 +85,18 @@ DISTURBANCES = {
     'push': {'disturbance.type': 'none', 'push.force': [0.0, 40.0, 2.0], 'push.start': 10.0,
              'robot.lateral_damping': 1000.0},
 }
-# Columns: (name, preset, overrides). The real-robot preset's observer drives the
-# Kanayama feed-forward column, so that column differs from Kanayama by f_hat alone.
+# Columns: (name, preset, overrides). Kanayama acts on the raw odometry, as the classic law
+# does; the real-robot preset's observer drives the Kanayama feed-forward column, so that
+# column differs from Kanayama by f_hat alone.
 CONTROLLERS = {
     'real_robot': ('diff_drive_robot', {}),
     'recommended': ('recommended', {}),
     'paper_literal': ('paper', {}),
     'asmc': ('diff_drive_robot', {'gain.law': 'classic'}),
     'fixed_gain': ('diff_drive_robot', {'gain.law': 'fixed', 'gain.K_a0': 1.0}),
-    'kanayama': ('diff_drive_robot', {'controller.type': 'kanayama'}),
-    'kanayama_ff': ('diff_drive_robot', {'controller.type': 'kanayama_ff'}),
+    'kanayama': ('diff_drive_robot', {'controller.type': 'kanayama', 'control.state': 'measured'}),
+    'kanayama_ff': ('diff_drive_robot', {'controller.type': 'kanayama_ff',
+                                         'control.state': 'measured'}),
 }
 RATES = (50.0, 100.0)
 ROBOT = {'robot.model': 'diff_drive', 'sim.duration': DURATION}
@@ -109,7 +131,7 @@ def run_params(run):
     over = dict(ROBOT)
     over.update(REFERENCES[run['reference']])
     over.update(DISTURBANCES[run['disturbance']])
-    over.update(EFFECTS[run['effect']])
+    over.update(ALL_EFFECTS[run['effect']])
     over['sim.rate'] = run['rate_hz']
     if 'limits.v_max' in over:
         # A robot that cannot go as fast as the task needs fails every law alike; give it
@@ -171,7 +193,7 @@ def markdown(records):
                    f'{WINDOW:g} s, mm\n')
         out.append('| effect | reference | disturbance | ' + ' | '.join(cols) + ' |')
         out.append('|' + '---|' * (3 + len(cols)))
-        for e, ref, d in itertools.product(EFFECTS, REFERENCES, DISTURBANCES):
+        for e, ref, d in itertools.product(ALL_EFFECTS, REFERENCES, DISTURBANCES):
             if not any((e, rate, ref, d, c) in by for c in cols):
                 continue
             cells = [_cell(by.get((e, rate, ref, d, c))) for c in cols]

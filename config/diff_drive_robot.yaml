@@ -34,7 +34,8 @@
     control:
       theta_d: smooth            # heading from feed-forward, f_hat and k_p s only
       state: estimate            # act on the observer's filtered pose
-      blend: 0.0
+      blend: 0.0                 # position: the observer's prediction
+      heading_blend: 0.2         # heading: 20 % measured (noise kept out of omega)
       k_p: 2.0                   # 1/s
       k_theta: 4.0               # 1/s
     theta_d_rate:

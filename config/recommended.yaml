@@ -28,6 +28,7 @@
       theta_d: full         # full (the paper) | smooth
       state: measured       # measured | estimate
       blend: 0.0
+      heading_blend: 1.0
       k_p: 0.0
       k_theta: 0.0
     compensation:           # the robot's command path as the controller models it

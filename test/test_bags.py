@@ -6,8 +6,8 @@ import signal
 import subprocess
 import time
 
-from btsmc_ros import bagtool
-from btsmc_ros.bag import BagWriter
+from btsmc_ros.bags import tool as bagtool
+from btsmc_ros.bags.writer import BagWriter
 from dds import Procs, read_bag, ROOT, ros_env, VENV, wait_for
 from mcap.reader import make_reader
 import pytest
@@ -243,3 +243,102 @@ def test_writer_splits_by_duration_and_info_lists_topics(tmp_path):
     assert len(mcap_messages(bag)['/x']) == 35
     text = bagtool.info(bag)
     assert '/x' in text and 'std_msgs/msg/Float64MultiArray' in text and ' 35 ' in text
+
+
+def _package_bag(path, odom_type='nav_msgs/msg/Odometry', n=200):
+    """Write a small bag with the two topics the report needs (odom, controller_state)."""
+    from rosbags.typesys import get_typestore, Stores
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    w = BagWriter(path, chunk_size=1024)
+    w.add_topic('/odom', odom_type)
+    w.add_topic('/controller_state', 'std_msgs/msg/Float64MultiArray')
+    if odom_type == 'nav_msgs/msg/Odometry':
+        odom = ts.serialize_cdr(ts.types['nav_msgs/msg/Odometry'](
+            header=ts.types['std_msgs/msg/Header'](
+                stamp=ts.types['builtin_interfaces/msg/Time'](sec=0, nanosec=0), frame_id='odom'),
+            child_frame_id='base_link',
+            pose=ts.types['geometry_msgs/msg/PoseWithCovariance'](
+                pose=ts.types['geometry_msgs/msg/Pose'](
+                    position=ts.types['geometry_msgs/msg/Point'](x=0.0, y=0.0, z=0.0),
+                    orientation=ts.types['geometry_msgs/msg/Quaternion'](
+                        x=0.0, y=0.0, z=0.0, w=1.0)),
+                covariance=__import__('numpy').zeros(36)),
+            twist=ts.types['geometry_msgs/msg/TwistWithCovariance'](
+                twist=ts.types['geometry_msgs/msg/Twist'](
+                    linear=ts.types['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.0),
+                    angular=ts.types['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.0)),
+                covariance=__import__('numpy').zeros(36))), 'nav_msgs/msg/Odometry')
+    else:
+        odom = ts.serialize_cdr(ts.types['std_msgs/msg/String'](data='not odometry'),
+                                'std_msgs/msg/String')
+    for i in range(n):
+        w.write('/odom', (i + 1) * 10_000_000, odom)
+    w.close()
+    return path
+
+
+def _damage(kind, tmp_path):
+    bag = tmp_path / kind
+    if kind == 'cut_in_half':
+        _package_bag(bag)
+        f = next(bag.glob('*.mcap'))
+        data = f.read_bytes()
+        f.write_bytes(data[:len(data) // 2])
+    elif kind == 'random_bytes':
+        _package_bag(bag)
+        f = next(bag.glob('*.mcap'))
+        f.write_bytes(__import__('os').urandom(f.stat().st_size))
+    elif kind == 'no_metadata':
+        bag.mkdir()
+        (bag / 'notes.txt').write_text('not a bag')
+    elif kind == 'no_package_topics':
+        w = BagWriter(bag)
+        w.add_topic('/chatter', 'std_msgs/msg/String')
+        w.close()
+    elif kind == 'unexpected_type':
+        _package_bag(bag, odom_type='std_msgs/msg/String')
+    return bag
+
+
+BAD = {  # kind: what the one-line error must say
+    'cut_in_half': 'btsmc-bag check --repair',
+    'random_bytes': 'neither MCAP nor SQLite',
+    'no_metadata': 'no metadata.yaml and no .mcap or .db3',
+    'no_package_topics': 'no topic',
+    'unexpected_type': 'has type std_msgs/msg/String, expected nav_msgs/msg/Odometry',
+}
+
+
+@pytest.mark.parametrize('kind', sorted(BAD))
+def test_offline_tools_refuse_a_bad_bag_in_one_line(kind, tmp_path):
+    bag = _damage(kind, tmp_path)
+    r = subprocess.run([B / 'btsmc-report', bag, '--out', tmp_path / 'rep'],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and 'Traceback' not in r.stderr, r.stderr
+    assert BAD[kind] in r.stderr and str(bag) in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    r = subprocess.run([B / 'btsmc-bag', 'info', bag], capture_output=True, text=True,
+                       timeout=60)
+    if kind in ('no_package_topics', 'unexpected_type'):
+        assert r.returncode == 0, r.stderr  # sound bags, only not the package's
+    else:
+        assert r.returncode == 2 and 'Traceback' not in r.stderr, r.stderr
+        assert BAD[kind] in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    if kind in ('no_package_topics', 'unexpected_type'):
+        return
+    r = subprocess.run([B / 'replay', '--ros-args', '-p', f'replay.bag:={bag}'],
+                       env=ros_env(), capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and 'Traceback' not in r.stderr + r.stdout, r.stderr
+    assert BAD[kind] in r.stderr, r.stderr
+
+
+def test_a_cut_bag_repaired_then_reports(tmp_path):
+    bag = _damage('cut_in_half', tmp_path)
+    r = subprocess.run([B / 'btsmc-bag', 'check', '--repair', bag], capture_output=True,
+                       text=True, timeout=60)
+    assert 'repaired:' in r.stdout, r.stdout + r.stderr
+    r = subprocess.run([B / 'btsmc-bag', 'info', bag], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr
+    n = int(next(ln for ln in r.stdout.splitlines() if ln.startswith('/odom')).split()[-4])
+    assert 0 < n < 200  # the first half kept, the cut chunk lost

@@ -98,17 +98,19 @@ class LearningObserver:
         self.samples += 1
         return self.f_hat.copy()
 
-    def estimate(self, blend=0.0):
+    def estimate(self, blend=0.0, heading_blend=1.0):
         """
-        Return the filtered pose: position q_hat_k + blend e_k, heading measured; shape (3,).
+        Return the filtered pose q_hat_k + (blend, blend, heading_blend) e_k; shape (3,).
 
-        q_hat_k is the observer's prediction of this sample; blend = 1 gives the
-        measurement back, 0 the prediction (odometry noise filtered by L tau). The
-        heading is the measured one: a lagging heading in the law makes the
-        rate-limited heading loop oscillate, and heading noise is what odometry has least.
+        q_hat_k is the observer's prediction of this sample, e_k = q_k - q_hat_k the
+        innovation; a share of 1 gives the measurement back, 0 the prediction (odometry
+        noise filtered by L tau). Heading noise goes into omega through the stiff heading
+        loop, so a heading share of about 0.2 halves the command's total variation; at 0
+        the heading would lag by the observer's time constant.
         """
-        q = self.q_hat + blend * self.e
-        q[2] = self.q_prev[2]  # heading as measured: its noise is small, its lag is not
+        share = np.array([blend, blend, heading_blend])
+        q = self.q_hat + share * self.e
+        q[2] = wrap(q[2])
         return q
 
 

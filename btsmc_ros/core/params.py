@@ -131,6 +131,8 @@ SPECS = {p.name: p for p in [
        choices=('measured', 'estimate')),
     _p('control.blend', 'float', 'estimate: share of the measurement in the pose '
        '(q_hat + blend (q - q_hat)); 1 = measured', 0.0, 1.0),
+    _p('control.heading_blend', 'float', 'estimate: share of the measurement in the '
+       'heading; 1 = measured, smaller filters heading noise out of omega', 0.0, 1.0),
     _p('control.k_p', 'float', 'linear position gain k_p (1/s)', 0.0, 1e4),
     _p('control.k_theta', 'float', 'linear heading gain k_theta (1/s)', 0.0, 1e4),
     _p('theta_d_rate.method', 'str', 'theta_d rate: differentiators, analytic (smooth form '
@@ -282,6 +284,8 @@ SPECS = {p.name: p for p in [
        default=False),
     _p('replay.topics', 'str[]', 'topics to replay (empty: all)', default=['']),
     _p('replay.clock', 'bool', 'publish /clock from the bag time', default=True),
+    _p('replay.service_events', 'bool', 'also replay service-event topics (*/srv/*_Event)',
+       default=False),
     _p('replay.clock_period', 'float', 'publish /clock at least this often (s of bag time)',
        1e-4, 10.0, default=0.01),
     _p('replay.start_delay', 'float', 'wall seconds to wait for subscribers before playing',

@@ -187,7 +187,7 @@ class TrackingLoop:
         horizon = self.model.delay * tau
         q_ctl = q
         if self.use_estimate and self.obs.samples > 1:
-            q_ctl = self.obs.estimate(p['control.blend'])
+            q_ctl = self.obs.estimate(p['control.blend'], p['control.heading_blend'])
         q_pred = self.model.predict(q_ctl, f_hat, tau)
         if ref is None:
             r = self.ref.sample(t - self.origin + horizon)

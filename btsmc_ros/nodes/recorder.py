@@ -21,7 +21,7 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .common import BtsmcNode, run, STEADY
-from ..bag import BagWriter, qos_dict, typestore
+from ..bags.writer import BagWriter, qos_dict, typestore
 
 KNOWN_TYPES = {
     'odom': 'nav_msgs/msg/Odometry', 'cmd_vel': 'geometry_msgs/msg/Twist',
@@ -48,10 +48,25 @@ def header_stamp_ns(raw):
     return sec * 1_000_000_000 + nsec
 
 
-def message_class(msgtype):
-    """Import the Python class of a type name like 'nav_msgs/msg/Odometry'."""
-    pkg, kind, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+def message_class(msgtype, missing_ok=False):
+    """
+    Import the Python class of a type name like 'nav_msgs/msg/Odometry'.
+
+    A service event type 'pkg/srv/Name_Event' is the Event class of the service. With
+    missing_ok, a type whose package is not installed gives None instead of ImportError.
+    """
+    try:
+        pkg, kind, name = msgtype.split('/')
+        module = importlib.import_module(f'{pkg}.{kind}')
+        if hasattr(module, name):
+            return getattr(module, name)
+        if kind == 'srv' and name.endswith('_Event'):
+            return getattr(module, name[:-len('_Event')]).Event
+        raise ImportError(f'{msgtype}: no such type in {pkg}.{kind}')
+    except (ImportError, ValueError, AttributeError):
+        if missing_ok:
+            return None
+        raise
 
 
 class Recorder(BtsmcNode):

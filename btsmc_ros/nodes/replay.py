@@ -1,9 +1,12 @@
 """
 replay: plays a recorded bag back onto its topics, with the recorded timing.
 
-Reads any rosbag2 folder rosbags reads (this package's recorder, rosbags, rosbag2 with
-MCAP or the sqlite3 .db3 storage), and publishes each message's serialized bytes as
-recorded (no decode, no re-encode), on its topic, with the QoS its publishers offered.
+Reads any rosbag2 bag (this package's recorder, rosbags, ``ros2 bag record`` with MCAP or
+sqlite3, metadata versions 4 to 9, split files, or one bare .mcap/.db3 file; see
+bags/reader.py) and publishes each message's serialized bytes as recorded (no decode, no
+re-encode), on its topic, with the QoS its publishers offered. A topic whose message
+package is not installed here is named in a warning and left out; service-event topics
+are left out unless replay.service_events is true (as ``ros2 bag play`` does).
 replay.rate scales the timing, replay.loop starts again at the end, replay.topics
 filters; remap with the usual `--ros-args -r /odom:=/other`. /clock carries the bag's
 time (replay.clock), so downstream nodes run with use_sim_time:=true.
@@ -18,21 +21,28 @@ import threading
 import time
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rosbags.interfaces import QosDurability, QosReliability
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from .common import BtsmcNode, run
 from .convert import ns_to_stamp
 from .recorder import message_class
+from ..bags.reader import BagError, open_bag
 from ..core.params import ParameterError
 
 
 def _qos(offered):
-    """Return a QoS that matches every recorded publisher (as ros2 bag play adapts)."""
-    rel = all(q.reliability == QosReliability.RELIABLE for q in offered) if offered else True
-    tl = all(q.durability == QosDurability.TRANSIENT_LOCAL for q in offered) if offered else False
-    depth = max([q.depth for q in offered] + [10])
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+    """
+    Return a QoS that matches every recorded publisher (as ros2 bag play adapts).
+
+    Reliable topics keep all samples: a bag replays in bursts (a split bag's messages can
+    be microseconds apart), and a keep-last queue would drop what a reader has not yet
+    acknowledged.
+    """
+    rel = all(q.get('reliability') != 'best_effort' for q in offered)
+    tl = bool(offered) and all(q.get('durability') == 'transient_local' for q in offered)
+    depth = max([q.get('depth', 0) for q in offered if isinstance(q.get('depth'), int)] + [10])
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL if rel else HistoryPolicy.KEEP_LAST,
+                      depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE if rel
                       else ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if tl
@@ -40,18 +50,15 @@ def _qos(offered):
 
 
 def load_bag(path, topics=None):
-    """Return (connections by topic, [(t_ns, topic, raw bytes)] in time order)."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import get_typestore, Stores
-    with AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as rd:
-        conns = [c for c in rd.connections if not topics or c.topic in topics]
-        msgs = [(t, c.topic, bytes(raw)) for c, t, raw in rd.messages(connections=conns)]
-        by_topic = {c.topic: c for c in conns}
-    return by_topic, msgs
+    """Return (Topic by name, [(t_ns, topic, raw bytes)] in time order); BagError if unreadable."""
+    bag = open_bag(path)
+    chosen = {n: t for n, t in bag.topics.items() if not topics or n in topics}
+    return chosen, list(bag.messages(chosen))
 
 
 class Replay(BtsmcNode):
     PARAMS = ('replay.bag', 'replay.rate', 'replay.loop', 'replay.topics', 'replay.clock',
+              'replay.service_events',
               'replay.clock_period', 'replay.start_delay', 'replay.wait_subscribers',
               'replay.wait_timeout', 'replay.exit_at_end')
 
@@ -60,18 +67,33 @@ class Replay(BtsmcNode):
         p = self.p
         if not p['replay.bag']:
             raise ParameterError('parameter replay.bag is required: the bag folder to play')
-        if not Path(p['replay.bag']).is_dir():
-            raise ParameterError(f'parameter replay.bag={p["replay.bag"]!r}: no such folder')
+        if not Path(p['replay.bag']).exists():
+            raise ParameterError(f'parameter replay.bag={p["replay.bag"]!r}: no such folder '
+                                 'or file')
         wanted = [t for t in p['replay.topics'] if t]
-        conns, self.msgs = load_bag(p['replay.bag'], wanted)
-        if wanted and set(wanted) - set(conns):
-            self.get_logger().warn(f'not in the bag: {sorted(set(wanted) - set(conns))}')
+        try:
+            topics, self.msgs = load_bag(p['replay.bag'], wanted)
+        except BagError as exc:
+            raise ParameterError(f'parameter replay.bag: {exc}') from None
+        if wanted and set(wanted) - set(topics):
+            self.get_logger().warn(f'not in the bag: {sorted(set(wanted) - set(topics))}')
         self.pubs = {}
-        for topic, c in conns.items():
-            if topic == '/clock' and p['replay.clock']:
+        skipped = []
+        for name, t in topics.items():
+            if name == '/clock' and p['replay.clock']:
                 continue  # the bag's time comes from our own /clock
-            self.pubs[topic] = self.create_publisher(message_class(c.msgtype), topic,
-                                                     _qos(c.ext.offered_qos_profiles))
+            if t.service_event and not p['replay.service_events']:
+                skipped.append(f'{name} (service events; replay.service_events:=true plays '
+                               'them)')
+                continue
+            cls = message_class(t.msgtype, missing_ok=True)
+            if cls is None:
+                skipped.append(f'{name} ({t.msgtype}: its message package is not installed '
+                               'here)')
+                continue
+            self.pubs[name] = self.create_publisher(cls, name, _qos(t.offered_qos))
+        if skipped:
+            self.get_logger().warn('not replayed: ' + '; '.join(skipped))
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', 10) if p['replay.clock'] \
             else None
         self.sent = 0
