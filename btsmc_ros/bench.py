@@ -22,11 +22,16 @@ from btsmc_ros.core.metrics import jsonable
 from btsmc_ros.core.params import load_preset
 from btsmc_ros.core.simulation import simulate
 
-CONTROLLERS = ('barrier_smc', 'asmc', 'kanayama')
+CONTROLLERS = ('barrier_smc', 'asmc', 'fixed_gain', 'kanayama')
 OBSERVERS = ('proposed', 'tlo', 'none')
-PRESETS = ('paper', 'recommended')
+PRESETS = ('paper', 'recommended', 'paper_smooth')
 SWITCHING = ('sign', 'implicit', 'sat')
-RATES = (1000.0, 100.0, 50.0)
+RATES = (2000.0, 1000.0, 500.0, 100.0, 50.0)
+GAIN_LAW = {'barrier_smc': 'barrier', 'asmc': 'classic', 'fixed_gain': 'fixed'}
+# The paper's law with theta_d from the smooth part: run under the paper's sgn switching,
+# with every gain law side by side and at the high rates it needs.
+SMOOTH_PRESET = 'paper_smooth'
+HIGH_RATES = (2000.0, 500.0)
 
 
 def plan(controllers, observers, presets, switching, rates):
@@ -35,10 +40,18 @@ def plan(controllers, observers, presets, switching, rates):
 
     Barrier SMC: every observer, preset, switching and rate. ASMC: the proposed observer
     (the paper compares controllers, not observers, there). Kanayama: no switching and
-    no gain; its observer only estimates (the law ignores f_hat), one preset.
+    no gain; its observer only estimates (the law ignores f_hat), one preset. The
+    paper_smooth preset (theta_d from the smooth part): sgn switching and the proposed
+    observer only, with the fixed gain beside the barrier and classic ones; 500 Hz and
+    2 kHz are run for it alone.
     """
     runs = []
     for c, o, p, s, r in itertools.product(controllers, observers, presets, switching, rates):
+        smooth = p == SMOOTH_PRESET
+        if smooth and (s != 'sign' or o != 'proposed' or c == 'kanayama'):
+            continue
+        if (r in HIGH_RATES or c == 'fixed_gain') and not smooth:
+            continue
         if c == 'asmc' and o != 'proposed':
             continue
         if c == 'kanayama' and (o != 'proposed' or p != 'recommended' or s != switching[0]):
@@ -56,14 +69,16 @@ def run_one(run, noise_std=None, duration=None):
         over['controller.type'] = 'kanayama'
     else:
         over['switching.mode'] = run['switching']
-        over['gain.law'] = 'classic' if run['controller'] == 'asmc' else 'barrier'
+        over['gain.law'] = GAIN_LAW[run['controller']]
     if noise_std is not None:
         over['sim.odom_noise_std'] = noise_std
     if duration is not None:
         over['sim.duration'] = duration
     t0 = time.perf_counter()
-    res = simulate(load_preset(run['preset'], over))
+    p = load_preset(run['preset'], over)
+    res = simulate(p)
     rec = dict(run)
+    rec['theta_d'] = p['control.theta_d']
     rec.update(res.metrics())
     rec['wall_s'] = time.perf_counter() - t0
     rec['samples'] = int(res.t.size)

@@ -29,6 +29,7 @@
       state: measured       # measured | estimate
       blend: 0.0
       heading_blend: 1.0
+      reverse: true         # smooth form: drive backwards rather than turn round
       k_p: 0.0
       k_theta: 0.0
     compensation:           # the robot's command path as the controller models it

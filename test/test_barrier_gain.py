@@ -18,13 +18,15 @@ def test_reaching_phase_integrates_kbar_abs_s():
     assert g.update(0.5, 0.01) == 10.0  # K_a(0)
     assert g.phase == REACHING
     assert g.update(0.5, 0.01) == pytest.approx(10.0 + 0.01 * 1000.0 * 0.5)
+    assert g.update(0.2, 0.01) == pytest.approx(15.0 + 0.01 * 1000.0 * 0.5)
+    assert g.update(0.3, 0.01) == pytest.approx(20.0 + 0.01 * 1000.0 * 0.2)
 
 
 def test_switches_to_barrier_at_half_eps_and_back_at_eps():
     g = gain()
-    g.update(0.0251, 0.01)
+    assert g.update(0.0251, 0.01) == 10.0  # K_a(0); then K_a = 10 + 0.01 * 1000 * 0.0251
     assert g.phase == REACHING
-    k_a = g.K_a
+    k_a = 10.251
     assert g.update(0.025, 0.01) == pytest.approx(0.05 / (0.05 - 0.025))
     assert g.phase == BARRIER
     assert g.update(-0.049, 0.01) == pytest.approx(0.05 / 0.001)

@@ -9,9 +9,13 @@ def test_plan_covers_sensible_combinations_only():
     runs = bench.plan(bench.CONTROLLERS, bench.OBSERVERS, bench.PRESETS, bench.SWITCHING,
                       bench.RATES)
     names = [r['name'] for r in runs]
-    assert len(names) == len(set(names)) == 54 + 18 + 3
+    # barrier 3 observers x 2 presets x 3 switchings x 3 rates, ASMC the proposed observer
+    # only, Kanayama one per rate; the smooth-theta_d preset: sgn, 3 gain laws x 5 rates.
+    assert len(names) == len(set(names)) == 54 + 18 + 3 + 15
     assert 'kanayama/proposed/recommended/-/100Hz' in names
+    assert 'fixed_gain/proposed/paper_smooth/sign/2000Hz' in names
     assert not any(n.startswith('asmc/tlo') for n in names)
+    assert not any('500Hz' in n or 'fixed_gain' in n for n in names if 'smooth' not in n)
 
 
 def test_bench_writes_table_and_json(tmp_path, capsys):
@@ -25,7 +29,8 @@ def test_bench_writes_table_and_json(tmp_path, capsys):
     doc = json.loads(out.read_text())
     keys = {'name', 'controller', 'observer', 'preset', 'switching', 'rate_hz', 't_c',
             'max_abs_e_pre', 'max_abs_e_post', 'recovery_s', 'max_abs_f_tilde',
-            'rms_f_tilde', 'tv_v', 'tv_omega', 'gain_caps', 'barrier_exits', 'diverged'}
+            'rms_f_tilde', 'tv_v', 'tv_omega', 'gain_caps', 'barrier_exits', 'diverged',
+            'theta_d'}
     assert len(doc['runs']) == 5
     for r in doc['runs']:
         assert keys <= set(r)

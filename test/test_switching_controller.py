@@ -50,8 +50,16 @@ def test_v_is_hypot_of_u_and_theta_d_its_angle(px, py, vx, vy, fx, fy, th):
     c = make_smc()
     q = np.array([0.0, 0.0, th])
     out = c.compute(q, ref(px, py, vx, vy), np.array([fx, fy, 0.0]), 0.01)
-    u1 = vx - fx - switching_term('implicit', out.K[0], -px, 0.01, 0.01)
-    u2 = vy - fy - switching_term('implicit', out.K[1], -py, 0.01, 0.01)
+    # By hand: s = -p; the first gain is K_a(0) = 10, or the barrier F / (eps - |s|) when
+    # |s| <= eps / 2 already; implicit switching is K clip(s / (K tau)).
+
+    def by_hand(s):
+        k = 0.05 / (0.05 - abs(s)) if abs(s) <= 0.025 else 10.0
+        return k, (s / 0.01 if abs(s) <= k * 0.01 else k * math.copysign(1.0, s))
+    (k1, w1), (k2, w2) = by_hand(-px), by_hand(-py)
+    assert out.K[0] == pytest.approx(k1) and out.K[1] == pytest.approx(k2)
+    u1 = vx - fx - w1
+    u2 = vy - fy - w2
     assert out.v == pytest.approx(math.hypot(u1, u2), abs=1e-9)
     assert out.theta_d == pytest.approx(math.atan2(u2, u1), abs=1e-12)
     assert -math.pi < out.s[2] <= math.pi

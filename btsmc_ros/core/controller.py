@@ -108,11 +108,14 @@ class BarrierSMC:
         robot with lag and delay can follow.
     freeze_when_limited : bool
         Hold the gains while the last command was limited (anti-windup).
+    reverse : bool
+        Smooth form: drive backwards when w points back along the path, instead of
+        turning round (hysteresis of SPEED_FLOOR / 2).
 
     """
 
     def __init__(self, gains, switching, phi, rate, limits=None, theta_d='full', k_p=0.0,
-                 k_theta=0.0, max_slope=0.0, freeze_when_limited=False):
+                 k_theta=0.0, max_slope=0.0, freeze_when_limited=False, reverse=True):
         if switching not in MODES:
             raise ValueError(f'switching mode must be one of {MODES}, got {switching!r}')
         if theta_d not in THETA_D_FORMS:
@@ -128,6 +131,7 @@ class BarrierSMC:
         self.k_p, self.k_theta = float(k_p), float(k_theta)
         self.max_slope = float(max_slope)
         self.freeze_when_limited = bool(freeze_when_limited)
+        self.reverse = bool(reverse)
         self.reset()
 
     def reset(self):
@@ -231,7 +235,7 @@ class BarrierSMC:
             t1, t2 = math.cos(th), math.sin(th)
         along = w1 * t1 + w2 * t2
         # Hysteresis: turn round only when w clearly points the other way.
-        if along * self.sigma < -0.5 * SPEED_FLOOR:
+        if self.reverse and along * self.sigma < -0.5 * SPEED_FLOOR:
             self.sigma = -self.sigma
         beta = max(0.0, SPEED_FLOOR - math.hypot(w1, w2))
         return self.sigma * w1 + beta * t1, self.sigma * w2 + beta * t2

@@ -48,7 +48,8 @@ def make_controller(p):
                       p['switching.phi'], rate, make_limits(p), theta_d=p['control.theta_d'],
                       k_p=p['control.k_p'], k_theta=p['control.k_theta'],
                       max_slope=p['switching.max_slope'],
-                      freeze_when_limited=p['gain.freeze_when_limited'])
+                      freeze_when_limited=p['gain.freeze_when_limited'],
+                      reverse=p['control.reverse'])
 
 
 def make_robot(p):

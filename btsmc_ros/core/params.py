@@ -135,6 +135,8 @@ SPECS = {p.name: p for p in [
        'heading; 1 = measured, smaller filters heading noise out of omega', 0.0, 1.0),
     _p('control.k_p', 'float', 'linear position gain k_p (1/s)', 0.0, 1e4),
     _p('control.k_theta', 'float', 'linear heading gain k_theta (1/s)', 0.0, 1e4),
+    _p('control.reverse', 'bool', 'smooth form: drive backwards when the velocity to add '
+       'points back along the path (else turn round)'),
     _p('theta_d_rate.method', 'str', 'theta_d rate: differentiators, analytic (smooth form '
        'only) or none', choices=('filter', 'levant', 'analytic', 'none')),
     _p('theta_d_rate.time_constant', 'float', 'low-pass time constant of the filter (s)',

@@ -44,8 +44,8 @@ TUNING_PARAMS = OBSERVER_PARAMS + (
     'gain.law', 'gain.adaptation_rate', 'gain.K_a0', 'gain.F', 'gain.eps', 'gain.barrier',
     'gain.K_max', 'gain.freeze_when_limited', 'switching.mode', 'switching.phi',
     'switching.max_slope', 'control.theta_d', 'control.state', 'control.blend',
-    'control.heading_blend', 'control.k_p',
-    'control.k_theta', 'compensation.delay', 'compensation.lag', 'theta_d_rate.method',
+    'control.heading_blend', 'control.k_p', 'control.k_theta', 'control.reverse',
+    'compensation.delay', 'compensation.lag', 'theta_d_rate.method',
     'theta_d_rate.time_constant', 'theta_d_rate.lipschitz', 'limits.v_max',
     'limits.omega_max', 'limits.a_max', 'limits.alpha_max', 'controller.type',
     'kanayama.k_x', 'kanayama.k_y', 'kanayama.k_th')
