@@ -2,9 +2,9 @@
 btsmc-bench: the paper's comparison table, reproduced and extended, offline.
 
 Runs the paper scenario for every sensible combination of controller (barrier SMC, ASMC,
-Kanayama), observer (proposed, TLO, none), preset, switching and control rate, in one
-run, and prints a Markdown table of the SPEC section-6 metrics. ``--json PATH`` writes
-the same figures (schema in docs/results.md).
+a fixed gain, Kanayama), observer (proposed, TLO, none), preset, switching and control
+rate, in one run, and prints a Markdown table of the run metrics (docs/method.md,
+section 7). ``--json PATH`` writes the same figures (schema in docs/results.md).
 """
 
 import argparse

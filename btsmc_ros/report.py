@@ -1,7 +1,7 @@
 """
-btsmc-report: SPEC section-6 metrics and plots from a recorded bag (no DDS needed).
+btsmc-report: the run metrics (docs/method.md, section 7) and plots from a recorded bag.
 
-Reads any rosbag2 bag with the package's topics (bags/reader.py: MCAP or sqlite3),
+Reads, without DDS, any rosbag2 bag with the package's topics (bags/reader.py: MCAP or sqlite3),
 rebuilds the time series on the controller's sample stamps and writes, into --out:
 metrics.json, report.md and PNG plots (path against reference; errors with the +-eps
 band and the disturbance onset; f against f_hat per channel; v and omega).

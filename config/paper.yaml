@@ -1,6 +1,6 @@
-# The paper's numbers exactly (seed paper, simulation table). Everything not set here
+# The paper's numbers exactly (its simulation section's parameter table). Everything not set here
 # comes from recommended.yaml. Known consequences, measured in docs/results.md:
-# - k1 = 0.75 leaves the observer biased: f_hat -> 0.62 f for a slow f (SPEC section 3);
+# - k1 = 0.75 leaves the observer biased: f_hat -> 0.62 f for a slow f (docs/method.md, section 2);
 # - switching 'sign' with adaptation_rate 1000 needs about 1 kHz; at 100 Hz it diverges;
 # - the paper gives no sampling rate; this preset runs at 1 kHz (the bench varies it).
 /**:

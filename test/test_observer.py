@@ -1,4 +1,4 @@
-"""Learning observer: fixed point equals the SPEC's bias formula; TLO; first sample."""
+"""Learning observer: fixed point equals the bias formula (docs/method.md); TLO; first sample."""
 
 import math
 
@@ -24,7 +24,7 @@ def test_paper_gains_converge_to_the_biased_fixed_point():
     obs = LearningObserver([3.0] * 3, [0.75] * 3, [0.48] * 3, 0.75)
     ratio = steady_state_ratio(3.0, 0.75, 0.48, 0.75)
     assert ratio == pytest.approx(1.0 / (1.0 + 3.0 * 0.25 / 1.23))
-    assert ratio == pytest.approx(0.62, abs=0.005)  # the SPEC's "about 0.62 f"
+    assert ratio == pytest.approx(0.62, abs=0.005)  # docs/method.md: 0.621 f
     # u = 0 isolates the fixed point from the observer's Euler prediction of S(q) u.
     assert run_observer(obs, f, u=(0.0, 0.0)) == pytest.approx(ratio * f, rel=1e-6)
 

@@ -1,5 +1,5 @@
 """
-Baselines the paper compares against (SPEC section 5).
+Baselines the paper compares against (docs/method.md, section 5).
 
 - TLO: LearningObserver with K3 = 0 (observer.py).
 - ASMC: BarrierSMC with ClassicAdaptiveGain (barrier_gain.py), no barrier.

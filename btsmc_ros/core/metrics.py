@@ -1,5 +1,5 @@
 """
-Tracking and estimation metrics (SPEC section 6).
+Tracking and estimation metrics (docs/method.md, section 7).
 
 One definition, used by tests, benchmarks and bag reports.
 

@@ -15,7 +15,7 @@ import numpy as np
 def wrap_angle(a):
     """Wrap an angle (rad, scalar or array) to (-pi, pi]."""
     w = np.mod(np.asarray(a, dtype=float) + math.pi, 2.0 * math.pi) - math.pi
-    # np.mod maps +pi to -pi; the SPEC's interval is closed at +pi.
+    # np.mod maps +pi to -pi; the interval used throughout is (-pi, pi].
     w = np.where(w == -math.pi, math.pi, w)
     return float(w) if np.ndim(w) == 0 else w
 

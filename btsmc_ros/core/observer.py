@@ -1,5 +1,5 @@
 """
-Discrete learning observer for the disturbance f (SPEC section 3).
+Discrete learning observer for the disturbance f (docs/method.md, section 2).
 
 At each odometry sample k, with sampling interval tau (s):
 

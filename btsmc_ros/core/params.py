@@ -95,7 +95,7 @@ def _p(name, kind, description, lo=None, hi=None, choices=None, default=None):
 POS = 1e-9  # lower bound for quantities that must be strictly positive
 
 SPECS = {p.name: p for p in [
-    # Learning observer (SPEC section 3). Gains are per sample, diagonal.
+    # Learning observer (docs/method.md, section 2). Gains are per sample, diagonal.
     _p('observer.type', 'str', 'proposed learning observer, TLO (K3 = 0) or none',
        choices=('proposed', 'tlo', 'none')),
     _p('observer.L', 'float[3]', 'observer gain L (1/s), diagonal', 0.0, 1e4),
@@ -103,7 +103,7 @@ SPECS = {p.name: p for p in [
     _p('observer.K3', 'float[3]', 'delayed learning gain K3 (1/s per sample), diagonal',
        0.0, 1e4),
     _p('observer.k1', 'float', 'learning forgetting factor k1 (1 removes the bias)', 0.0, 1.0),
-    # Adaptive barrier gain (SPEC section 4).
+    # Adaptive barrier gain (docs/method.md, section 3).
     _p('gain.law', 'str', 'barrier (proposed), classic adaptive SMC (ASMC baseline) or '
        'fixed (K = K_a0, no adaptation)', choices=('barrier', 'classic', 'fixed')),
     _p('gain.adaptation_rate', 'float', 'Kbar: dK_a/dt = Kbar |s| in the reaching phase',

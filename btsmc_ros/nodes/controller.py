@@ -1,5 +1,5 @@
 """
-controller: the barrier sliding mode controller (SPEC section 4) on cmd_vel/odom.
+controller: the barrier sliding mode controller (docs/method.md) on cmd_vel/odom.
 
 Subscribes `odom`, `reference` and `disturbance_estimate`; publishes `cmd_vel` (Twist, or
 TwistStamped with cmd_vel_stamped, as Jazzy's diff_drive_controller wants) once per

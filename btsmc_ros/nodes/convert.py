@@ -62,7 +62,7 @@ def reference_sample(msg, t_eval_ns=None):
 
 
 def fill_reference(msg, sample, stamp, frame_id):
-    """Fill a nav_msgs/Odometry with a ReferenceSample (SPEC section 7 layout)."""
+    """Fill a nav_msgs/Odometry with a ReferenceSample (the reference topic's layout, README)."""
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
     msg.child_frame_id = frame_id

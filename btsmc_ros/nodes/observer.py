@@ -1,5 +1,5 @@
 """
-observer: the learning observer (SPEC section 3) over odom and cmd_vel.
+observer: the learning observer (docs/method.md, section 2) over odom and cmd_vel.
 
 Publishes `disturbance_estimate` (geometry_msgs/TwistStamped in `odom`: linear.x = f1_hat,
 linear.y = f2_hat, angular.z = f3_hat), stamped with the odometry sample it belongs to,
