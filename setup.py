@@ -7,7 +7,7 @@ import sys
 from setuptools import find_packages, setup
 
 PACKAGE = 'btsmc_ros'
-NODES = ['sim_robot', 'reference', 'observer', 'controller', 'recorder', 'replay']
+NODES = ['sim_robot', 'reference', 'observer', 'controller', 'recorder', 'replay', 'node_set']
 TOOLS = {'btsmc-bench': 'btsmc_ros.bench:main', 'btsmc-report': 'btsmc_ros.report:main',
          'btsmc-bag': 'btsmc_ros.bags.tool:main'}
 

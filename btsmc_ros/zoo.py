@@ -114,6 +114,29 @@ def required_speed(ref_over, dist_over):
     return float(np.max(np.hypot(vel[:, 0] - f[:, 0], vel[:, 1] - f[:, 1])))
 
 
+def required_change(ref_over, dist_over):
+    """
+    Return (largest step in m/s, largest rate in m/s^2) of xd_dot - f over a run.
+
+    What the wheels must add changes by this much: a row whose disturbance steps by more
+    than the robot can change its speed in a sample, or changes faster than a_max, cannot
+    be tracked by any law within the limits.
+    """
+    from .core.disturbances import from_spec as dist_from_spec
+    from .core.factory import disturbance_spec, reference_spec
+    p = load_preset('recommended', {**ref_over, **dist_over})
+    ref = from_spec(reference_spec(p))
+    dt = 0.001
+    ts = np.arange(0.0, DURATION, dt)
+    f = dist_from_spec(disturbance_spec(p)).values(ts)
+    vel = np.array([ref.sample(t).vel for t in ts])
+    w = vel - f[:, :2]
+    d = np.hypot(*np.diff(w, axis=0).T)
+    step = float(d.max())
+    smooth = d < 0.01  # away from steps
+    return step, float((d[smooth] / dt).max()) if smooth.any() else 0.0
+
+
 def plan(effects=None, rates=None, references=None, disturbances=None, controllers=None):
     """Return the runs (dicts) of the zoo for the selection (None: everything)."""
     runs = []
@@ -233,7 +256,14 @@ def targets(records):
         ratio = r['max_error_m'] / k['max_error_m']
         bound = 0.6 if d == 'none' else 0.25
         ok = ratio <= bound and r['max_error_m'] <= 0.02
+        why = ''
+        step, rate_need = required_change(REFERENCES[ref], DISTURBANCES[d])
+        a_max = LIMITS['limits.a_max']
+        if not ok and (rate_need > a_max or step > a_max / rate):
+            why = (f' (infeasible within the limits: the velocity to add steps by {step:.2f} '
+                   f'm/s and changes at up to {rate_need:.2f} m/s^2; a_max is {a_max:g} '
+                   'm/s^2)')
         lines.append(f'- all/{int(rate)} Hz/{ref}/{d}: {1000 * r["max_error_m"]:.1f} mm against '
                      f'Kanayama {1000 * k["max_error_m"]:.1f} mm, ratio {ratio:.2f} (target '
-                     f'<= {bound}, <= 20 mm): {"met" if ok else "MISSED"}')
+                     f'<= {bound}, <= 20 mm): {"met" if ok else "MISSED"}{why}')
     return lines

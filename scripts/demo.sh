@@ -1,16 +1,17 @@
 #!/usr/bin/env bash
 # The main job: the paper's scenario through the real node set (sim_robot, reference,
 # observer, controller, recorder as separate processes over DDS), recorded to MCAP, then
-# the section-6 metrics and plots computed from the bag.
+# the run metrics (docs/method.md, section 7) and plots computed from the bag.
 #
 #   scripts/demo.sh [--out DIR] [--preset NAME|FILE] [--duration S] [--rate HZ] [--realtime]
+#                   [--one-process]
 #
 # Default: lockstep simulated time (as fast as the nodes compute, same result every run);
-# --realtime runs against the wall clock. Leaves in DIR: bag/, metrics.json, report.md,
-# *.png and logs/.
+# --realtime runs against the wall clock; --one-process runs the same nodes in one process
+# (node_set). Leaves in DIR: bag/, metrics.json, report.md, *.png and logs/.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-out="" preset=recommended duration=60 rate="" realtime=0
+out="" preset=recommended duration=60 rate="" realtime=0 one=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --out) out="$2"; shift 2 ;;
@@ -18,7 +19,8 @@ while [ $# -gt 0 ]; do
     --duration) duration="$2"; shift 2 ;;
     --rate) rate="$2"; shift 2 ;;
     --realtime) realtime=1; shift ;;
-    -h|--help) sed -n '2,11p' "$0"; exit 0 ;;
+    --one-process) one=(--one-process); shift ;;
+    -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
     *) echo "demo.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -39,7 +41,7 @@ PY
 mode=lockstep; [ "$realtime" = 1 ] && mode=realtime
 echo "demo: preset $(basename "$params" .yaml), ${duration} s at ${rate} Hz, $mode" >&2
 bash "$root/scripts/nodes.sh" --params "$params" --mode "$mode" --duration "$duration" \
-  --rate "$rate" --record "$out/bag" --logs "$out/logs"
+  --rate "$rate" --record "$out/bag" --logs "$out/logs" "${one[@]}"
 echo "demo: report" >&2
 "$root/.venv/bin/btsmc-report" "$out/bag" --out "$out" --preset "$params"
 echo "demo: files in $out (bag/, metrics.json, report.md, trajectory.png, errors.png, disturbance.png, commands.png, logs/)"

@@ -3,6 +3,7 @@
 #
 #   scripts/nodes.sh [--params FILE]... [--namespace NS] [--mode realtime|scaled|lockstep]
 #                    [--duration S] [--rate HZ] [--record DIR] [--logs DIR] [--no-sim]
+#                    [--one-process]
 #
 # Starts reference, observer and controller (and sim_robot unless --no-sim; recorder with
 # --record) as background processes in namespace NS, each with recommended.yaml and then
@@ -10,9 +11,10 @@
 # every node by its pid. Two robots: run it twice with two namespaces (each namespace
 # gets its own simulated clock, /NS/clock).
 # --no-sim: for a real robot publishing odom and taking cmd_vel in NS.
+# --one-process: the same nodes in one process on one executor (node_set), log node_set.log.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-params=() ns="" mode=realtime duration=0 rate="" record="" logs="" sim=1
+params=() ns="" mode=realtime duration=0 rate="" record="" logs="" sim=1 one=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --params) params+=("$(cd "$(dirname "$2")" && pwd)/$(basename "$2")"); shift 2 ;;
@@ -23,7 +25,8 @@ while [ $# -gt 0 ]; do
     --record) record="$2"; shift 2 ;;
     --logs) logs="$2"; shift 2 ;;
     --no-sim) sim=0; shift ;;
-    -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
+    --one-process) one=1; shift ;;
+    -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
     *) echo "nodes.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -70,28 +73,41 @@ C=(--ros-args "${R[@]}" "${P[@]}" -p "use_sim_time:=$simtime")
 
 trap stop_all EXIT
 trap 'echo "nodes.sh: stopping" >&2; exit 130' INT TERM
-[ -n "$record" ] && start recorder "$logs/recorder.log" recorder "${C[@]}"
-start observer "$logs/observer.log" observer "${C[@]}"
-start reference "$logs/reference.log" reference "${C[@]}"
-start controller "$logs/controller.log" controller "${C[@]}"
-echo "nodes: namespace '${ns:-/}', mode $mode, logs in $logs, ROS_DOMAIN_ID=$ROS_DOMAIN_ID" >&2
-if [ "$sim" = 0 ]; then
-  while true; do sleep 1; done
+if [ "$one" = 1 ]; then
+  set_nodes=""; [ -n "$record" ] && set_nodes="recorder,"
+  set_nodes+="observer,reference,controller"; [ "$sim" = 1 ] && set_nodes+=",sim_robot"
+  echo "nodes: namespace '${ns:-/}', mode $mode, one process, logs in $logs," \
+    "ROS_DOMAIN_ID=$ROS_DOMAIN_ID" >&2
+  # sim_robot keeps the system clock inside node_set (it publishes /clock).
+  node_set --nodes "$set_nodes" "${C[@]}" > "$logs/node_set.log" 2>&1 &
+  simpid=$!
+  node_pids+=("$simpid")
+  simlog="$logs/node_set.log"
+else
+  [ -n "$record" ] && start recorder "$logs/recorder.log" recorder "${C[@]}"
+  start observer "$logs/observer.log" observer "${C[@]}"
+  start reference "$logs/reference.log" reference "${C[@]}"
+  start controller "$logs/controller.log" controller "${C[@]}"
+  echo "nodes: namespace '${ns:-/}', mode $mode, logs in $logs, ROS_DOMAIN_ID=$ROS_DOMAIN_ID" >&2
+  if [ "$sim" = 0 ]; then
+    while true; do sleep 1; done
+  fi
+  sim_robot "${C[@]/use_sim_time:=true/use_sim_time:=false}" > "$logs/sim_robot.log" 2>&1 &
+  simpid=$!
+  node_pids+=("$simpid")
+  simlog="$logs/sim_robot.log"
 fi
-sim_robot "${C[@]/use_sim_time:=true/use_sim_time:=false}" > "$logs/sim_robot.log" 2>&1 &
-simpid=$!
-node_pids+=("$simpid")
 t0=$(date +%s)
 while kill -0 "$simpid" 2>/dev/null; do
   sleep 1
-  line="$(grep -o 'simulated [0-9]* s' "$logs/sim_robot.log" | tail -n 1 || true)"
+  line="$(grep -o 'simulated [0-9]* s' "$simlog" | tail -n 1 || true)"
   [ -n "$line" ] && printf '\rnodes: %s of %s s (%s s wall)' "$line" "$duration" \
     "$(( $(date +%s) - t0 ))" >&2
 done
 echo >&2
 status=0
 wait "$simpid" || status=$?
-[ "$status" = 0 ] || echo "nodes.sh: sim_robot exited with $status, see $logs/sim_robot.log" >&2
+[ "$status" = 0 ] || echo "nodes.sh: sim_robot exited with $status, see $simlog" >&2
 stop_all
 trap - EXIT
 echo "nodes: done in $(( $(date +%s) - t0 )) s wall" >&2

@@ -49,28 +49,27 @@ def test_demo_runs_the_paper_scenario_through_the_node_set(tmp_path):
     print(f'demo wall time {wall:.1f} s')
 
 
-def _lockstep_run(tmp_path, name, seconds=5):
+def _lockstep_run(tmp_path, name, seconds=5, one_process=False):
     bag = tmp_path / name / 'bag'
     r = subprocess.run(['bash', str(ROOT / 'scripts' / 'nodes.sh'), '--mode', 'lockstep',
                         '--duration', str(seconds), '--record', str(bag), '--logs',
-                        str(tmp_path / name / 'logs')],
+                        str(tmp_path / name / 'logs')] + (['--one-process'] * one_process),
                        env=ros_env(), capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-3000:]
     return read_bag(bag)
 
 
 def test_lockstep_is_deterministic_to_the_last_bit(tmp_path):
-    a = _lockstep_run(tmp_path, 'a')
-    b = _lockstep_run(tmp_path, 'b')
+    """Two runs agree to the bit, and the one-process node set agrees with both."""
+    runs = [_lockstep_run(tmp_path, 'a'), _lockstep_run(tmp_path, 'b'),
+            _lockstep_run(tmp_path, 'one', one_process=True)]
     # A step sent again while discovery completes is recorded twice: compare by stamp.
-    odom_a = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: raw
-              for _, raw, m in a['/odom']}
-    odom_b = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: raw
-              for _, raw, m in b['/odom']}
-    assert len(odom_a) == 501
-    assert odom_a == odom_b
-    assert [raw for _, raw, _ in a['/controller_state']] == [
-        raw for _, raw, _ in b['/controller_state']]
+    odom = [{m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: raw
+             for _, raw, m in r['/odom']} for r in runs]
+    assert len(odom[0]) == 501
+    assert odom[0] == odom[1] == odom[2]
+    states = [[raw for _, raw, _ in r['/controller_state']] for r in runs]
+    assert states[0] == states[1] == states[2]
 
 
 def test_ros2_run_resolution_and_startup_refusal():
@@ -79,7 +78,7 @@ def test_ros2_run_resolution_and_startup_refusal():
     os.environ['AMENT_PREFIX_PATH'] = str(VENV)
     prefix = Path(get_package_prefix('btsmc_ros'))
     assert prefix == VENV
-    for exe in ('sim_robot', 'reference', 'observer', 'controller', 'recorder'):
+    for exe in ('sim_robot', 'reference', 'observer', 'controller', 'recorder', 'node_set'):
         path = prefix / 'lib' / 'btsmc_ros' / exe
         assert path.is_file() and os.access(path, os.X_OK), path
     r = subprocess.run([str(prefix / 'lib' / 'btsmc_ros' / 'controller'), '--ros-args', '-p',

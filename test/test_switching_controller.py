@@ -112,3 +112,19 @@ def test_kanayama_hand_values():
     assert (ex, ey, eth) == pytest.approx((0.0, -1.0, -math.pi / 2))
     assert v == pytest.approx(math.cos(-math.pi / 2) + 0.0, abs=1e-12)
     assert w == pytest.approx(1.0 * (3.0 * -1.0 + 4.0 * -1.0))
+
+
+@pytest.mark.parametrize('heading, sense, v_sign', [
+    (math.pi, 1.0, 1.0),  # facing w already: drive forwards to it, no turn
+    (0.0, -1.0, -1.0),    # w behind the robot and back along the path: back up
+])
+def test_smooth_form_backs_up_only_when_that_saves_turning(heading, sense, v_sign):
+    gains = [AdaptiveBarrierGain(1000.0, 10.0, 0.05, 0.05) for _ in range(3)]
+    c = BarrierSMC(gains, 'sat', 0.05, None, theta_d='smooth', k_p=2.0, k_theta=4.0)
+    # On the reference, path tangent +x at 0.2 m/s, f_hat = 0.5 m/s along +x: the wheels
+    # must add w = (0.2 - 0.5, 0) = (-0.3, 0) m/s, which points back along the path.
+    out = c.compute(np.array([0.0, 0.0, heading]), ref(0.0, 0.0, 0.2, 0.0),
+                    np.array([0.5, 0.0, 0.0]), 0.02)
+    assert c.sigma == sense
+    assert math.cos(out.theta_d - heading) == pytest.approx(1.0)  # no turn asked for
+    assert out.v == pytest.approx(v_sign * 0.3)

@@ -234,8 +234,11 @@ class BarrierSMC:
             th = q[2] if self.theta_d_prev is None else self.theta_d_prev
             t1, t2 = math.cos(th), math.sin(th)
         along = w1 * t1 + w2 * t2
-        # Hysteresis: turn round only when w clearly points the other way.
-        if self.reverse and along * self.sigma < -0.5 * SPEED_FLOOR:
+        behind = w1 * math.cos(q[2]) + w2 * math.sin(q[2])
+        # Change the sense of travel when w clearly points back along the path (hysteresis)
+        # and only if the new sense also faces w with less turning: far off the path, w
+        # is not along the path, and a flip there would make the robot turn round.
+        if self.reverse and along * self.sigma < -0.5 * SPEED_FLOOR and behind * self.sigma < 0:
             self.sigma = -self.sigma
         beta = max(0.0, SPEED_FLOOR - math.hypot(w1, w2))
         return self.sigma * w1 + beta * t1, self.sigma * w2 + beta * t2

@@ -71,6 +71,9 @@ class BtsmcNode(Node):
     """A node whose parameters are the schema entries named in PARAMS."""
 
     PARAMS = ()
+    done = False        # True ends run_nodes()
+    exit_code = 0       # the process's exit status
+    DRAIN_SECONDS = 0.0  # take what is queued for up to this long before shutting down
 
     def __init__(self, name, **kwargs):
         super().__init__(name, **kwargs)
@@ -157,8 +160,6 @@ class BtsmcNode(Node):
     def on_shutdown(self):
         """Last words before the process ends (e.g. a zero command, closing a bag)."""
 
-    DRAIN_SECONDS = 0.0
-
     def activity(self):
         """Return a counter of work taken in; run() drains the queue while it moves."""
         return 0
@@ -179,11 +180,21 @@ def make_executor():
 
 
 def run(node_factory, args=None):
-    """
-    Run one node in its own process until SIGINT/SIGTERM or node.done; return exit code.
+    """Run one node in its own process; see run_nodes()."""
+    return run_nodes([node_factory], args)
 
-    rclpy's own signal handlers would shut the context down before the node could send a
-    last zero command or close its bag, so the node handles the signals itself.
+
+def run_nodes(factories, args=None):
+    """
+    Run nodes in this process on one executor until SIGINT/SIGTERM or a node is done.
+
+    The contract with each node (a BtsmcNode): ``done`` set true ends the run (sim_robot at
+    the end of its scenario); ``exit_code`` is the process's exit status (the largest of
+    the nodes'); a node with ``DRAIN_SECONDS`` > 0 (the recorder) first takes what is still
+    queued, while its ``activity()`` counter moves; then every node's ``on_shutdown()``
+    runs, in reverse order of creation. rclpy's own signal handlers would shut the context
+    down before a node could send a last zero command or close its bag, so the nodes handle
+    the signals themselves.
     """
     rclpy.init(args=args if args is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
@@ -194,28 +205,31 @@ def run(node_factory, args=None):
 
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
-    node = None
+    nodes = []
     rc = 0
     try:
-        node = node_factory()
+        for factory in factories:
+            nodes.append(factory())
         executor = make_executor()
-        executor.add_node(node)
-        while rclpy.ok() and not stop['flag'] and not getattr(node, 'done', False):
+        for node in nodes:
+            executor.add_node(node)
+        while rclpy.ok() and not stop['flag'] and not any(n.done for n in nodes):
             executor.spin_once(timeout_sec=0.05)
-        # A node that counts what it takes in (the recorder) first takes what is queued.
-        drain_until = time.monotonic() + getattr(node, 'DRAIN_SECONDS', 0.0)
-        last, idle_since = node.activity(), time.monotonic()
-        while rclpy.ok() and time.monotonic() < drain_until and \
+        drain = max(n.DRAIN_SECONDS for n in nodes)
+        drain_until = time.monotonic() + drain
+        last, idle_since = [n.activity() for n in nodes], time.monotonic()
+        while drain > 0 and rclpy.ok() and time.monotonic() < drain_until and \
                 time.monotonic() - idle_since < 0.3:
             executor.spin_once(timeout_sec=0.05)
-            if node.activity() != last:
-                last, idle_since = node.activity(), time.monotonic()
-        rc = getattr(node, 'exit_code', 0)
+            now = [n.activity() for n in nodes]
+            if now != last:
+                last, idle_since = now, time.monotonic()
+        rc = max(n.exit_code for n in nodes)
     except ParameterError as exc:
         sys.stderr.write(f'[ERROR] invalid parameter: {exc}\n')
         rc = 2
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             try:
                 node.on_shutdown()
                 # Samples a slow reader (a recorder on a loaded machine) has not taken yet
@@ -228,4 +242,5 @@ def run(node_factory, args=None):
     return rc
 
 
-__all__ = ['BtsmcNode', 'CONTROL_QOS', 'LATCHED_QOS', 'PUBLISH_QOS', 'run', 'STEADY']
+__all__ = ['BtsmcNode', 'CONTROL_QOS', 'LATCHED_QOS', 'PUBLISH_QOS', 'run', 'run_nodes',
+           'STEADY']

@@ -60,8 +60,8 @@ class ControllerNode(BtsmcNode):
         'diagnostics.error_limit', 'frame_id', 'child_frame_id', 'cmd_vel_stamped',
         'publish_state')
 
-    def __init__(self):
-        super().__init__('controller')
+    def __init__(self, **kwargs):
+        super().__init__('controller', **kwargs)
         self.counts = {'invalid_odom': 0, 'nonfinite_odom': 0, 'wrong_frame': 0,
                        'stamp_backwards': 0, 'time_jumps': 0, 'gaps': 0, 'timeouts': 0,
                        'nonfinite_cmd': 0, 'stale_reference': 0, 'input_waits': 0,

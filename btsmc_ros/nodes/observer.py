@@ -38,8 +38,8 @@ class ObserverNode(BtsmcNode):
                                 'cmd_vel_stamped', 'diagnostics_period')
     DIAGNOSTIC_NAME = 'learning observer'
 
-    def __init__(self):
-        super().__init__('observer')
+    def __init__(self, **kwargs):
+        super().__init__('observer', **kwargs)
         self.obs = factory.make_observer(self.p)
         self.u = (0.0, 0.0)
         self.cmd_since_estimate = True

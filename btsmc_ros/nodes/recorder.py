@@ -74,8 +74,8 @@ class Recorder(BtsmcNode):
               'cmd_vel_stamped', 'diagnostics_period')
     DIAGNOSTIC_NAME = 'recorder'
 
-    def __init__(self):
-        super().__init__('recorder')
+    def __init__(self, **kwargs):
+        super().__init__('recorder', **kwargs)
         path = self.p['bag.path'] or datetime.datetime.now().strftime(
             'rosbag2_%Y_%m_%d-%H_%M_%S')
         self.bag = BagWriter(path, compression=self.p['bag.compression'],

@@ -28,8 +28,8 @@ class ReferenceNode(BtsmcNode):
                                  'reference.path_resolution', 'frame_id', 'diagnostics_period')
     DIAGNOSTIC_NAME = 'reference'
 
-    def __init__(self):
-        super().__init__('reference')
+    def __init__(self, **kwargs):
+        super().__init__('reference', **kwargs)
         self.origin_ns = None
         self.pub = self.create_publisher(Odometry, 'reference', PUBLISH_QOS)
         self.path_pub = self.create_publisher(Path, 'reference_path', LATCHED_QOS)

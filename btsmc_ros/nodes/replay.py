@@ -62,8 +62,8 @@ class Replay(BtsmcNode):
               'replay.clock_period', 'replay.start_delay', 'replay.wait_subscribers',
               'replay.wait_timeout', 'replay.exit_at_end')
 
-    def __init__(self):
-        super().__init__('replay')
+    def __init__(self, **kwargs):
+        super().__init__('replay', **kwargs)
         p = self.p
         if not p['replay.bag']:
             raise ParameterError('parameter replay.bag is required: the bag folder to play')

@@ -48,8 +48,8 @@ class SimRobot(BtsmcNode):
               'robot.servo_time_constant', 'robot.torque_max', 'robot.lateral_damping',
               'push.force', 'push.start', 'push.end')
 
-    def __init__(self):
-        super().__init__('sim_robot')
+    def __init__(self, **kwargs):
+        super().__init__('sim_robot', **kwargs)
         p = self.p
         self.mode = p['clock.mode']
         self.period_ns = int(round(1e9 / p['sim.rate']))
