@@ -7,7 +7,8 @@ import sys
 from setuptools import find_packages, setup
 
 PACKAGE = 'btsmc_ros'
-NODES = ['sim_robot', 'reference', 'observer', 'controller', 'recorder', 'replay', 'node_set']
+NODES = ['sim_robot', 'reference', 'observer', 'controller', 'recorder', 'replay', 'node_set',
+         'viewer']
 TOOLS = {'btsmc-bench': 'btsmc_ros.bench:main', 'btsmc-report': 'btsmc_ros.report:main',
          'btsmc-bag': 'btsmc_ros.bags.tool:main'}
 
@@ -18,7 +19,7 @@ entry_points += [f'{k} = {v}' for k, v in TOOLS.items()]
 data_files = [
     ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
     (f'share/{PACKAGE}', ['package.xml']),
-    (f'share/{PACKAGE}/config', sorted(glob.glob('config/*.yaml'))),
+    (f'share/{PACKAGE}/config', sorted(glob.glob('config/*.yaml') + glob.glob('config/*.json'))),
 ]
 
 

@@ -4,11 +4,13 @@
 # the run metrics (docs/method.md, section 7) and plots computed from the bag.
 #
 #   scripts/demo.sh [--out DIR] [--preset NAME|FILE] [--duration S] [--rate HZ] [--realtime]
-#                   [--one-process]
+#                   [--one-process] [--view]
 #
 # Default: lockstep simulated time (as fast as the nodes compute, same result every run);
 # --realtime runs against the wall clock; --one-process runs the same nodes in one process
-# (node_set). Leaves in DIR: bag/, metrics.json, report.md, *.png and logs/.
+# (node_set); --view serves the run live to Foxglove (ws://localhost:8765; lockstep runs
+# fast, add --realtime to watch at the robot's pace). Leaves in DIR: bag/, metrics.json,
+# report.md, *.png and logs/.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 out="" preset=recommended duration=60 rate="" realtime=0 one=()
@@ -19,8 +21,9 @@ while [ $# -gt 0 ]; do
     --duration) duration="$2"; shift 2 ;;
     --rate) rate="$2"; shift 2 ;;
     --realtime) realtime=1; shift ;;
-    --one-process) one=(--one-process); shift ;;
-    -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
+    --one-process) one+=(--one-process); shift ;;
+    --view) one+=(--view); shift ;;
+    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
     *) echo "demo.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
 done

@@ -3,7 +3,7 @@
 #
 #   scripts/nodes.sh [--params FILE]... [--namespace NS] [--mode realtime|scaled|lockstep]
 #                    [--duration S] [--rate HZ] [--record DIR] [--logs DIR] [--no-sim]
-#                    [--one-process]
+#                    [--one-process] [--view]
 #
 # Starts reference, observer and controller (and sim_robot unless --no-sim; recorder with
 # --record) as background processes in namespace NS, each with recommended.yaml and then
@@ -12,9 +12,10 @@
 # gets its own simulated clock, /NS/clock).
 # --no-sim: for a real robot publishing odom and taking cmd_vel in NS.
 # --one-process: the same nodes in one process on one executor (node_set), log node_set.log.
+# --view: also the viewer (Foxglove WebSocket on ws://localhost:8765, viewer.port to change).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-params=() ns="" mode=realtime duration=0 rate="" record="" logs="" sim=1 one=0
+params=() ns="" mode=realtime duration=0 rate="" record="" logs="" sim=1 one=0 view=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --params) params+=("$(cd "$(dirname "$2")" && pwd)/$(basename "$2")"); shift 2 ;;
@@ -26,7 +27,8 @@ while [ $# -gt 0 ]; do
     --logs) logs="$2"; shift 2 ;;
     --no-sim) sim=0; shift ;;
     --one-process) one=1; shift ;;
-    -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
+    --view) view=1; shift ;;
+    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
     *) echo "nodes.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -73,6 +75,7 @@ C=(--ros-args "${R[@]}" "${P[@]}" -p "use_sim_time:=$simtime")
 
 trap stop_all EXIT
 trap 'echo "nodes.sh: stopping" >&2; exit 130' INT TERM
+[ "$view" = 1 ] && start viewer "$logs/viewer.log" viewer "${C[@]}"
 if [ "$one" = 1 ]; then
   set_nodes=""; [ -n "$record" ] && set_nodes="recorder,"
   set_nodes+="observer,reference,controller"; [ "$sim" = 1 ] && set_nodes+=",sim_robot"

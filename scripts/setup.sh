@@ -15,7 +15,7 @@ stamp_of() {
   cat "$root/requirements.txt" "$root/setup.py" "$root/setup.cfg" "$root/package.xml" \
     | sha256sum | cut -d' ' -f1
   # The install is a copy: any change to the package's sources or presets redoes it.
-  (cd "$root" && find btsmc_ros config resource -type f \( -name '*.py' -o -name '*.yaml' \
+  (cd "$root" && find btsmc_ros config resource -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.json' \
     -o -path 'resource/*' \) | sort | xargs sha256sum) | sha256sum | cut -d' ' -f1
 }
 want="$(stamp_of)"

@@ -1,0 +1,141 @@
+"""
+viewer: the package's topics live in Foxglove, over the Foxglove WebSocket protocol.
+
+With a pip-only install there is neither RViz nor the C++ foxglove_bridge; this node is the
+live view. Each topic in viewer.topics that appears on the graph becomes a channel with
+its ros2msg schema; messages are forwarded as the CDR bytes received, never decoded. It
+adds ``/viewer/trajectory`` (nav_msgs/Path: the robot's path so far, from odom), beside
+``reference_path`` (the reference's path, forwarded). The server listens on viewer.host
+(127.0.0.1 unless you choose otherwise: opening it to the network is your decision) and
+viewer.port. Open it in the Foxglove app: "Open connection", Foxglove WebSocket,
+``ws://localhost:8765``, and import the layout ``config/foxglove_layout.json``.
+
+Needs the ``foxglove-sdk`` package (pip install foxglove-sdk).
+"""
+
+from nav_msgs.msg import Path
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+
+from .common import BtsmcNode, LATCHED_QOS, run, STEADY
+from .recorder import message_class
+from ..bags.writer import typestore
+from ..core.params import ParameterError
+
+TRAJECTORY = '/viewer/trajectory'
+VIEW_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                      reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
+# The package's own topics, by last name: their channels exist from start-up, so a client
+# that connects first and subscribes at once (the Foxglove app with a layout loaded) finds
+# them; other topics are added once the graph shows their type.
+KNOWN = {'odom': 'nav_msgs/msg/Odometry', 'ground_truth': 'nav_msgs/msg/Odometry',
+         'reference': 'nav_msgs/msg/Odometry', 'state_estimate': 'nav_msgs/msg/Odometry',
+         'reference_path': 'nav_msgs/msg/Path',
+         'controller_state': 'std_msgs/msg/Float64MultiArray',
+         'disturbance': 'geometry_msgs/msg/TwistStamped',
+         'disturbance_estimate': 'geometry_msgs/msg/TwistStamped',
+         'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray'}
+
+
+class Viewer(BtsmcNode):
+    PARAMS = ('viewer.host', 'viewer.port', 'viewer.topics', 'viewer.trajectory_length',
+              'cmd_vel_stamped')
+
+    def __init__(self, **kwargs):
+        super().__init__('viewer', **kwargs)
+        try:
+            import foxglove
+        except ImportError:
+            raise ParameterError('viewer needs the foxglove-sdk package: pip install '
+                                 'foxglove-sdk') from None
+        self.fg = foxglove
+        host, port = self.p['viewer.host'], self.p['viewer.port']
+        try:
+            self.server = foxglove.start_server(name='btsmc_ros', host=host, port=port)
+        except Exception as exc:  # noqa: B902 - the SDK raises its own error kinds
+            raise ParameterError(f'viewer.port {port} on {host}: cannot listen ({exc})') \
+                from None
+        self.channels = {}
+        self.subs = []
+        self.forwarded = 0
+        self.trajectory = Path()
+        self.trajectory.header.frame_id = 'odom'
+        self.traj_channel = self._channel(TRAJECTORY, 'nav_msgs/msg/Path')
+        self.wanted = [self.resolve_topic_name(t) for t in self.p['viewer.topics'] if t]
+        known = dict(KNOWN, cmd_vel='geometry_msgs/msg/TwistStamped'
+                     if self.p['cmd_vel_stamped'] else 'geometry_msgs/msg/Twist')
+        for topic in self.wanted:
+            if topic.rsplit('/', 1)[-1] in known:
+                self._open(topic, known[topic.rsplit('/', 1)[-1]])
+        self.create_timer(0.5, self._discover, clock=STEADY)
+        self.create_timer(0.5, self._publish_trajectory, clock=STEADY)
+        self._discover()
+        self.get_logger().info(f'Foxglove WebSocket server on ws://{host}:{self.server.port}')
+
+    def _channel(self, topic, msgtype):
+        msgdef, _ = typestore().generate_msgdef(msgtype, ros_version=2)
+        schema = self.fg.Schema(name=msgtype, encoding='ros2msg', data=msgdef.encode())
+        return self.fg.Channel(topic, message_encoding='cdr', schema=schema)
+
+    def _discover(self):
+        """Open a channel for each wanted topic once its type is known on the graph."""
+        types = dict(self.get_topic_names_and_types())
+        for topic in self.wanted:
+            if topic in self.channels or topic not in types:
+                continue
+            self._open(topic, types[topic][0])
+
+    def _open(self, topic, msgtype):
+        cls = message_class(msgtype, missing_ok=True)
+        if cls is None or msgtype not in typestore().fielddefs:
+            self.get_logger().warn(f'{topic}: type {msgtype} not known here, not shown')
+            self.channels[topic] = None
+            return
+        ch = self._channel(topic, msgtype)
+        self.channels[topic] = ch
+        # A view may drop a sample: best effort matches reliable and best-effort writers. The
+        # reference path is published once, transient local: ask for it the same way.
+        qos = LATCHED_QOS if topic.endswith('reference_path') else VIEW_QOS
+        self.subs.append(self.create_subscription(
+            cls, topic, lambda raw, ch=ch, topic=topic: self._forward(ch, topic, raw), qos,
+            raw=True))
+
+    def _forward(self, ch, topic, raw):
+        ch.log(bytes(raw), log_time=self.get_clock().now().nanoseconds)
+        self.forwarded += 1
+        if topic.endswith('/odom'):
+            self._grow_trajectory(raw)
+
+    def _grow_trajectory(self, raw):
+        from geometry_msgs.msg import PoseStamped
+        from nav_msgs.msg import Odometry
+        from rclpy.serialization import deserialize_message
+        m = deserialize_message(raw, Odometry)
+        ps = PoseStamped(header=m.header, pose=m.pose.pose)
+        self.trajectory.poses.append(ps)
+        keep = self.p['viewer.trajectory_length']
+        if len(self.trajectory.poses) > keep:
+            del self.trajectory.poses[:len(self.trajectory.poses) - keep]
+        self.trajectory.header.stamp = m.header.stamp
+        self.trajectory.header.frame_id = m.header.frame_id
+
+    def _publish_trajectory(self):
+        if self.trajectory.poses:
+            self.traj_channel.log(serialize_message(self.trajectory),
+                                  log_time=self.get_clock().now().nanoseconds)
+
+    def activity(self):
+        return self.forwarded
+
+    def on_shutdown(self):
+        self.server.stop()
+
+
+def main(args=None):
+    """Run the viewer node."""
+    return run(Viewer, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

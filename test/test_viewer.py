@@ -1,0 +1,115 @@
+"""The live view: a real Foxglove WebSocket client against the viewer while the node set runs."""
+
+import json
+import socket
+import struct
+import subprocess
+import time
+
+from dds import read_bag, ROOT, ros_env
+import pytest
+
+websockets_sync = pytest.importorskip('websockets.sync.client')
+websockets_exceptions = pytest.importorskip('websockets.exceptions')
+pytest.importorskip('foxglove')
+
+
+# The SDK's server speaks foxglove.sdk.v1, the Foxglove WebSocket protocol's current name
+# (foxglove.websocket.v1 before it); the framing is the same.
+PROTOCOLS = ['foxglove.sdk.v1', 'foxglove.websocket.v1']
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def connect(port, timeout=30.0):
+    end = time.monotonic() + timeout
+    while True:
+        try:
+            return websockets_sync.connect(f'ws://127.0.0.1:{port}',
+                                           subprotocols=PROTOCOLS,
+                                           open_timeout=2.0, max_size=None)
+        except OSError:
+            if time.monotonic() > end:
+                raise
+            time.sleep(0.2)
+
+
+def test_viewer_serves_odometry_as_published(tmp_path):
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message
+    port = free_port()
+    params = tmp_path / 'view.yaml'
+    params.write_text(f'/**:\n  ros__parameters:\n    viewer: {{port: {port}}}\n')
+    bag = tmp_path / 'bag'
+    run = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'nodes.sh'), '--mode', 'realtime',
+                            '--duration', '12', '--view', '--params', str(params), '--record',
+                            str(bag), '--logs', str(tmp_path / 'logs')], env=ros_env(),
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                           start_new_session=True)
+    got, channels, server, ops = [], {}, None, []
+    t_start = time.monotonic()
+    try:
+        with connect(port) as ws:
+            assert ws.subprotocol == 'foxglove.sdk.v1'
+            end = time.monotonic() + 30.0
+            sub = None
+            seen = None
+            while time.monotonic() < end and len(got) < 100:
+                # Subscribe a moment after the advertisement: a subscription that arrives
+                # with it can reach the SDK's server before the channel does ("attempted to
+                # subscribe to unknown channel"), as a client clicking in the app never does.
+                if sub is None and seen is not None and time.monotonic() - seen > 0.5:
+                    sub = 7
+                    ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                        {'id': sub, 'channelId': channels['/odom']['id']}]}))
+                try:
+                    frame = ws.recv(timeout=0.2)
+                except TimeoutError:
+                    continue
+                except websockets_exceptions.ConnectionClosed:
+                    ops.append((round(time.monotonic() - t_start, 2), 'closed'))
+                    break  # the run ended
+                if isinstance(frame, str):
+                    msg = json.loads(frame)
+                    ops.append((round(time.monotonic() - t_start, 2), msg['op'],
+                                [c['topic'] for c in msg.get('channels', [])][:3],
+                                msg.get('message')))
+                    if msg['op'] == 'serverInfo':
+                        server = msg
+                    elif msg['op'] == 'advertise':
+                        channels.update({c['topic']: c for c in msg['channels']})
+                        if seen is None and '/odom' in channels:
+                            seen = time.monotonic()
+                elif frame[0] == 0x01:  # messageData: subscription id, log time, payload
+                    sid, _ = struct.unpack_from('<IQ', frame, 1)
+                    assert sid == sub
+                    got.append(deserialize_message(frame[13:], Odometry))
+    finally:
+        _, err = run.communicate(timeout=120)
+    assert run.returncode == 0, err[-2000:]
+    assert server is not None and server['name'] == 'btsmc_ros'
+    odom = channels['/odom']
+    assert (odom['encoding'], odom['schemaName'], odom['schemaEncoding']) == (
+        'cdr', 'nav_msgs/msg/Odometry', 'ros2msg')
+    assert '/viewer/trajectory' in channels and '/controller_state' in channels
+    (tmp_path / 'ops.json').write_text(json.dumps(ops))
+    assert len(got) >= 100, ops
+    # The bytes served decode to the odometry that was published, as the recorder got it.
+    # (In real time sim_robot does not wait for the recorder: the viewer may see the very
+    # first samples before the recorder has matched; from the recorder's first on, every
+    # sample served must be in the bag.)
+    recorded = {(m.header.stamp.sec, m.header.stamp.nanosec): m
+                for _, _, m in read_bag(bag)['/odom']}
+    first = min(recorded)
+    after = [m for m in got if (m.header.stamp.sec, m.header.stamp.nanosec) >= first]
+    assert len(after) >= 50
+    for m in after:
+        r = recorded[(m.header.stamp.sec, m.header.stamp.nanosec)]
+        assert m.header.frame_id == r.header.frame_id == 'odom'
+        assert m.child_frame_id == r.child_frame_id
+        assert (m.pose.pose.position.x, m.pose.pose.position.y, m.twist.twist.linear.x) == (
+            r.pose.pose.position.x, r.pose.pose.position.y, r.twist.twist.linear.x)
