@@ -2,11 +2,12 @@
 The robot zoo: every tracking law on robots from the ideal unicycle to a realistic one.
 
 Rows add one effect at a time to the wheel-level differential drive (robots.py), then all
-of them at once; each runs at 50 and 100 Hz on three references (the real-robot
-preset's 1 m circle, a lemniscate, the paper's curve) under three disturbances (none,
-the paper's kinematic one from 30 s, a push from 10 s). Columns are the tracking laws,
-each from its preset. Figures: max and RMS position error |p - p_d| of the true pose over
-the last 10 s, command total variation, share of limited commands, divergence.
+of them at once; each runs at 50 and 100 Hz on four references (the real-robot preset's
+1 m circle, a lemniscate, the paper's curve, an L-shaped path of waypoints) under three
+disturbances (none, the paper's kinematic one from 30 s, a push from 10 s). Columns are
+the tracking laws, each from its preset. Figures: max and RMS position error |p - p_d| of
+the true pose over the last 10 s, command total variation, share of limited commands,
+divergence.
 
 Used by ``btsmc-bench --zoo`` (docs/robustness.md) and by the tests.
 """
@@ -16,7 +17,7 @@ import math
 
 import numpy as np
 
-from .core.params import load_preset
+from .core.params import config_dir, load_preset
 from .core.references import from_spec
 from .core.simulation import simulate
 
@@ -76,6 +77,11 @@ REFERENCES = {
                    'reference.size': 1.5, 'reference.omega': 0.15,
                    'sim.initial_pose': [0.0, 0.0, math.atan2(1.0, 1.0)]},
     'paper': {'reference.type': 'paper', 'sim.initial_pose': [-2.0, 2.0, 0.0]},
+    # config/waypoints_example.yaml: an L of 2 m + 2 m at 0.3 m/s, at rest at its end by
+    # about 14 s, so the last 10 s measure how well the goal is reached and held.
+    'path': {'reference.type': 'path', 'reference.speed': 0.3,
+             'reference.waypoints_file': str(config_dir() / 'waypoints_example.yaml'),
+             'sim.initial_pose': [0.0, 0.0, 0.0]},
 }
 DISTURBANCES = {
     'none': {'disturbance.type': 'none'},

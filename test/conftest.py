@@ -18,3 +18,12 @@ def _at_package_root(request):
         os.chdir(old)
     else:
         yield
+
+
+@pytest.fixture
+def procs(tmp_path):
+    """Child processes of one DDS test, each ended by its pid (test/dds.py)."""
+    from dds import Procs, ros_env
+    p = Procs(ros_env(), tmp_path / 'logs')
+    yield p
+    p.stop_all()

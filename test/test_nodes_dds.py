@@ -8,18 +8,11 @@ import time
 
 from btsmc_ros.core.params import load_preset
 from btsmc_ros.core.simulation import simulate
-from dds import Procs, read_bag, ROOT, ros_env, VENV
+from dds import read_bag, ROOT, ros_env, VENV
 import pytest
 
 pytestmark = pytest.mark.dds
 CFG = ROOT / 'config' / 'recommended.yaml'
-
-
-@pytest.fixture
-def procs(tmp_path):
-    p = Procs(ros_env(), tmp_path / 'logs')
-    yield p
-    p.stop_all()
 
 
 def test_demo_runs_the_paper_scenario_through_the_node_set(tmp_path):

@@ -3,7 +3,7 @@
 import math
 
 from btsmc_ros import zoo
-from dds import Procs, read_bag, ROOT, ros_env, VENV
+from dds import read_bag, ROOT, VENV
 import numpy as np
 import pytest
 import yaml
@@ -18,13 +18,6 @@ def _last_window_error(t, q, p):
     d = np.array([ref.sample(tk).pos for tk in t])
     e = np.hypot(q[:, 0] - d[:, 0], q[:, 1] - d[:, 1])
     return float(e[t >= t[-1] - zoo.WINDOW].max())
-
-
-@pytest.fixture
-def procs(tmp_path):
-    p = Procs(ros_env(), tmp_path / 'logs')
-    yield p
-    p.stop_all()
 
 
 def test_real_robot_preset_holds_the_zoo_bound_over_dds(procs, tmp_path):

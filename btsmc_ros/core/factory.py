@@ -2,6 +2,8 @@
 
 import math
 
+import numpy as np
+
 from . import disturbances, references
 from .barrier_gain import AdaptiveBarrierGain, ClassicAdaptiveGain, FixedGain
 from .baselines import Kanayama
@@ -9,6 +11,8 @@ from .controller import BarrierSMC
 from .differentiator import make_differentiator
 from .limits import Limits
 from .observer import LearningObserver, NullObserver
+from .params import ParameterError
+from .path_reference import load_waypoints
 from .robots import DiffDriveRobot, UnicycleRobot
 
 GAIN_LAWS = {'barrier': AdaptiveBarrierGain, 'classic': ClassicAdaptiveGain, 'fixed': FixedGain}
@@ -105,7 +109,22 @@ def reference_spec(p):
     elif kind == 'lemniscate':
         spec.update(center=p['reference.center'], size=p['reference.size'],
                     omega=p['reference.omega'])
+    elif kind == 'path':
+        pts = np.zeros((0, 2))  # no file: wait at rest for a nav_msgs/Path on plan
+        if p['reference.waypoints_file']:
+            try:
+                pts = load_waypoints(p['reference.waypoints_file'])
+            except (OSError, ValueError) as exc:
+                raise ParameterError(f'parameter reference.waypoints_file: {exc}') from None
+        spec.update(waypoints=pts.tolist(), **path_limits(p))
     return spec
+
+
+def path_limits(p):
+    """Return the speed-profile limits of a path reference from reference.*."""
+    return {'speed': abs(p['reference.speed']), 'accel': p['reference.accel'],
+            'lateral_accel': p['reference.lateral_accel'],
+            'corner_radius': p['reference.corner_radius']}
 
 
 def make_reference(p):

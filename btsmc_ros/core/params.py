@@ -163,11 +163,21 @@ SPECS = {p.name: p for p in [
     _p('kanayama.k_th', 'float', 'Kanayama k_theta (1/m)', 0.0, 1e4),
     # Reference trajectory.
     _p('reference.type', 'str', 'reference trajectory',
-       choices=('paper', 'line', 'circle', 'lemniscate')),
+       choices=('paper', 'line', 'circle', 'lemniscate', 'path')),
+    _p('reference.waypoints_file', 'str', 'path: YAML (list of [x, y]) or CSV (x, y) of '
+       'waypoints in the odom frame (m)', default=''),
+    _p('reference.accel', 'float', 'path: longitudinal acceleration limit (m/s^2)', POS, 1e3,
+       default=0.5),
+    _p('reference.lateral_accel', 'float', 'path: lateral acceleration limit v^2 kappa '
+       '(m/s^2)', POS, 1e3, default=0.5),
+    _p('reference.corner_radius', 'float', 'path: radius of the arcs rounding its corners (m)',
+       0.0, 1e3, default=0.3),
+    _p('reference.goal_tolerance', 'float', 'path: goal reached within this distance of the '
+       'last waypoint, once the profile has ended (m)', POS, 1e3, default=0.05),
     _p('reference.t0', 'float', 'time the trajectory starts (s)', -1e9, 1e9),
     _p('reference.start', 'float[2]', 'line start [x, y] (m)', -1e6, 1e6),
     _p('reference.heading', 'float', 'line heading (rad)', -math.pi, math.pi),
-    _p('reference.speed', 'float', 'line speed (m/s)', -1e3, 1e3),
+    _p('reference.speed', 'float', 'line or path speed (m/s)', -1e3, 1e3),
     _p('reference.center', 'float[2]', 'circle or lemniscate center [x, y] (m)', -1e6, 1e6),
     _p('reference.radius', 'float', 'circle radius (m)', POS, 1e6),
     _p('reference.omega', 'float', 'circle or lemniscate angular rate (rad/s)', -1e3, 1e3),

@@ -129,6 +129,9 @@ def from_spec(spec):
         spec = {'type': spec}
     spec = dict(spec)
     kind = spec.pop('type', None)
+    if kind == 'path':
+        from .path_reference import PathReference  # it builds on Reference
+        return PathReference(**spec)
     if kind not in _TYPES:
         raise ValueError(f'reference type must be one of {sorted(_TYPES)}, got {kind!r}')
     try:

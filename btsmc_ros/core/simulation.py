@@ -124,7 +124,9 @@ def simulate(params, progress=None):
             cols['K'][k], cols['phase'][k], theta_d[k] = out.K, out.phase, out.theta_d
             limited[k] = out.clipped
         health[k] = loop.health.level
-        if not st.ok or np.any(np.abs(q[:2] - r.pos) > DIVERGED_ERROR):
+        # At a path's goal the loop holds the robot at rest: that is an ending, not a fault.
+        if (not st.ok and st.status != 'goal reached') or np.any(
+                np.abs(q[:2] - r.pos) > DIVERGED_ERROR):
             diverged = True
             break
         q = robot.step(t, (st.v, st.omega), tau)

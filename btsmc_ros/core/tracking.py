@@ -114,6 +114,7 @@ class TrackingLoop:
         # Constant for the loop's life: the cap health compares each gain with.
         self.gain_cap = min((g.K_max for g in self.ctl.gains), default=math.inf)
         self.events = []  # why of each clean start since the caller last looked
+        self.goal_reached = False
 
     # -- state -----------------------------------------------------------------------------
     def clean_start(self, why, restart_reference=False):
@@ -184,6 +185,9 @@ class TrackingLoop:
             self.counts['disabled_steps'] += 1
             self.stopped()
             return Step(0.0, 0.0, 'disabled', f_hat=f_hat)
+        if ref is None and getattr(self.ref, 'empty', False):
+            self.stopped()
+            return Step(0.0, 0.0, 'waiting for a path', f_hat=f_hat)
         horizon = self.model.delay * tau
         q_ctl = q
         if self.use_estimate and self.obs.samples > 1:
@@ -194,6 +198,9 @@ class TrackingLoop:
         else:
             r = shifted(ref, horizon)
         out = self.ctl.compute(q_pred, r, f_hat, tau)
+        if ref is None and self._at_goal(t, q):
+            self.stopped()
+            return Step(0.0, 0.0, 'goal reached', out, f_hat, r)
         if not (math.isfinite(out.v) and math.isfinite(out.omega)):
             self.counts['nonfinite_cmd'] += 1
             self.clean_start('non-finite command')
@@ -203,6 +210,31 @@ class TrackingLoop:
         self.counts['steps'] += 1
         self.health.update(t, out.s, out.clipped, out.K, self.gain_cap)
         return Step(out.v, out.omega, 'ok', out, f_hat, r)
+
+    def _at_goal(self, t, q):
+        """
+        Return whether a path's goal is reached: its profile over, the robot near it.
+
+        At the goal the loop sends zero. A robot pushed off it by more than twice the
+        tolerance is driven back (the reference rests at the goal) and stopped again.
+        """
+        goal = getattr(self.ref, 'goal', None)
+        if goal is None:
+            return False
+        dist = math.hypot(q[0] - goal[0], q[1] - goal[1])
+        tol = self.p['reference.goal_tolerance']
+        if not self.goal_reached and t - self.origin >= self.ref.duration and dist <= tol:
+            self.goal_reached = True
+        elif self.goal_reached and dist > 2.0 * tol:
+            self.goal_reached = False
+            self.ctl.reset()  # from rest, with fresh gains
+        return self.goal_reached
+
+    def set_reference(self, reference, t=None):
+        """Follow a new reference (a path) from time t (s; None: the next sample)."""
+        self.ref = reference
+        self.origin = t
+        self.goal_reached = False
 
     def state_row(self, t, step):
         """Return the controller_state row (controller.STATE_FIELDS) of a Step at time t (s)."""

@@ -25,19 +25,21 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
-from nav_msgs.msg import Odometry
+from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rclpy.qos_overriding_options import QoSOverridingOptions
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import SetBool, Trigger
 
-from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run, STEADY
+from .common import BtsmcNode, CONTROL_QOS, LATCHED_QOS, PUBLISH_QOS, run, STEADY
 from .convert import odom_state, rates_of, reference_sample, stamp_ns
 from .observer import OBSERVER_PARAMS
 from .reference import REFERENCE_PARAMS
 from ..core.barrier_gain import PHASE_NAMES
 from ..core.controller import STATE_FIELDS
+from ..core.factory import path_limits
 from ..core.health import ERROR, LEVEL_NAMES, OK, WARN
+from ..core.path_reference import PathReference
 from ..core.tracking import stamp_check, TrackingLoop
 
 TUNING_PARAMS = OBSERVER_PARAMS + (
@@ -77,6 +79,9 @@ class ControllerNode(BtsmcNode):
         self.last_ns = None
         self.last_rx = None
         self.stale = False
+        self.odom_msg = None
+        self.plan_key = None
+        self.goal_announced = False
         self.out = None
         self.last_cmd = None
         self.rx_ns = self.input_ns = 0
@@ -99,6 +104,14 @@ class ControllerNode(BtsmcNode):
         self.create_subscription(TwistStamped, 'disturbance_estimate', self._on_estimate,
                                  CONTROL_QOS)
         self.create_subscription(Odometry, 'reference', self._on_reference, CONTROL_QOS)
+        self.goal_pub = None
+        if self.p['reference.type'] == 'path':
+            # A planner's path: latched (transient local) and volatile publishers both
+            # matched, one reader each. goal_reached (latched Bool) is what a script waits for.
+            self.goal_pub = self.create_publisher(Bool, 'goal_reached', LATCHED_QOS)
+            self.goal_pub.publish(Bool(data=False))
+            self.create_subscription(Path, 'plan', self._on_plan, LATCHED_QOS)
+            self.create_subscription(Path, 'plan', self._on_plan, CONTROL_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(SetBool, '~/enable', self._on_enable)
         # A watchdog that runs only while a sample waits for its estimate or reference.
@@ -139,7 +152,34 @@ class ControllerNode(BtsmcNode):
         if self.last_ns is not None:
             self._publish_cmd(0.0, 0.0, self.get_clock().now().to_msg())
 
+    def _on_plan(self, msg):
+        """Follow a new path from where the robot is, at its speed; empty: stop."""
+        key = (stamp_ns(msg.header.stamp), len(msg.poses),
+               tuple((p.pose.position.x, p.pose.position.y) for p in msg.poses[-1:]))
+        if key == self.plan_key:
+            return  # the same path through the other reader
+        self.plan_key = key
+        if msg.header.frame_id and msg.header.frame_id != self.p['frame_id']:
+            self.get_logger().error(f'plan in frame {msg.header.frame_id!r}, odometry in '
+                                    f'{self.p["frame_id"]!r}: path ignored')
+            return
+        pts = [[p.pose.position.x, p.pose.position.y] for p in msg.poses]
+        t = self.last_ns * 1e-9 if self.last_ns is not None else None  # None: first odom
+        speed = 0.0
+        if self.odom_msg is not None and pts:
+            here = odom_state(self.odom_msg)
+            pts = [[here[0], here[1]]] + pts
+            speed = abs(self.odom_msg.twist.twist.linear.x)
+        self.loop.set_reference(PathReference(pts, start_speed=speed, **path_limits(self.p)), t)
+        self.goal_announced = False
+        self.goal_pub.publish(Bool(data=False))
+        ref = self.loop.ref
+        self.get_logger().info(
+            'empty path: stopping' if ref.empty else
+            f'new path: {len(msg.poses)} poses, {ref.length:.2f} m, {ref.duration:.1f} s')
+
     def _on_odom(self, msg):
+        self.odom_msg = msg
         q = odom_state(msg)
         t_ns = stamp_ns(msg.header.stamp)
         if not np.all(np.isfinite(q)):
@@ -242,7 +282,16 @@ class ControllerNode(BtsmcNode):
             self.get_logger().info(f'{why}: resuming from a clean state (gains, observer reset)')
         self.loop.events.clear()
         stamp = msg.header.stamp
-        if step.status == 'disabled':
+        if step.status in ('disabled', 'waiting for a path'):
+            self._publish_cmd(0.0, 0.0, stamp)
+            return
+        if self.loop.goal_reached != self.goal_announced and self.goal_pub is not None:
+            self.goal_announced = self.loop.goal_reached
+            self.goal_pub.publish(Bool(data=self.goal_announced))
+            self.get_logger().info('goal reached: at rest, publishing zero'
+                                   if self.goal_announced else
+                                   'pushed off the goal: driving back to it')
+        if step.status == 'goal reached':
             self._publish_cmd(0.0, 0.0, stamp)
             return
         if not step.ok:
@@ -369,6 +418,14 @@ class ControllerNode(BtsmcNode):
         vals.update({f'loop_{k}': str(v) for k, v in self.loop.counts.items()})
         vals.update(position_error_m=f'{h.position_error:.4f}',
                     limited_share_1s=f'{h.share:.2f}', tracking=h.message)
+        ref = self.loop.ref
+        if isinstance(ref, PathReference) and self.odom_msg is not None:
+            t = 0.0 if self.loop.origin is None or self.last_ns is None else (
+                self.last_ns * 1e-9 - self.loop.origin)
+            along, to_go = ref.progress(t)
+            vals.update(path_along_m=f'{along:.3f}', path_to_go_m=f'{to_go:.3f}',
+                        path_cross_track_m=f'{ref.cross_track(odom_state(self.odom_msg)):.4f}',
+                        goal_reached=str(self.loop.goal_reached))
         if self.out is not None:
             eps = self.p['gain.eps']
             for i, ch in enumerate(('x', 'y', 'theta')):
@@ -381,6 +438,10 @@ class ControllerNode(BtsmcNode):
             return DiagnosticStatus.WARN, 'waiting for odometry', vals
         if not self.enabled:
             return DiagnosticStatus.WARN, 'disabled', vals
+        if getattr(self.loop.ref, 'empty', False):
+            return DiagnosticStatus.OK, 'waiting for a path on plan', vals
+        if self.loop.goal_reached:
+            return DiagnosticStatus.OK, 'goal reached', vals
         level = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN,
                  ERROR: DiagnosticStatus.ERROR}[h.level]
         return level, h.message, vals

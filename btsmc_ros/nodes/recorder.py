@@ -30,8 +30,9 @@ KNOWN_TYPES = {
     'disturbance': 'geometry_msgs/msg/TwistStamped', 'state_estimate': 'nav_msgs/msg/Odometry',
     'controller_state': 'std_msgs/msg/Float64MultiArray',
     'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray', 'clock': 'rosgraph_msgs/msg/Clock',
+    'plan': 'nav_msgs/msg/Path', 'goal_reached': 'std_msgs/msg/Bool',
 }
-LATCHED = {'reference_path'}
+LATCHED = {'reference_path', 'plan', 'goal_reached'}
 LAG_BOUND_NS = 1_000_000_000  # how far this node's /clock may lag the publishers'
 
 

@@ -19,7 +19,9 @@ from ..core import factory
 
 REFERENCE_PARAMS = ('reference.type', 'reference.t0', 'reference.start', 'reference.heading',
                     'reference.speed', 'reference.center', 'reference.radius',
-                    'reference.omega', 'reference.phase', 'reference.size')
+                    'reference.omega', 'reference.phase', 'reference.size',
+                    'reference.waypoints_file', 'reference.accel', 'reference.lateral_accel',
+                    'reference.corner_radius', 'reference.goal_tolerance')
 
 
 class ReferenceNode(BtsmcNode):

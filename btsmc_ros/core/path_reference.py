@@ -1,0 +1,213 @@
+"""
+A time-parameterised reference along a path of waypoints, within a robot's limits.
+
+The polyline through the waypoints gets its corners rounded by circular arcs (radius
+``corner_radius``, smaller where the segments are short), so the heading the robot must
+follow is continuous. The speed along it is the largest that keeps
+|v| <= speed, v^2 |kappa| <= lateral_accel (slower in turns) and |dv/dt| <= accel, starting
+at ``start_speed`` and ending at rest on the last waypoint. ``sample(t)`` then gives
+position, velocity and acceleration like every other reference; after ``duration`` the
+reference rests at the goal.
+
+Plain numpy; the geometry is sampled every ``ds`` metres.
+"""
+
+import math
+
+import numpy as np
+
+from .references import Reference
+
+
+def _clean(points):
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    if not np.all(np.isfinite(pts)):
+        raise ValueError('path waypoints must be finite')
+    keep = [0] if len(pts) else []
+    for i in range(1, len(pts)):
+        if np.hypot(*(pts[i] - pts[keep[-1]])) > 1e-6:
+            keep.append(i)
+    return pts[keep]
+
+
+def rounded_polyline(points, corner_radius, ds):
+    """Return points (M, 2) every ds (m) along the polyline with arcs at its corners."""
+    pts = _clean(points)
+    if len(pts) < 2:
+        return pts
+    pieces = [pts[0]]
+    start = pts[0]
+    for i in range(1, len(pts) - 1):
+        a, b, c = pts[i - 1], pts[i], pts[i + 1]
+        d1 = (b - a) / np.hypot(*(b - a))
+        d2 = (c - b) / np.hypot(*(c - b))
+        turn = math.atan2(d1[0] * d2[1] - d1[1] * d2[0], float(d1 @ d2))
+        if abs(turn) < 1e-6:
+            continue
+        half = abs(turn) / 2.0
+        room = 0.5 * min(np.hypot(*(b - a)), np.hypot(*(c - b)))
+        tangent = min(corner_radius * math.tan(half), room)
+        r = tangent / math.tan(half) if half < math.pi / 2 - 1e-9 else 0.0
+        p_in, p_out = b - tangent * d1, b + tangent * d2
+        pieces.append(_line(start, p_in, ds))
+        if r > 1e-9:
+            normal = np.array([-d1[1], d1[0]]) * math.copysign(1.0, turn)
+            center = p_in + r * normal
+            a0 = math.atan2(*(p_in - center)[::-1])
+            n = max(2, int(math.ceil(r * abs(turn) / ds)) + 1)
+            ang = a0 + np.linspace(0.0, turn, n)
+            pieces.append(center + r * np.column_stack([np.cos(ang), np.sin(ang)]))
+        start = p_out
+    pieces.append(_line(start, pts[-1], ds))
+    out = np.vstack(pieces)
+    step = np.hypot(*np.diff(out, axis=0).T)
+    return out[np.concatenate([[True], step > 1e-9])]
+
+
+def _line(a, b, ds):
+    n = max(2, int(math.ceil(np.hypot(*(b - a)) / ds)) + 1)
+    return a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+
+
+class PathReference(Reference):
+    """
+    Follow waypoints at a speed profile within the limits, then rest at the last one.
+
+    Parameters
+    ----------
+    waypoints : array_like, shape (N, 2)
+        Positions (m) in the odom frame; the first is where the reference starts.
+    speed : float
+        Cruise speed (m/s, > 0).
+    accel : float
+        Longitudinal acceleration and deceleration limit (m/s^2, > 0).
+    lateral_accel : float
+        Lateral acceleration limit v^2 kappa (m/s^2, > 0).
+    corner_radius : float
+        Radius of the arcs that round the corners (m, >= 0).
+    start_speed : float
+        Speed at the first waypoint (m/s), e.g. the robot's when a new path replaces the old.
+    t0 : float
+        Time the path starts (s).
+    ds : float
+        Geometry sampling step (m).
+
+    """
+
+    def __init__(self, waypoints, speed=0.3, accel=0.5, lateral_accel=0.5, corner_radius=0.3,
+                 start_speed=0.0, t0=0.0, ds=0.01):
+        super().__init__(t0)
+        for name, v in (('speed', speed), ('accel', accel), ('lateral_accel', lateral_accel)):
+            if not v > 0.0:
+                raise ValueError(f'path {name} must be > 0, got {v}')
+        pts = rounded_polyline(waypoints, max(0.0, float(corner_radius)), float(ds))
+        self.empty = len(pts) == 0  # no path (yet): the loop holds the robot at rest
+        if self.empty:
+            pts = np.zeros((1, 2))
+        self.points = pts
+        self.goal = None if self.empty else pts[-1].copy()
+        self.length = 0.0
+        if len(pts) == 1:
+            self.s = np.zeros(1)
+            self.v = np.zeros(1)
+            self.times = np.zeros(1)
+            self.tangent = np.zeros((1, 2))
+            self.kappa = np.zeros(1)
+            self.duration = 0.0
+            return
+        seg = np.diff(pts, axis=0)
+        step = np.hypot(*seg.T)
+        self.s = np.concatenate([[0.0], np.cumsum(step)])
+        tan_seg = seg / step[:, None]
+        heading = np.unwrap(np.arctan2(tan_seg[:, 1], tan_seg[:, 0]))
+        # Curvature at the points: heading change over the mean of the adjacent steps.
+        kappa = np.zeros(len(pts))
+        kappa[1:-1] = np.diff(heading) / (0.5 * (step[1:] + step[:-1]))
+        self.kappa = kappa
+        # Tangent at each point: the mean of its two segments' directions (ends: their own).
+        mid = tan_seg[:-1] + tan_seg[1:]
+        mid = mid / np.maximum(np.hypot(*mid.T), 1e-12)[:, None]
+        self.tangent = np.vstack([tan_seg[:1], mid, tan_seg[-1:]])
+        # The speed limit of a point takes the largest curvature around it: where an arc
+        # meets a line the sampled curvature is half the arc's.
+        k_abs = np.abs(kappa)
+        k_lim = np.maximum.reduce([k_abs, np.roll(k_abs, 1), np.roll(k_abs, -1),
+                                   np.roll(k_abs, 2), np.roll(k_abs, -2)])
+        vmax = np.minimum(speed, np.sqrt(lateral_accel / np.maximum(k_lim, 1e-12)))
+        v = vmax.copy()
+        v[0] = min(max(0.0, float(start_speed)), v[0])
+        for i in range(1, len(v)):
+            v[i] = min(v[i], math.sqrt(v[i - 1] ** 2 + 2.0 * accel * step[i - 1]))
+        v[-1] = 0.0
+        for i in range(len(v) - 2, -1, -1):
+            v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2.0 * accel * step[i]))
+        self.v = v
+        dt = 2.0 * step / np.maximum(v[1:] + v[:-1], 1e-9)
+        self.times = np.concatenate([[0.0], np.cumsum(dt)])
+        self.duration = float(self.times[-1])
+        self.length = float(self.s[-1])
+
+    def _eval(self, t):
+        if t >= self.duration or len(self.points) == 1:
+            return tuple(self.points[-1]), (0.0, 0.0), (0.0, 0.0)
+        t = max(0.0, t)
+        i = int(np.searchsorted(self.times, t, side='right')) - 1
+        i = min(max(i, 0), len(self.times) - 2)
+        span = self.times[i + 1] - self.times[i]
+        u = (t - self.times[i]) / span if span > 0 else 0.0
+        pos = self.points[i] + u * (self.points[i + 1] - self.points[i])
+        v = self.v[i] + u * (self.v[i + 1] - self.v[i])
+        dvdt = (self.v[i + 1] - self.v[i]) / span if span > 0 else 0.0
+        # The direction turns smoothly between points, so the velocity has no steps.
+        tang = (1.0 - u) * self.tangent[i] + u * self.tangent[i + 1]
+        tang = tang / max(np.hypot(*tang), 1e-12)
+        normal = np.array([-tang[1], tang[0]])
+        k = self.kappa[i] + u * (self.kappa[i + 1] - self.kappa[i])
+        return tuple(pos), tuple(v * tang), tuple(dvdt * tang + v * v * k * normal)
+
+    def progress(self, t):
+        """Return (distance along the path, distance to go) in m at time t (s)."""
+        if len(self.points) == 1:
+            return 0.0, 0.0
+        t = min(max(0.0, t - self.t0), self.duration)
+        along = float(np.interp(t, self.times, self.s))
+        return along, self.length - along
+
+    def cross_track(self, p):
+        """Return the distance (m) from position p (2,) to the path's points."""
+        return float(np.min(np.hypot(*(self.points - np.asarray(p)[None, :2]).T)))
+
+
+def load_waypoints(path):
+    """
+    Read waypoints from a YAML file (a list of [x, y], or {waypoints: [...]}) or a CSV of x, y.
+
+    Raises ValueError naming the file and the problem.
+    """
+    import yaml
+    text = open(path).read()
+    try:
+        if str(path).endswith('.csv'):
+            rows = [ln.split(',') for ln in text.splitlines() if ln.strip()
+                    and not ln.lstrip().startswith('#')]
+            if rows and not _is_number(rows[0][0]):
+                rows = rows[1:]  # a header line
+            pts = [[float(r[0]), float(r[1])] for r in rows]
+        else:
+            doc = yaml.safe_load(text)
+            if isinstance(doc, dict):
+                doc = doc.get('waypoints')
+            pts = [[float(p[0]), float(p[1])] for p in doc]
+    except (ValueError, TypeError, IndexError, yaml.YAMLError) as exc:
+        raise ValueError(f'{path}: not a list of x, y waypoints ({exc})') from None
+    if not pts:
+        raise ValueError(f'{path}: no waypoints')
+    return np.array(pts)
+
+
+def _is_number(text):
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False

@@ -1,0 +1,80 @@
+"""
+Publish a nav_msgs/Path on plan (transient local) and wait for goal_reached; print the result.
+
+Run by test_path_dds.py: ``python plan_publisher.py X,Y X,Y ... [--then X,Y ...]``. Each
+``--then`` group replaces the path 2 s after the one before, or once its goal is reached when
+the group is empty (an empty path).
+Exits 0 once goal_reached is true for the last path (printing the last odometry position),
+or, when the last path is empty, after 2 s with goal_reached false; 1 otherwise (60 s).
+"""
+
+import sys
+import time
+
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+import rclpy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool
+
+
+def main():
+    """Publish the path, wait for the goal."""
+    groups = [[]]
+    for a in sys.argv[1:]:
+        if a == '--then':
+            groups.append([])
+        else:
+            groups[-1].append(tuple(float(v) for v in a.split(',')))
+    rclpy.init()
+    node = rclpy.create_node('plan_publisher')
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    pub = node.create_publisher(Path, 'plan', latched)
+    state = {'goal': False, 'odom': None}
+    node.create_subscription(Bool, 'goal_reached',
+                             lambda m: state.update(goal=m.data), latched)
+    node.create_subscription(Odometry, 'odom', lambda m: state.update(odom=m), 10)
+
+    def path_msg(pts, k):
+        msg = Path()
+        msg.header.frame_id = 'odom'
+        msg.header.stamp.sec = k  # tells the paths apart
+        for x, y in pts:
+            ps = PoseStamped()
+            ps.header.frame_id = 'odom'
+            ps.pose.position.x, ps.pose.position.y = x, y
+            ps.pose.orientation.w = 1.0
+            msg.poses.append(ps)
+        return msg
+
+    end = time.monotonic() + 60.0
+    # Wait for odometry, so the path starts from where the robot is, and for the
+    # controller's two plan readers (latched and volatile), so each path arrives when sent.
+    while (state['odom'] is None or pub.get_subscription_count() < 2) and \
+            time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    for k, pts in enumerate(groups):
+        state['goal'] = False
+        pub.publish(path_msg(pts, k + 1))
+        t0 = time.monotonic()
+        last = k == len(groups) - 1
+        # Wait for this path's goal when it is the last or an empty path follows it;
+        # otherwise replace it after 2 s.
+        wait_goal = bool(pts) and (last or not groups[k + 1])
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.1)
+            if wait_goal:
+                if state['goal'] and time.monotonic() - t0 > 0.5:
+                    break
+            elif time.monotonic() - t0 > 2.0:
+                break
+    o = state['odom']
+    p = o.pose.pose.position if o else None
+    print(f'goal_reached={state["goal"]} after {time.monotonic() - t0:.1f} s at '
+          f'{p.x if p else float("nan"):.4f},{p.y if p else float("nan"):.4f}', flush=True)
+    return 0 if state['goal'] == bool(groups[-1]) else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
