@@ -14,7 +14,8 @@ B = VENV / 'bin'
 def _start(procs, tmp_path):
     params = tmp_path / 'path.yaml'
     params.write_text('/**:\n  ros__parameters:\n'
-                      '    reference: {type: path, source: internal, speed: 0.3}\n'
+                      '    reference: {type: path, source: internal, speed: 0.5, accel: 1.0,'
+                      ' lateral_accel: 1.0}\n'
                       '    disturbance: {type: none}\n'
                       '    sim: {initial_pose: [0.0, 0.0, 0.0]}\n')
     bag = tmp_path / 'bag'

@@ -46,7 +46,7 @@ def test_viewer_serves_odometry_as_published(tmp_path):
     params.write_text(f'/**:\n  ros__parameters:\n    viewer: {{port: {port}}}\n')
     bag = tmp_path / 'bag'
     run = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'nodes.sh'), '--mode', 'realtime',
-                            '--duration', '12', '--view', '--params', str(params), '--record',
+                            '--duration', '7', '--view', '--params', str(params), '--record',
                             str(bag), '--logs', str(tmp_path / 'logs')], env=ros_env(),
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                            start_new_session=True)
