@@ -32,12 +32,11 @@ from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import SetBool, Trigger
 
 from .common import BtsmcNode, CONTROL_QOS, LATCHED_QOS, PUBLISH_QOS, run, STEADY
-from .convert import odom_state, rates_of, reference_sample, stamp_ns
+from .convert import odom_state, path_from_plan, rates_of, reference_sample, stamp_ns
 from .observer import OBSERVER_PARAMS
 from .reference import REFERENCE_PARAMS
 from ..core.barrier_gain import PHASE_NAMES
 from ..core.controller import STATE_FIELDS
-from ..core.factory import path_limits
 from ..core.health import ERROR, LEVEL_NAMES, OK, WARN
 from ..core.path_reference import PathReference
 from ..core.tracking import stamp_check, TrackingLoop
@@ -159,18 +158,13 @@ class ControllerNode(BtsmcNode):
         if key == self.plan_key:
             return  # the same path through the other reader
         self.plan_key = key
-        if msg.header.frame_id and msg.header.frame_id != self.p['frame_id']:
-            self.get_logger().error(f'plan in frame {msg.header.frame_id!r}, odometry in '
-                                    f'{self.p["frame_id"]!r}: path ignored')
+        try:
+            path = path_from_plan(msg, self.odom_msg, self.p)
+        except ValueError as exc:
+            self.get_logger().error(str(exc))
             return
-        pts = [[p.pose.position.x, p.pose.position.y] for p in msg.poses]
         t = self.last_ns * 1e-9 if self.last_ns is not None else None  # None: first odom
-        speed = 0.0
-        if self.odom_msg is not None and pts:
-            here = odom_state(self.odom_msg)
-            pts = [[here[0], here[1]]] + pts
-            speed = abs(self.odom_msg.twist.twist.linear.x)
-        self.loop.set_reference(PathReference(pts, start_speed=speed, **path_limits(self.p)), t)
+        self.loop.set_reference(path, t)
         self.goal_announced = False
         self.goal_pub.publish(Bool(data=False))
         ref = self.loop.ref

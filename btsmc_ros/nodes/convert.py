@@ -88,3 +88,25 @@ def fill_rates(msg, f, stamp, frame_id):
 def rates_of(msg):
     """geometry_msgs/TwistStamped -> [f1, f2, f3]."""
     return np.array([msg.twist.linear.x, msg.twist.linear.y, msg.twist.angular.z])
+
+
+def path_from_plan(msg, odom, p):
+    """
+    Build the PathReference a nav_msgs/Path asks for, from where the robot is (odom).
+
+    The path starts at the odometry's position and speed (no jump when it replaces
+    another); an empty plan gives an empty reference (stop). Raises ValueError for a plan
+    in another frame than the odometry's (``frame_id``).
+    """
+    from ..core.factory import path_limits
+    from ..core.path_reference import PathReference
+    if msg.header.frame_id and msg.header.frame_id != p['frame_id']:
+        raise ValueError(f'plan in frame {msg.header.frame_id!r}, odometry in '
+                         f'{p["frame_id"]!r}: path ignored')
+    pts = [[ps.pose.position.x, ps.pose.position.y] for ps in msg.poses]
+    speed = 0.0
+    if odom is not None and pts:
+        here = odom_state(odom)
+        pts = [[here[0], here[1]]] + pts
+        speed = abs(odom.twist.twist.linear.x)
+    return PathReference(pts, start_speed=speed, **path_limits(p))

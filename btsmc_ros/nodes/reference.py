@@ -14,7 +14,7 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 
 from .common import BtsmcNode, CONTROL_QOS, LATCHED_QOS, PUBLISH_QOS, run
-from .convert import fill_reference, ns_to_stamp, quat_of_yaw, stamp_ns
+from .convert import fill_reference, ns_to_stamp, path_from_plan, quat_of_yaw, stamp_ns
 from ..core import factory
 
 REFERENCE_PARAMS = ('reference.type', 'reference.t0', 'reference.start', 'reference.heading',
@@ -36,6 +36,12 @@ class ReferenceNode(BtsmcNode):
         self.pub = self.create_publisher(Odometry, 'reference', PUBLISH_QOS)
         self.path_pub = self.create_publisher(Path, 'reference_path', LATCHED_QOS)
         self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS)
+        self.odom_msg = None
+        if self.p['reference.type'] == 'path':
+            # A planner's path, latched or volatile (one reader each); see the controller.
+            self.create_subscription(Path, 'plan', self._on_plan, LATCHED_QOS)
+            self.create_subscription(Path, 'plan', self._on_plan, CONTROL_QOS)
+            self.plan_key = None
         self._build()
         if self.p['reference.trigger'] == 'timer':
             self.create_timer(1.0 / self.p['reference.rate'], self._on_timer)
@@ -71,7 +77,22 @@ class ReferenceNode(BtsmcNode):
         if delta_ns < 0 and self.p['reference.start_on_odom']:
             self.origin_ns = None  # the trajectory starts again at the next odometry
 
+    def _on_plan(self, msg):
+        key = (stamp_ns(msg.header.stamp), len(msg.poses))
+        if key == self.plan_key or self.odom_msg is None:
+            return  # the same path through the other reader, or no pose to start from yet
+        self.plan_key = key
+        try:
+            self.ref = path_from_plan(msg, self.odom_msg, self.p)
+        except ValueError as exc:
+            self.get_logger().error(str(exc))
+            return
+        self.origin_ns = stamp_ns(self.odom_msg.header.stamp)
+        self.get_logger().info(f'new path: {len(msg.poses)} poses, {self.ref.duration:.1f} s')
+        self._publish_path()
+
     def _on_odom(self, msg):
+        self.odom_msg = msg
         t_ns = stamp_ns(msg.header.stamp)
         if self.origin_ns is not None and t_ns < self.origin_ns:
             self.on_time_jump(t_ns - self.origin_ns)
