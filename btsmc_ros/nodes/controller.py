@@ -80,6 +80,7 @@ class ControllerNode(BtsmcNode):
         self.stale = False
         self.odom_msg = None
         self.plan_key = None
+        self.pending_plan = None
         self.goal_announced = False
         self.out = None
         self.last_cmd = None
@@ -158,6 +159,10 @@ class ControllerNode(BtsmcNode):
         if key == self.plan_key:
             return  # the same path through the other reader
         self.plan_key = key
+        if self.odom_msg is None:
+            self.pending_plan = msg  # it starts where the robot is: at the first odometry
+            return
+        self.pending_plan = None
         try:
             path = path_from_plan(msg, self.odom_msg, self.p)
         except ValueError as exc:
@@ -174,6 +179,9 @@ class ControllerNode(BtsmcNode):
 
     def _on_odom(self, msg):
         self.odom_msg = msg
+        if self.pending_plan is not None:
+            plan, self.plan_key = self.pending_plan, None
+            self._on_plan(plan)
         q = odom_state(msg)
         t_ns = stamp_ns(msg.header.stamp)
         if not np.all(np.isfinite(q)):

@@ -42,6 +42,7 @@ class ReferenceNode(BtsmcNode):
             self.create_subscription(Path, 'plan', self._on_plan, LATCHED_QOS)
             self.create_subscription(Path, 'plan', self._on_plan, CONTROL_QOS)
             self.plan_key = None
+        self.pending_plan = None
         self._build()
         if self.p['reference.trigger'] == 'timer':
             self.create_timer(1.0 / self.p['reference.rate'], self._on_timer)
@@ -79,9 +80,13 @@ class ReferenceNode(BtsmcNode):
 
     def _on_plan(self, msg):
         key = (stamp_ns(msg.header.stamp), len(msg.poses))
-        if key == self.plan_key or self.odom_msg is None:
-            return  # the same path through the other reader, or no pose to start from yet
+        if key == self.plan_key:
+            return  # the same path through the other reader
         self.plan_key = key
+        if self.odom_msg is None:
+            self.pending_plan = msg  # it starts where the robot is: at the first odometry
+            return
+        self.pending_plan = None
         try:
             self.ref = path_from_plan(msg, self.odom_msg, self.p)
         except ValueError as exc:
@@ -93,6 +98,9 @@ class ReferenceNode(BtsmcNode):
 
     def _on_odom(self, msg):
         self.odom_msg = msg
+        if self.pending_plan is not None:
+            plan, self.plan_key = self.pending_plan, None
+            self._on_plan(plan)
         t_ns = stamp_ns(msg.header.stamp)
         if self.origin_ns is not None and t_ns < self.origin_ns:
             self.on_time_jump(t_ns - self.origin_ns)
