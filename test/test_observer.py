@@ -5,7 +5,7 @@ import math
 from btsmc_ros.core.disturbances import from_spec
 from btsmc_ros.core.model import Plant
 from btsmc_ros.core.observer import LearningObserver, NullObserver, steady_state_ratio
-from hypothesis import given, settings, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 import numpy as np
 import pytest
 
@@ -33,6 +33,12 @@ def test_paper_gains_converge_to_the_biased_fixed_point():
 @given(L=st.floats(0.5, 10.0), K2=st.floats(0.1, 1.0), K3=st.floats(0.0, 1.0),
        k1=st.floats(0.3, 1.0))
 def test_fixed_point_matches_formula_for_any_stable_gains(L, K2, K3, k1):
+    # Stable means both roots of the error dynamics' polynomial (docs/method.md, section 2)
+    # (z - k1)(z - 1 + tau L) + tau (K2 z + K3) inside the unit circle, with margin enough to
+    # settle in 200 s; L = K2 = K3 = k1 = 1 at 100 Hz, for one, has both roots on it.
+    tau = 0.01
+    roots = np.roots([1.0, -k1 - 1.0 + tau * L + tau * K2, k1 * (1.0 - tau * L) + tau * K3])
+    assume(np.abs(roots).max() < 0.999)
     f = np.array([0.3, -0.2, 0.05])
     obs = LearningObserver([L] * 3, [K2] * 3, [K3] * 3, k1)
     got = run_observer(obs, f, u=(0.0, 0.0), tau=0.01, seconds=200.0)
