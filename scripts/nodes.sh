@@ -103,6 +103,12 @@ fi
 t0=$(date +%s)
 while kill -0 "$simpid" 2>/dev/null; do
   sleep 1
+  # A node that died leaves the robot waiting (lockstep) or uncontrolled: stop.
+  if dead="$(first_dead)"; then
+    echo >&2; echo "nodes.sh: a node exited early, see $dead:" >&2
+    tail -n 5 "$dead" >&2
+    exit 1
+  fi
   line="$(grep -o 'simulated [0-9]* s' "$simlog" | tail -n 1 || true)"
   [ -n "$line" ] && printf '\rnodes: %s of %s s (%s s wall)' "$line" "$duration" \
     "$(( $(date +%s) - t0 ))" >&2

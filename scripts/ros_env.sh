@@ -11,11 +11,22 @@ export PYTHONUNBUFFERED=1
 
 # start NAME LOGFILE CMD...: start a node in the background, remember its pid.
 node_pids=()
+node_logs=()
 start() {
   local name="$1" log="$2"; shift 2
   "$@" > "$log" 2>&1 &
   node_pids+=("$!")
+  node_logs+=("$log")
   echo "started $name (pid $!)" >&2
+}
+
+# first_dead: print the log of the first started node that has exited, if any.
+first_dead() {
+  local i
+  for i in "${!node_logs[@]}"; do
+    kill -0 "${node_pids[$i]}" 2>/dev/null || { echo "${node_logs[$i]}"; return 0; }
+  done
+  return 1
 }
 
 # stop_all: SIGINT every started node by pid, wait up to 10 s, then SIGKILL the rest.
@@ -31,4 +42,5 @@ stop_all() {
   for pid in "${node_pids[@]}"; do kill -KILL "$pid" 2>/dev/null || true; done
   for pid in "${node_pids[@]}"; do wait "$pid" 2>/dev/null || true; done
   node_pids=()
+  node_logs=()
 }

@@ -4,6 +4,7 @@ Publish a nav_msgs/Path on plan (transient local) and wait for goal_reached; pri
 Run by test_path_dds.py: ``python plan_publisher.py X,Y X,Y ... [--then X,Y ...]``. Each
 ``--then`` group replaces the path 2 s after the one before, or once its goal is reached when
 the group is empty (an empty path).
+Paths are published once the controller answers odometry (a cmd_vel has come).
 Exits 0 once goal_reached is true for the last path (printing the last odometry position),
 or, when the last path is empty, after 2 s with goal_reached false; 1 otherwise (60 s).
 """
@@ -11,7 +12,7 @@ or, when the last path is empty, after 2 s with goal_reached false; 1 otherwise 
 import sys
 import time
 
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry, Path
 import rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -31,10 +32,11 @@ def main():
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     pub = node.create_publisher(Path, 'plan', latched)
-    state = {'goal': False, 'odom': None}
+    state = {'goal': False, 'odom': None, 'cmd': None}
     node.create_subscription(Bool, 'goal_reached',
                              lambda m: state.update(goal=m.data), latched)
     node.create_subscription(Odometry, 'odom', lambda m: state.update(odom=m), 10)
+    node.create_subscription(Twist, 'cmd_vel', lambda m: state.update(cmd=m), 10)
 
     def path_msg(pts, k):
         msg = Path()
@@ -49,14 +51,17 @@ def main():
         return msg
 
     end = time.monotonic() + 60.0
-    # Wait for odometry, so the path starts from where the robot is, and for the
-    # controller's two plan readers (latched and volatile), so each path arrives when sent.
-    while (state['odom'] is None or pub.get_subscription_count() < 2) and \
-            time.monotonic() < end:
+    # Wait for the controller's commands (it answers odometry, so it has the robot's
+    # pose: discovery between the robot and the controller can take seconds) and for its
+    # two plan readers (latched and volatile), so that each path is taken when sent.
+    while (state['odom'] is None or state['cmd'] is None or
+           pub.get_subscription_count() < 2) and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.1)
     for k, pts in enumerate(groups):
         state['goal'] = False
         pub.publish(path_msg(pts, k + 1))
+        print(f'published path {k + 1} ({len(pts)} poses) to {pub.get_subscription_count()} '
+              f'readers, goal_reached={state["goal"]}', flush=True)
         t0 = time.monotonic()
         last = k == len(groups) - 1
         # Wait for this path's goal when it is the last or an empty path follows it;

@@ -65,3 +65,15 @@ def test_paper_reference_hand_values():
     s = references.from_spec('paper').sample(2.0)
     assert s.pos == pytest.approx([2.0, math.sin(1.0) + 2.0])
     assert s.vel == pytest.approx([1.0, 0.5 * math.cos(1.0) + 0.5])
+
+
+def test_a_reference_class_is_its_type_and_parameters():
+    """reference.type's choices and the factory's spec both come from the classes."""
+    from btsmc_ros.core import factory
+    from btsmc_ros.core.params import load_preset, SPECS
+    assert set(SPECS['reference.type'].choices) == set(references.TYPES) | {'path'}
+    p = load_preset('recommended', {'reference.type': 'circle', 'reference.radius': 2.5})
+    spec = factory.reference_spec(p)
+    assert spec['type'] == 'circle' and spec['radius'] == 2.5
+    assert set(spec) == {'type', 't0', *references.CircleReference.PARAMS}
+    assert isinstance(factory.make_reference(p), references.CircleReference)

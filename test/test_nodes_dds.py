@@ -42,6 +42,19 @@ def test_demo_runs_the_paper_scenario_through_the_node_set(tmp_path):
     print(f'demo wall time {wall:.1f} s')
 
 
+def test_node_set_stops_when_a_node_dies(tmp_path):
+    """A node that exits (here: a refused parameter) ends nodes.sh at once, naming its log."""
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    control: {k_p: -1.0}\n')
+    t0 = time.monotonic()
+    r = subprocess.run(['bash', str(ROOT / 'scripts' / 'nodes.sh'), '--params', str(bad),
+                        '--mode', 'lockstep', '--duration', '60', '--logs', str(tmp_path)],
+                       env=ros_env(), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1, r.stderr
+    assert 'controller.log' in r.stderr and 'control.k_p' in r.stderr
+    assert time.monotonic() - t0 < 30.0  # not the 60 s scenario: it stopped
+
+
 def _lockstep_run(tmp_path, name, seconds=5, one_process=False):
     bag = tmp_path / name / 'bag'
     r = subprocess.run(['bash', str(ROOT / 'scripts' / 'nodes.sh'), '--mode', 'lockstep',

@@ -70,13 +70,14 @@ def test_l_shaped_plan_is_followed_to_rest_at_the_goal(procs, tmp_path):
 def test_a_plan_replaced_half_way_then_an_empty_plan(procs, tmp_path):
     """A second path replaces the first mid-way; its goal is reached; an empty one stops."""
     bag, nodes = _start(procs, tmp_path)
-    _publish(procs, '2.0,0.0', '--then', '0.6,-0.6', '--then')
+    out = _publish(procs, '2.0,0.0', '--then', '0.6,-0.6', '--then')
     time.sleep(1.0)
     for p in nodes:
         procs.stop(p)
     log = procs.log('controller')
-    assert log.count('new path') == 2 and 'empty path: stopping' in log
-    assert 'goal reached' in log
+    assert log.count('new path') == 2 and 'empty path: stopping' in log, \
+        log + out + procs.log('sim_robot')
+    assert 'goal reached' in log, log
     msgs = read_bag(bag)
     odom = [(t, m.pose.pose.position.x, m.pose.pose.position.y, m.twist.twist.linear.x)
             for t, _, m in msgs['/odom']]

@@ -100,15 +100,8 @@ def reference_spec(p):
     """Plain-data reference spec (references.from_spec) from reference.*."""
     kind = p['reference.type']
     spec = {'type': kind, 't0': p['reference.t0']}
-    if kind == 'line':
-        spec.update(start=p['reference.start'], heading=p['reference.heading'],
-                    speed=p['reference.speed'])
-    elif kind == 'circle':
-        spec.update(center=p['reference.center'], radius=p['reference.radius'],
-                    omega=p['reference.omega'], phase=p['reference.phase'])
-    elif kind == 'lemniscate':
-        spec.update(center=p['reference.center'], size=p['reference.size'],
-                    omega=p['reference.omega'])
+    if kind in references.TYPES:
+        spec.update({k: p[f'reference.{k}'] for k in references.TYPES[kind].PARAMS})
     elif kind == 'path':
         pts = np.zeros((0, 2))  # no file: wait at rest for a nav_msgs/Path on plan
         if p['reference.waypoints_file']:

@@ -15,6 +15,8 @@ import sys
 
 import yaml
 
+from . import references
+
 
 class ParameterError(ValueError):
     """A parameter value outside its type, range or choices; the message names all three."""
@@ -163,7 +165,7 @@ SPECS = {p.name: p for p in [
     _p('kanayama.k_th', 'float', 'Kanayama k_theta (1/m)', 0.0, 1e4),
     # Reference trajectory.
     _p('reference.type', 'str', 'reference trajectory',
-       choices=('paper', 'line', 'circle', 'lemniscate', 'path')),
+       choices=tuple(references.TYPES) + ('path',)),
     _p('reference.waypoints_file', 'str', 'path: YAML (list of [x, y]) or CSV (x, y) of '
        'waypoints in the odom frame (m)', default=''),
     _p('reference.accel', 'float', 'path: longitudinal acceleration limit (m/s^2)', POS, 1e3,
@@ -322,6 +324,27 @@ SPECS = {p.name: p for p in [
        default=['odom', 'cmd_vel', 'reference', 'reference_path', 'disturbance_estimate',
                 'disturbance', 'state_estimate', 'controller_state', '/diagnostics']),
 ]}
+
+
+def group(*prefixes, exclude=()):
+    """
+    Names of the parameters under the given prefixes, in schema order.
+
+    Nodes declare their parameters as groups, so a parameter added to the schema under a
+    group's prefix (a new reference's reference.*) reaches every node using that group.
+    """
+    return tuple(n for n in SPECS if n.startswith(prefixes) and n not in exclude)
+
+
+# Where each node's parameters come from. The node-side settings (sources, time-outs,
+# publishing) are named, the tuning groups are whole prefixes.
+OBSERVER_TUNING = group('observer.', exclude=('observer.source', 'observer.max_tau'))
+TRAJECTORY = group('reference.', exclude=(
+    'reference.source', 'reference.trigger', 'reference.rate', 'reference.start_on_odom',
+    'reference.path_duration', 'reference.path_resolution'))
+CONTROL_TUNING = OBSERVER_TUNING + group(
+    'gain.', 'switching.', 'control.', 'compensation.', 'theta_d_rate.', 'limits.',
+    'controller.', 'kanayama.')
 
 
 def validate(name, value):

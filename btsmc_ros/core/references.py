@@ -40,8 +40,24 @@ class ReferenceSample:
         return math.hypot(self.vel[0], self.vel[1])
 
 
+TYPES = {}  # reference.type -> class, filled as subclasses are defined
+
+
 class Reference:
-    """Base class; ``t0`` shifts the trajectory so that it starts at t = t0 (s)."""
+    """
+    Base class; ``t0`` shifts the trajectory so that it starts at t = t0 (s).
+
+    A subclass defined with ``type='name'`` becomes ``reference.type: name``; its
+    ``PARAMS`` are the constructor arguments read from ``reference.<arg>`` (defined in
+    params.py). A new trajectory is that class and its parameters, nothing else.
+    """
+
+    PARAMS = ()
+
+    def __init_subclass__(cls, type=None, **kwargs):  # noqa: A002 - class keyword, as in type=
+        super().__init_subclass__(**kwargs)
+        if type is not None:
+            TYPES[type] = cls
 
     def __init__(self, t0=0.0):
         self.t0 = float(t0)
@@ -55,7 +71,7 @@ class Reference:
         return ReferenceSample(float(t), np.array(p), np.array(v), np.array(a))
 
 
-class PaperReference(Reference):
+class PaperReference(Reference, type='paper'):
     """x_d = t, y_d = sin(0.5 t) + 0.5 t + 1 (the paper's scenario)."""
 
     def _eval(self, t):
@@ -64,8 +80,10 @@ class PaperReference(Reference):
                 (0.0, -0.25 * math.sin(0.5 * t)))
 
 
-class LineReference(Reference):
+class LineReference(Reference, type='line'):
     """A straight line from ``start`` (m) along ``heading`` (rad) at ``speed`` (m/s)."""
+
+    PARAMS = ('start', 'heading', 'speed')
 
     def __init__(self, start=(0.0, 0.0), heading=0.0, speed=0.5, t0=0.0):
         super().__init__(t0)
@@ -77,8 +95,10 @@ class LineReference(Reference):
         return self.start + self.speed * t * self.dir, self.speed * self.dir, (0.0, 0.0)
 
 
-class CircleReference(Reference):
+class CircleReference(Reference, type='circle'):
     """A circle of ``radius`` (m) about ``center``, angular rate ``omega`` (rad/s)."""
+
+    PARAMS = ('center', 'radius', 'omega', 'phase')
 
     def __init__(self, center=(0.0, 0.0), radius=1.0, omega=0.5, phase=0.0, t0=0.0):
         super().__init__(t0)
@@ -96,8 +116,10 @@ class CircleReference(Reference):
                 (-r * w * w * c, -r * w * w * s))
 
 
-class LemniscateReference(Reference):
+class LemniscateReference(Reference, type='lemniscate'):
     """Lemniscate of Gerono: x = a sin(w t), y = a sin(w t) cos(w t), about ``center``."""
+
+    PARAMS = ('center', 'size', 'omega')
 
     def __init__(self, center=(0.0, 0.0), size=2.0, omega=0.3, t0=0.0):
         super().__init__(t0)
@@ -115,14 +137,6 @@ class LemniscateReference(Reference):
                 (-a * w * w * s, -2.0 * a * w * w * s2))
 
 
-_TYPES = {
-    'paper': PaperReference,
-    'line': LineReference,
-    'circle': CircleReference,
-    'lemniscate': LemniscateReference,
-}
-
-
 def from_spec(spec):
     """Build a reference from plain data, e.g. ``{'type': 'circle', 'radius': 2.0}``."""
     if isinstance(spec, str):
@@ -132,9 +146,10 @@ def from_spec(spec):
     if kind == 'path':
         from .path_reference import PathReference  # it builds on Reference
         return PathReference(**spec)
-    if kind not in _TYPES:
-        raise ValueError(f'reference type must be one of {sorted(_TYPES)}, got {kind!r}')
+    if kind not in TYPES:
+        raise ValueError(f'reference type must be one of {sorted(TYPES) + ["path"]}, '
+                         f'got {kind!r}')
     try:
-        return _TYPES[kind](**spec)
+        return TYPES[kind](**spec)
     except TypeError as exc:
         raise ValueError(f'reference {kind!r}: {exc}') from None

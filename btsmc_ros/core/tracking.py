@@ -28,7 +28,8 @@ import numpy as np
 
 from . import factory
 from .actuation import CommandModel
-from .health import Health
+from .barrier_gain import PHASE_NAMES
+from .health import Health, OK, WARN
 from .observer import NullObserver
 from .references import ReferenceSample
 
@@ -241,3 +242,39 @@ class TrackingLoop:
         out, r = step.out, step.ref
         return [t, *out.s, out.theta_d, out.thetad_dot, *out.K, *out.phase, step.v,
                 step.omega, *step.f_hat, r.pos[0], r.pos[1], float(out.clipped)]
+
+    # -- what an operator reads ----------------------------------------------------------
+    def diagnostic_values(self, q=None, out=None):
+        """
+        Key-values for /diagnostics: counters, gains and phases, health, path progress.
+
+        ``q`` (3,) the last odometry pose, for the path's cross-track error; ``out`` the
+        last ControlOutput, for the per-channel phase, gain and |s|/eps.
+        """
+        ctl, h = self.ctl, self.health
+        vals = {f'loop_{k}': str(v) for k, v in self.counts.items()}
+        vals.update(gain_caps=str(ctl.gain_caps), barrier_exits=str(ctl.barrier_exits),
+                    velocity_clips=str(ctl.clips), position_error_m=f'{h.position_error:.4f}',
+                    limited_share_1s=f'{h.share:.2f}', tracking=h.message)
+        if hasattr(self.ref, 'progress') and q is not None:
+            t = 0.0 if self.origin is None or self.last_t is None else self.last_t - self.origin
+            along, to_go = self.ref.progress(t)
+            vals.update(path_along_m=f'{along:.3f}', path_to_go_m=f'{to_go:.3f}',
+                        path_cross_track_m=f'{self.ref.cross_track(q):.4f}',
+                        goal_reached=str(self.goal_reached))
+        if out is not None:
+            for i, ch in enumerate(('x', 'y', 'theta')):
+                vals[f'phase_{ch}'] = PHASE_NAMES[int(out.phase[i])]
+                vals[f'K_{ch}'] = f'{out.K[i]:.4g}'
+                vals[f's_over_eps_{ch}'] = f'{abs(out.s[i]) / self.p["gain.eps"]:.3f}'
+        return vals
+
+    def status(self):
+        """Return (level, message) of a running loop: health.OK/WARN/ERROR and why."""
+        if not self.enabled:
+            return WARN, 'disabled'
+        if getattr(self.ref, 'empty', False):
+            return OK, 'waiting for a path on plan'
+        if self.goal_reached:
+            return OK, 'goal reached'
+        return self.health.level, self.health.message

@@ -165,6 +165,17 @@ class BtsmcNode(Node):
         return 0
 
 
+def log_at(logger, level, text):
+    """Log text at a health level (core.health OK, WARN, ERROR: info, warn, error)."""
+    # One call site per severity: rclpy refuses a call site whose severity changes.
+    if level >= 2:
+        logger.error(text)
+    elif level == 1:
+        logger.warn(text)
+    else:
+        logger.info(text)
+
+
 def make_executor():
     """
     Return the executor: rclpy's EventsExecutor unless BTSMC_EXECUTOR=single.
@@ -242,5 +253,6 @@ def run_nodes(factories, args=None):
     return rc
 
 
-__all__ = ['BtsmcNode', 'CONTROL_QOS', 'LATCHED_QOS', 'PUBLISH_QOS', 'run', 'run_nodes',
+__all__ = ['BtsmcNode', 'CONTROL_QOS', 'LATCHED_QOS', 'log_at', 'PUBLISH_QOS', 'run',
+           'run_nodes',
            'STEADY']

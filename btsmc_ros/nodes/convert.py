@@ -8,7 +8,7 @@ exactly; the core receives seconds as float.
 import math
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Quaternion
+from geometry_msgs.msg import Quaternion, Twist, TwistStamped
 import numpy as np
 
 from ..core.model import yaw_from_quaternion
@@ -34,6 +34,37 @@ def yaw_of(q):
 def quat_of_yaw(yaw):
     """geometry_msgs/Quaternion for a rotation of yaw (rad) about z."""
     return Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
+
+
+def fill_pose(pose, x, y, yaw):
+    """Set a geometry_msgs/Pose to position (x, y, 0) (m) and heading yaw (rad); return it."""
+    pose.position.x, pose.position.y = float(x), float(y)
+    pose.orientation = quat_of_yaw(yaw)
+    return pose
+
+
+def cmd_vel_type(stamped):
+    """Return the cmd_vel type: TwistStamped (Jazzy's diff_drive_controller) or Twist."""
+    return TwistStamped if stamped else Twist
+
+
+def twist_of(msg):
+    """Return the geometry_msgs/Twist of a Twist or TwistStamped."""
+    return msg.twist if isinstance(msg, TwistStamped) else msg
+
+
+def cmd_vel(v, omega, stamped, stamp=None, frame_id=''):
+    """Return a cmd_vel: linear.x = v (m/s), angular.z = omega (rad/s); stamped if asked."""
+    if stamped:
+        msg = TwistStamped()
+        if stamp is not None:
+            msg.header.stamp = stamp
+        msg.header.frame_id = frame_id
+    else:
+        msg = Twist()
+    tw = twist_of(msg)
+    tw.linear.x, tw.angular.z = float(v), float(omega)
+    return msg
 
 
 def odom_state(msg):
@@ -66,9 +97,7 @@ def fill_reference(msg, sample, stamp, frame_id):
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
     msg.child_frame_id = frame_id
-    msg.pose.pose.position.x = float(sample.pos[0])
-    msg.pose.pose.position.y = float(sample.pos[1])
-    msg.pose.pose.orientation = quat_of_yaw(sample.heading)
+    fill_pose(msg.pose.pose, sample.pos[0], sample.pos[1], sample.heading)
     msg.twist.twist.linear.x = float(sample.vel[0])
     msg.twist.twist.linear.y = float(sample.vel[1])
     msg.twist.twist.angular.z = float(sample.heading_rate)

@@ -21,20 +21,21 @@ odometry stamp it answers), which holds whatever order odom and cmd_vel arrive i
 import math
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import Twist, TwistStamped
+from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run, STEADY
-from .convert import fill_rates, odom_state, quat_of_yaw, stamp_ns
+from .convert import cmd_vel_type, fill_pose, fill_rates, odom_state, stamp_ns, twist_of
 from ..core import factory
-
-OBSERVER_PARAMS = ('observer.type', 'observer.L', 'observer.K2', 'observer.K3', 'observer.k1')
+from ..core.matching import Held, StampStore
+from ..core.params import OBSERVER_TUNING
+from ..core.tracking import stamp_check
 
 
 class ObserverNode(BtsmcNode):
-    PARAMS = OBSERVER_PARAMS + ('observer.max_tau', 'input_wait', 'frame_id',
+    PARAMS = OBSERVER_TUNING + ('observer.max_tau', 'input_wait', 'frame_id',
                                 'cmd_vel_stamped', 'diagnostics_period')
     DIAGNOSTIC_NAME = 'learning observer'
 
@@ -43,14 +44,13 @@ class ObserverNode(BtsmcNode):
         self.obs = factory.make_observer(self.p)
         self.u = (0.0, 0.0)
         self.cmd_since_estimate = True
-        self.pending = None
-        self.pending_since = 0
+        self.held = Held()
         self.last_ns = None
-        self.cmds = {}
+        self.cmds = StampStore()
         self.last_estimate = None
         self.dropped = 0
         self.resets = 0
-        msg_type = TwistStamped if self.p['cmd_vel_stamped'] else Twist
+        msg_type = cmd_vel_type(self.p['cmd_vel_stamped'])
         self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS,
                                  qos_overriding_options=QoSOverridingOptions
                                  .with_default_policies())
@@ -86,11 +86,11 @@ class ObserverNode(BtsmcNode):
             self.last_ns = None
             self.cmds.clear()
             self.cmd_since_estimate = True
-            self.pending = None
+            self.held.release()
             self.get_logger().info('time jumped back: observer reset, re-learning from zero')
 
     def _on_cmd(self, msg):
-        tw = msg.twist if isinstance(msg, TwistStamped) else msg
+        tw = twist_of(msg)
         if not (math.isfinite(tw.linear.x) and math.isfinite(tw.angular.z)):
             return
         u = (tw.linear.x, tw.angular.z)
@@ -98,36 +98,32 @@ class ObserverNode(BtsmcNode):
             # Stamped: the command carries the odometry stamp it answers, so it is matched
             # by stamp, whatever order the topics arrive in (a replay, a busy network).
             t_ns = stamp_ns(msg.header.stamp)
-            self.cmds[t_ns] = u
-            if len(self.cmds) > 64:
-                del self.cmds[min(self.cmds)]
+            self.cmds.add(t_ns, u)
             if self.last_ns is not None and t_ns < self.last_ns:
                 return
         self.u = u
         self.cmd_since_estimate = True
-        if self.pending is not None:
-            self._process(self.pending)
+        self._process(self.held.release())
 
     def _on_odom(self, msg):
-        if self.pending is not None and self.pending.header.stamp == msg.header.stamp:
+        held = self.held.sample
+        if held is not None and held.header.stamp == msg.header.stamp:
             return  # the sample we are waiting on, sent again: keep waiting
-        if self.pending is not None:
-            # A newer sample arrived while waiting: process the old one with what we have.
-            self._process(self.pending)
+        # A newer sample arrived while waiting: process the old one with what we have.
+        self._process(self.held.release())
         if self.cmd_since_estimate:
             self._process(msg)
         else:
-            self.pending = msg
-            self.pending_since = STEADY.now().nanoseconds
+            self.held.hold(msg, STEADY.now().nanoseconds)
             self.wait_timer.reset()
 
     def _check_pending(self):
-        if self.pending is not None and (
-                STEADY.now().nanoseconds - self.pending_since) * 1e-9 >= self.p['input_wait']:
-            self._process(self.pending)
+        if self.held.overdue(STEADY.now().nanoseconds, self.p['input_wait']):
+            self._process(self.held.release())
 
     def _process(self, msg):
-        self.pending = None
+        if msg is None:
+            return
         self.wait_timer.cancel()
         q = odom_state(msg)
         t_ns = stamp_ns(msg.header.stamp)
@@ -139,23 +135,24 @@ class ObserverNode(BtsmcNode):
             # The same sample again (lockstep resend): answer it the same way.
             self.est_pub.publish(self.last_estimate)
             return
-        if self.last_ns is not None and (self.last_ns - t_ns) * 1e-9 > self.p['observer.max_tau']:
+        kind = stamp_check(self.last_ns, t_ns, int(self.p['observer.max_tau'] * 1e9))
+        if kind == 'jump':
             # Far back: time jumped (a replay that loops, a /clock reset). Start again.
             self.on_time_jump(t_ns - self.last_ns)
-        if self.last_ns is not None and t_ns < self.last_ns:
+        elif kind == 'backwards':
             self.dropped += 1
             self.get_logger().warn('odometry stamp did not advance: sample dropped',
                                    throttle_duration_sec=1.0)
             return
         tau = 0.0 if self.last_ns is None else (t_ns - self.last_ns) * 1e-9
-        if tau > self.p['observer.max_tau']:
+        if kind == 'gap':
             self.resets += 1
             self.obs.reset()
             self.get_logger().warn(f'odometry gap {tau:.3f} s > observer.max_tau: reset',
                                    throttle_duration_sec=1.0)
         prev, self.last_ns = self.last_ns, t_ns
         # The command held since the previous sample: the one stamped with it, if stamped.
-        u = self.cmds.pop(prev, self.u) if self.p['cmd_vel_stamped'] else self.u
+        u = self.cmds.values.pop(prev, self.u) if self.p['cmd_vel_stamped'] else self.u
         f_hat = self.obs.update(q, u, tau)
         self.samples += 1
         self.cmd_since_estimate = False
@@ -168,9 +165,7 @@ class ObserverNode(BtsmcNode):
             st.header.stamp = msg.header.stamp
             st.header.frame_id = self.p['frame_id']
             st.child_frame_id = msg.child_frame_id
-            st.pose.pose.position.x = float(q_hat[0])
-            st.pose.pose.position.y = float(q_hat[1])
-            st.pose.pose.orientation = quat_of_yaw(q_hat[2])
+            fill_pose(st.pose.pose, *q_hat)
             self.state_pub.publish(st)
 
 

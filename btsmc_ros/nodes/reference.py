@@ -14,20 +14,16 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 
 from .common import BtsmcNode, CONTROL_QOS, LATCHED_QOS, PUBLISH_QOS, run
-from .convert import fill_reference, ns_to_stamp, path_from_plan, quat_of_yaw, stamp_ns
+from .convert import fill_pose, fill_reference, ns_to_stamp, stamp_ns
+from .plan_input import PlanInput
 from ..core import factory
-
-REFERENCE_PARAMS = ('reference.type', 'reference.t0', 'reference.start', 'reference.heading',
-                    'reference.speed', 'reference.center', 'reference.radius',
-                    'reference.omega', 'reference.phase', 'reference.size',
-                    'reference.waypoints_file', 'reference.accel', 'reference.lateral_accel',
-                    'reference.corner_radius', 'reference.goal_tolerance')
+from ..core.params import TRAJECTORY
 
 
 class ReferenceNode(BtsmcNode):
-    PARAMS = REFERENCE_PARAMS + ('reference.trigger', 'reference.rate',
-                                 'reference.start_on_odom', 'reference.path_duration',
-                                 'reference.path_resolution', 'frame_id', 'diagnostics_period')
+    PARAMS = TRAJECTORY + ('reference.trigger', 'reference.rate', 'reference.start_on_odom',
+                           'reference.path_duration', 'reference.path_resolution', 'frame_id',
+                           'diagnostics_period')
     DIAGNOSTIC_NAME = 'reference'
 
     def __init__(self, **kwargs):
@@ -36,14 +32,10 @@ class ReferenceNode(BtsmcNode):
         self.pub = self.create_publisher(Odometry, 'reference', PUBLISH_QOS)
         self.path_pub = self.create_publisher(Path, 'reference_path', LATCHED_QOS)
         self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS)
-        self.odom_msg = None
-        if self.p['reference.type'] == 'path':
-            # A planner's path, latched or volatile (one reader each); see the controller.
-            self.create_subscription(Path, 'plan', self._on_plan, LATCHED_QOS)
-            self.create_subscription(Path, 'plan', self._on_plan, CONTROL_QOS)
-            self.plan_key = None
-        self.pending_plan = None
         self._build()
+        self.plan = None
+        if self.p['reference.type'] == 'path':
+            self.plan = PlanInput(self, self.p, self._on_path)
         if self.p['reference.trigger'] == 'timer':
             self.create_timer(1.0 / self.p['reference.rate'], self._on_timer)
         if not self.p['reference.start_on_odom']:
@@ -78,29 +70,15 @@ class ReferenceNode(BtsmcNode):
         if delta_ns < 0 and self.p['reference.start_on_odom']:
             self.origin_ns = None  # the trajectory starts again at the next odometry
 
-    def _on_plan(self, msg):
-        key = (stamp_ns(msg.header.stamp), len(msg.poses))
-        if key == self.plan_key:
-            return  # the same path through the other reader
-        self.plan_key = key
-        if self.odom_msg is None:
-            self.pending_plan = msg  # it starts where the robot is: at the first odometry
-            return
-        self.pending_plan = None
-        try:
-            self.ref = path_from_plan(msg, self.odom_msg, self.p)
-        except ValueError as exc:
-            self.get_logger().error(str(exc))
-            return
-        self.origin_ns = stamp_ns(self.odom_msg.header.stamp)
-        self.get_logger().info(f'new path: {len(msg.poses)} poses, {self.ref.duration:.1f} s')
+    def _on_path(self, msg, path):
+        self.ref = path
+        self.origin_ns = stamp_ns(self.plan.odom.header.stamp)
+        self.get_logger().info(f'new path: {len(msg.poses)} poses, {path.duration:.1f} s')
         self._publish_path()
 
     def _on_odom(self, msg):
-        self.odom_msg = msg
-        if self.pending_plan is not None:
-            plan, self.plan_key = self.pending_plan, None
-            self._on_plan(plan)
+        if self.plan is not None:
+            self.plan.odometry(msg)
         t_ns = stamp_ns(msg.header.stamp)
         if self.origin_ns is not None and t_ns < self.origin_ns:
             self.on_time_jump(t_ns - self.origin_ns)
@@ -128,9 +106,7 @@ class ReferenceNode(BtsmcNode):
             ps = PoseStamped()
             ps.header.frame_id = p['frame_id']
             ps.header.stamp = ns_to_stamp(t_ns)
-            ps.pose.position.x = float(s.pos[0])
-            ps.pose.position.y = float(s.pos[1])
-            ps.pose.orientation = quat_of_yaw(s.heading)
+            fill_pose(ps.pose, s.pos[0], s.pos[1], s.heading)
             path.poses.append(ps)
         self.path_pub.publish(path)
 

@@ -22,13 +22,13 @@ Time (clock.mode):
 import math
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import Twist, TwistStamped
+from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run, STEADY
-from .convert import fill_rates, ns_to_stamp, quat_of_yaw, stamp_ns
+from .convert import cmd_vel_type, fill_pose, fill_rates, ns_to_stamp, stamp_ns, twist_of
 from ..core import factory
 from ..core.model import wrap
 
@@ -69,7 +69,7 @@ class SimRobot(BtsmcNode):
         self.start_warned = False
         self.done = False
         self.t0_ns = 0
-        msg_type = TwistStamped if p['cmd_vel_stamped'] else Twist
+        msg_type = cmd_vel_type(p['cmd_vel_stamped'])
         self.create_subscription(msg_type, 'cmd_vel', self._on_cmd, CONTROL_QOS)
         self.odom_pub = self.create_publisher(Odometry, 'odom', PUBLISH_QOS)
         self.dist_pub = self.create_publisher(TwistStamped, 'disturbance', PUBLISH_QOS)
@@ -109,7 +109,7 @@ class SimRobot(BtsmcNode):
 
     # -- commands ------------------------------------------------------------------------
     def _on_cmd(self, msg):
-        tw = msg.twist if isinstance(msg, TwistStamped) else msg
+        tw = twist_of(msg)
         v, w = tw.linear.x, tw.angular.z
         if not (math.isfinite(v) and math.isfinite(w)):
             self.get_logger().warn('non-finite cmd_vel ignored', throttle_duration_sec=1.0)
@@ -152,9 +152,7 @@ class SimRobot(BtsmcNode):
         odom.header.stamp = stamp
         odom.header.frame_id = self.p['frame_id']
         odom.child_frame_id = self.p['child_frame_id']
-        odom.pose.pose.position.x = float(q[0])
-        odom.pose.pose.position.y = float(q[1])
-        odom.pose.pose.orientation = quat_of_yaw(q[2])
+        fill_pose(odom.pose.pose, *q)
         # Twist in the body frame (REP-105): what the robot does, disturbance included.
         vx, vy, wz = self.robot.body_velocity(t_ns * 1e-9)
         odom.twist.twist.linear.x = float(vx)
@@ -163,8 +161,7 @@ class SimRobot(BtsmcNode):
         self.odom_pub.publish(odom)
         truth = Odometry(header=odom.header, child_frame_id=odom.child_frame_id)
         qt = self.robot.q
-        truth.pose.pose.position.x, truth.pose.pose.position.y = float(qt[0]), float(qt[1])
-        truth.pose.pose.orientation = quat_of_yaw(qt[2])
+        fill_pose(truth.pose.pose, *qt)
         truth.twist = odom.twist
         self.truth_pub.publish(truth)
         self.dist_pub.publish(fill_rates(TwistStamped(), f, stamp, self.p['frame_id']))
