@@ -162,11 +162,12 @@ def reestimate(s, variants, onset):
     """
     Run the learning observer over the recorded odometry and commands.
 
-    variants: {name: (L, K2, K3, k1)}. Returns {name: figures} comparing each estimate
+    variants: {name: parameter dict} (observer.* read through factory.make_observer).
+    Returns {name: figures} comparing each estimate
     with the recorded one and, when the bag has it, with the true disturbance over
     [onset + 1, end].
     """
-    from .core.observer import LearningObserver
+    from .core.factory import make_observer
     t_ns, q, u = commands_per_sample(s)
     t = (t_ns - t_ns[0]) * 1e-9
     rec = _at(t_ns, s['disturbance_estimate_t'], s['disturbance_estimate']) \
@@ -174,8 +175,8 @@ def reestimate(s, variants, onset):
     truth = _at(t_ns, s['disturbance_t'], s['disturbance']) if s['disturbance'].size else None
     win = t >= onset + 1.0
     out, series = {}, {}
-    for name, (L, K2, K3, k1) in variants.items():
-        obs = LearningObserver(L, K2, K3, k1)
+    for name, p in variants.items():
+        obs = make_observer(p)
         f_hat = np.zeros((t_ns.size, 3))
         for k in range(t_ns.size):
             tau = 0.0 if k == 0 else (t_ns[k] - t_ns[k - 1]) * 1e-9
@@ -316,7 +317,7 @@ def report(bag, out, preset='recommended', namespace='', title=None, variants=No
     """
     Compute metrics and plots for a bag; return the metrics dict.
 
-    variants: observer gains {name: (L, K2, K3, k1)} to re-run over the recorded
+    variants: {name: parameter dict} of observers to re-run over the recorded
     odometry (``--reestimate``), or None.
     """
     p = load_preset(preset)
@@ -360,16 +361,17 @@ def main(argv=None):
     out = a.out or str(Path(a.bag).resolve().parent / 'report')
     variants = None
     if a.reestimate or a.gains:
-        p = load_preset(a.preset)
-        L, K2, K3, k1 = p['observer.L'], p['observer.K2'], p['observer.K3'], p['observer.k1']
-        variants = {'proposed': (L, K2, K3, k1), 'tlo': (L, K2, [0.0] * 3, k1)}
+        p = dict(load_preset(a.preset), **{'observer.type': 'proposed'})
+        variants = {'proposed': p, 'tlo': dict(p, **{'observer.type': 'tlo'})}
         for g in a.gains:
             name, _, vals = g.partition('=')
             try:
                 gl, g2, g3, gk = (float(x) for x in vals.split(','))
-            except ValueError:
-                ap.error(f'--gains {g!r}: expected NAME=L,K2,K3,k1')
-            variants[name] = ([gl] * 3, [g2] * 3, [g3] * 3, gk)
+                variants[name] = load_preset(a.preset, {
+                    'observer.type': 'proposed', 'observer.L': [gl] * 3,
+                    'observer.K2': [g2] * 3, 'observer.K3': [g3] * 3, 'observer.k1': gk})
+            except ValueError as exc:  # ParameterError too: its name and range
+                ap.error(f'--gains {g!r}: expected NAME=L,K2,K3,k1 ({exc})')
     try:
         m = report(a.bag, out, a.preset, a.namespace, variants=variants)
     except (BagContentError, BagError, FileNotFoundError) as exc:

@@ -8,7 +8,7 @@ import time
 
 from btsmc_ros.bags import tool as bagtool
 from btsmc_ros.bags.writer import BagWriter
-from dds import Procs, read_bag, ROOT, ros_env, VENV, wait_for
+from dds import Procs, read_bag, ROOT, ros_env, RosClient, VENV, wait_for
 from mcap.reader import make_reader
 import pytest
 import yaml
@@ -184,13 +184,20 @@ def test_closing_the_loop_on_a_recording(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     procs = Procs(ros_env(), tmp_path / 'logs')
     out = tmp_path / 'loop'
+    client = None
     try:
         rec = procs.start('recorder', B / 'recorder', '--ros-args', '-p', 'use_sim_time:=true',
                           '-p', f'bag.path:={out}', '-p', 'bag.topics:=[disturbance_estimate]')
         obs = procs.start('observer', B / 'observer', '--ros-args', '--params-file',
                           ROOT / 'config' / 'recommended.yaml', '--params-file', stamped,
                           '-p', 'use_sim_time:=true', '-r', 'cmd_vel:=recorded/cmd_vel')
-        time.sleep(1.5)
+        # The replay waits for the observer; the observer's estimates reach the recorder
+        # only once those two have discovered each other (seconds on a loaded machine).
+        client = RosClient(procs.env)
+        g = client.node
+        assert wait_for(lambda: (client.spin(0.1), g.count_publishers('/disturbance_estimate')
+                                 and g.count_subscribers('/disturbance_estimate'))[1], 30)
+        time.sleep(1.0)
         rep = procs.start('replay', B / 'replay', '--ros-args', '-p',
                           f'replay.bag:={lockstep_bag}', '-p', 'replay.topics:=[/odom,/cmd_vel]',
                           '-r', '/cmd_vel:=/recorded/cmd_vel', '-p', 'replay.wait_subscribers:=1')
@@ -199,6 +206,8 @@ def test_closing_the_loop_on_a_recording(tmp_path):
         for p in (obs, rec):
             procs.stop(p)
     finally:
+        if client is not None:
+            client.close()
         procs.stop_all()
     orig = {stamp_of(m): m for _, _, m in read_bag(lockstep_bag)['/disturbance_estimate']}
     new = {stamp_of(m): m for _, _, m in read_bag(out)['/disturbance_estimate']}

@@ -36,34 +36,52 @@ def _publish(procs, *args):
     return r.stdout
 
 
-def test_l_shaped_plan_is_followed_to_rest_at_the_goal(procs, tmp_path):
+def test_l_shaped_plan_then_a_u_turn_with_a_goal_heading(procs, tmp_path):
+    """
+    Follow an L to rest, then from there a U-turn whose last pose sets a heading.
+
+    The L: 1 m + 1 m. The U-turn: out 1 m, across 0.6 m, back 1 m, and its goal heading
+    (-pi/2) turned to in place.
+    """
+    from btsmc_ros.core.model import wrap, yaw_from_quaternion
+    from btsmc_ros.core.path_reference import PathReference
     bag, nodes = _start(procs, tmp_path)
-    _publish(procs, '1.0,0.0', '1.0,1.0')
+    _publish(procs, '1.0,0.0', '1.0,1.0', '--next', '2.0,1.0', '2.0,1.6',
+             f'1.0,1.6,{-math.pi / 2}')
     time.sleep(1.0)
     for p in nodes:
         procs.stop(p)
     log = procs.log('controller')
-    assert 'new path: 2 poses' in log and 'goal reached' in log
+    assert 'new path: 2 poses' in log and 'new path: 3 poses' in log, log
+    assert log.count('goal reached') == 2, log
     msgs = read_bag(bag)
-    odom = [(t, m.pose.pose.position.x, m.pose.pose.position.y) for t, _, m in msgs['/odom']]
-    x, y = odom[-1][1:]
+    goals = [t for t, _, m in msgs['/goal_reached'] if m.data]
+    assert len(goals) == 2
+    odom = [(t, m.pose.pose) for t, _, m in msgs['/odom']]
+    first = [(p.position.x, p.position.y) for t, p in odom if t <= goals[0]]
+    second = [p for t, p in odom if t > goals[0] + 0.5e9]
+    # The L: reached within 0.05 m, within 0.05 m of the path the controller was given
+    # (the L with its corner rounded by a 0.3 m arc), so within 0.05 + 0.3 (1 - 1/sqrt 2)
+    # = 0.138 m of the L itself.
+    x, y = first[-1]
     assert math.hypot(x - 1.0, y - 1.0) <= 0.05
-    # The path was followed: within 0.05 m of the path the controller was given (the L with
-    # its corner rounded by a 0.3 m arc), and so within 0.05 + 0.3 (1 - 1/sqrt 2) = 0.138 m
-    # of the L itself.
-    from btsmc_ros.core.path_reference import PathReference
     rounded = PathReference([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]], corner_radius=0.3)
-    cross = max(rounded.cross_track((px, py)) for _, px, py in odom)
-    assert cross <= 0.05
+    assert max(rounded.cross_track(p) for p in first) <= 0.05
     off = [min(abs(py) if px <= 1.0 else math.hypot(px - 1.0, py),
-               abs(px - 1.0) if py >= 0.0 else math.hypot(px - 1.0, py)) for _, px, py in odom]
+               abs(px - 1.0) if py >= 0.0 else math.hypot(px - 1.0, py)) for px, py in first]
     assert max(off) <= 0.05 + 0.3 * (1 - 1 / math.sqrt(2))
-    # At rest once there: zero commands after goal_reached.
-    goal_t = next(t for t, _, m in msgs['/goal_reached'] if m.data) if '/goal_reached' in msgs \
-        else None
+    # The U-turn, from where the L ended: the goal and its heading within the tolerances,
+    # within 0.05 m of its rounded path (the two corners 0.6 m apart leave 0.3 m each).
+    end = second[-1]
+    assert math.hypot(end.position.x - 1.0, end.position.y - 1.6) <= 0.05
+    o = end.orientation
+    assert abs(wrap(yaw_from_quaternion(o.x, o.y, o.z, o.w) + math.pi / 2)) <= 0.1
+    u = PathReference([[x, y], [2.0, 1.0], [2.0, 1.6], [1.0, 1.6]], corner_radius=0.3)
+    assert max(u.cross_track((p.position.x, p.position.y)) for p in second) <= 0.05
+    # At rest once there: zero commands after each goal_reached until the next path.
     cmds = [(t, m) for t, _, m in msgs['/cmd_vel']]
-    if goal_t is not None:
-        after = [m for t, m in cmds if t > goal_t + 0.05e9]
+    for g, until in ((goals[0], goals[0] + 0.4e9), (goals[1], math.inf)):
+        after = [m for t, m in cmds if g + 0.05e9 < t < until]
         assert after and all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in after)
 
 
@@ -85,7 +103,11 @@ def test_a_plan_replaced_half_way_then_an_empty_plan(procs, tmp_path):
     x, y, v = odom[-1][1:]
     assert math.hypot(x - 0.6, y + 0.6) <= 0.05 and abs(v) < 1e-6
     # No jump when the path was replaced: the new reference starts where the robot is, so
-    # the reference position the controller tracked (controller_state x_d, y_d) moves by no
-    # more than a few millimetres a sample throughout (0.3 m/s at 100 Hz: 3 mm).
-    ref = [(m.data[17], m.data[18]) for _, _, m in msgs['/controller_state']]
-    assert max(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(ref, ref[1:])) < 0.02
+    # the reference position the controller tracked (controller_state t, x_d, y_d) moves
+    # no faster than the path speed (0.5 m/s) between samples, give or take 1 cm (the
+    # tracking error when the path is replaced). A loaded machine may drop samples: the
+    # bound is per elapsed time, not per sample.
+    ref = [(m.data[0], m.data[17], m.data[18]) for _, _, m in msgs['/controller_state']]
+    jumps = [math.hypot(b[1] - a[1], b[2] - a[2]) - 0.5 * (b[0] - a[0])
+             for a, b in zip(ref, ref[1:])]
+    assert max(jumps) < 0.01

@@ -124,3 +124,106 @@ def test_pushed_off_the_goal_the_robot_is_driven_back():
     st = loop.step(0.01, np.array([0.2, 0.0, 0.0]))  # pushed 0.2 m away
     # Driven back: the goal is behind it, so it backs up (the real-robot form reverses).
     assert st.status == 'ok' and not loop.goal_reached and st.v < 0.0
+
+
+def _drive(loop, q, seconds, dt=0.01):
+    """Close the loop on an ideal unicycle; return the final pose, the Steps, the poses."""
+    steps, poses = [], []
+    for k in range(int(seconds / dt)):
+        st = loop.step(k * dt, q)
+        steps.append(st)
+        poses.append(q)
+        q = q + dt * np.array([st.v * np.cos(q[2]), st.v * np.sin(q[2]), st.omega])
+    return q, steps, np.array(poses)
+
+
+@pytest.mark.parametrize('heading', [None, math.pi / 2, -3.0])
+def test_goal_heading_turned_to_in_place_when_the_path_sets_one(heading):
+    from btsmc_ros.core.model import wrap
+    from btsmc_ros.core.tracking import TrackingLoop, TURNING
+    p = load_preset('diff_drive_robot')
+    loop = TrackingLoop(p)
+    loop.set_reference(PathReference([[0.0, 0.0], [1.0, 0.0]], speed=0.3,
+                                     goal_heading=heading), 0.0)
+    q, steps, _ = _drive(loop, np.zeros(3), 12.0)
+    assert loop.goal_reached and math.hypot(q[0] - 1.0, q[1]) <= 0.05
+    turning = [s for s in steps if s.status == TURNING]
+    if heading is None:
+        assert not turning and abs(q[2]) < 0.1  # arrived along the path, no turn
+        return
+    assert abs(wrap(q[2] - heading)) <= p['reference.goal_heading_tolerance']
+    # In place (v zero within the deceleration from arrival), within the rate limits.
+    assert turning and all(abs(s.v) <= 0.05 for s in turning)
+    assert max(abs(s.omega) for s in steps) <= p['limits.omega_max'] + 1e-9
+    w = [s.omega for s in steps]
+    assert max(abs(b - a) for a, b in zip(w, w[1:])) <= p['limits.alpha_max'] * 0.01 + 1e-9
+    assert steps[-1].status == 'goal reached' and steps[-1].omega == 0.0
+
+
+def test_timed_path_passes_its_poses_at_their_times_smoothly():
+    from btsmc_ros.core.path_reference import TimedPathReference
+    ts, pts = [0.0, 2.0, 4.0, 7.0], [[0.0, 0.0], [0.6, 0.0], [1.0, 0.5], [1.0, 1.5]]
+    ref = TimedPathReference(ts, pts, start_velocity=(0.1, 0.0))
+    for t, p in zip(ts, pts):
+        assert np.allclose(ref.sample(t).pos, p, atol=1e-12)
+    assert np.allclose(ref.sample(0.0).vel, [0.1, 0.0])
+    assert ref.sample(7.0).speed == 0.0 and ref.sample(9.0).speed == 0.0
+    # Continuous velocity across the knots; the acceleration is the velocity's slope.
+    for t in ts[1:-1]:
+        assert np.allclose(ref.sample(t - 1e-7).vel, ref.sample(t + 1e-7).vel, atol=1e-5)
+    h = 1e-5
+    for t in (1.0, 3.3, 5.5):
+        num = (ref.sample(t + h).vel - ref.sample(t - h).vel) / (2 * h)
+        assert np.allclose(ref.sample(t).acc, num, atol=1e-4)
+    assert ref.progress(7.0)[1] == pytest.approx(0.0) and ref.length > 1.9
+    with pytest.raises(ValueError, match='increasing'):
+        TimedPathReference([0.0, 1.0, 1.0], pts[:3])
+
+
+def test_plan_stamps_taken_as_timing_when_asked():
+    from builtin_interfaces.msg import Time
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Odometry, Path
+    from btsmc_ros.core.path_reference import TimedPathReference
+    from btsmc_ros.nodes.convert import path_from_plan
+    odom = Odometry()
+    odom.header.stamp = Time(sec=100)
+    odom.pose.pose.orientation.w = 1.0
+    plan = Path()
+    plan.header.frame_id = 'odom'
+    for k, (x, y) in enumerate([(0.5, 0.0), (1.0, 0.0), (1.0, 1.0)]):
+        ps = PoseStamped()
+        ps.header.stamp = Time(sec=99 + 2 * k)  # the first in the past: dropped
+        ps.pose.position.x, ps.pose.position.y = x, y
+        ps.pose.orientation.w = 0.0  # all zeros: any heading (the default w = 1 is yaw 0)
+        plan.poses.append(ps)
+    p = load_preset('recommended', {'reference.type': 'path',
+                                    'reference.path_timing': 'stamps'})
+    ref = path_from_plan(plan, odom, p)
+    assert isinstance(ref, TimedPathReference) and ref.goal_heading is None
+    assert np.allclose(ref.knot_t, [0.0, 1.0, 3.0]) and np.allclose(ref.sample(1.0).pos, [1, 0])
+    plan.poses[2].header.stamp = Time(sec=90)
+    with pytest.raises(ValueError, match='do not increase'):
+        path_from_plan(plan, odom, p)
+    plan.poses[2].header.stamp = Time(sec=103)
+    plan.poses[2].pose.orientation.w = 1.0  # a unit quaternion: heading 0 at the goal
+    prof = path_from_plan(plan, odom, load_preset('recommended', {'reference.type': 'path'}))
+    assert isinstance(prof, PathReference) and prof.goal_heading == 0.0
+
+
+@pytest.mark.parametrize('theta0, turns', [(math.pi / 2, True), (0.3, False)])
+def test_a_path_far_from_the_robots_heading_is_turned_to_first(theta0, turns):
+    """Rotate-to-heading: more than align_angle off, the robot turns in place, then follows."""
+    from btsmc_ros.core.tracking import ALIGNING, TrackingLoop
+    p = load_preset('diff_drive_robot')
+    loop = TrackingLoop(p)
+    path = PathReference([[0.0, 0.0], [1.0, 0.0]], speed=0.3)
+    loop.set_reference(path, 0.0)
+    q, steps, poses = _drive(loop, np.array([0.0, 0.0, theta0]), 10.0)
+    aligning = [s for s in steps if s.status == ALIGNING]
+    assert bool(aligning) == turns
+    assert all(abs(s.v) <= 1e-9 for s in aligning)  # in place: from rest, v stays 0
+    assert loop.goal_reached and math.hypot(q[0] - 1.0, q[1]) <= 0.05
+    xs = np.array([[s.ref.pos[0], s.ref.pos[1]] for s in steps if s.ref is not None])
+    assert np.all(np.abs(xs[:, 1]) < 1e-9)  # the reference never left the line
+    assert np.max(np.abs(poses[:, 1])) <= 0.05  # nor did the robot, by more than 5 cm

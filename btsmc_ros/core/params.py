@@ -176,6 +176,15 @@ SPECS = {p.name: p for p in [
        0.0, 1e3, default=0.3),
     _p('reference.goal_tolerance', 'float', 'path: goal reached within this distance of the '
        'last waypoint, once the profile has ended (m)', POS, 1e3, default=0.05),
+    _p('reference.goal_heading_tolerance', 'float', 'path: where the last pose sets a '
+       'heading, the robot turns in place to it within this (rad)', POS, math.pi,
+       default=0.1),
+    _p('reference.align_angle', 'float', 'path: a new path starting further than this from '
+       'the heading of a robot at rest is turned to in place first (rad)', 0.0, math.pi,
+       default=0.785),
+    _p('reference.path_timing', 'str', 'path: speed profile within the limits, or the '
+       "poses' header stamps as the times to pass them (a trajectory; where they increase)",
+       choices=('profile', 'stamps'), default='profile'),
     _p('reference.t0', 'float', 'time the trajectory starts (s)', -1e9, 1e9),
     _p('reference.start', 'float[2]', 'line start [x, y] (m)', -1e6, 1e6),
     _p('reference.heading', 'float', 'line heading (rad)', -math.pi, math.pi),

@@ -87,6 +87,8 @@ class PathReference(Reference):
         Radius of the arcs that round the corners (m, >= 0).
     start_speed : float
         Speed at the first waypoint (m/s), e.g. the robot's when a new path replaces the old.
+    goal_heading : float or None
+        Heading (rad) to turn to in place at the goal; None: any heading.
     t0 : float
         Time the path starts (s).
     ds : float
@@ -95,8 +97,9 @@ class PathReference(Reference):
     """
 
     def __init__(self, waypoints, speed=0.3, accel=0.5, lateral_accel=0.5, corner_radius=0.3,
-                 start_speed=0.0, t0=0.0, ds=0.01):
+                 start_speed=0.0, goal_heading=None, t0=0.0, ds=0.01):
         super().__init__(t0)
+        self.goal_heading = None if goal_heading is None else float(goal_heading)
         for name, v in (('speed', speed), ('accel', accel), ('lateral_accel', lateral_accel)):
             if not v > 0.0:
                 raise ValueError(f'path {name} must be > 0, got {v}')
@@ -107,6 +110,7 @@ class PathReference(Reference):
         self.points = pts
         self.goal = None if self.empty else pts[-1].copy()
         self.length = 0.0
+        self.start_heading = None  # no first segment: nothing to turn to
         if len(pts) == 1:
             self.s = np.zeros(1)
             self.v = np.zeros(1)
@@ -146,6 +150,7 @@ class PathReference(Reference):
         self.times = np.concatenate([[0.0], np.cumsum(dt)])
         self.duration = float(self.times[-1])
         self.length = float(self.s[-1])
+        self.start_heading = math.atan2(self.tangent[0][1], self.tangent[0][0])
 
     def _eval(self, t):
         if t >= self.duration or len(self.points) == 1:
@@ -176,6 +181,78 @@ class PathReference(Reference):
     def cross_track(self, p):
         """Return the distance (m) from position p (2,) to the path's points."""
         return float(np.min(np.hypot(*(self.points - np.asarray(p)[None, :2]).T)))
+
+
+class TimedPathReference(Reference):
+    """
+    Pass through poses at given times: a trajectory, not only a path.
+
+    A cubic Hermite curve through the positions, with the velocity at each interior pose
+    from its neighbours (Catmull-Rom), ``start_velocity`` at the first and rest at the
+    last, so position and velocity are continuous. After the last time it rests at the
+    last pose. The times are taken as given: a trajectory the robot cannot follow within
+    its limits is followed as closely as the limits let it.
+
+    Parameters
+    ----------
+    times : array_like, shape (N,)
+        Strictly increasing times (s), the first 0 (where the reference starts).
+    waypoints : array_like, shape (N, 2)
+        Positions (m) in the odom frame.
+    start_velocity : array_like, shape (2,)
+        Velocity (m/s) at the first pose, e.g. the robot's.
+    goal_heading : float or None
+        Heading (rad) to turn to in place at the goal; None: any heading.
+    t0 : float
+        Time the trajectory starts (s).
+
+    """
+
+    empty = False
+
+    def __init__(self, times, waypoints, start_velocity=(0.0, 0.0), goal_heading=None,
+                 t0=0.0):
+        super().__init__(t0)
+        ts = np.asarray(times, dtype=float)
+        pts = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+        if len(ts) != len(pts) or len(ts) < 2 or not np.all(np.diff(ts) > 0.0) or \
+                not (np.all(np.isfinite(ts)) and np.all(np.isfinite(pts))):
+            raise ValueError('a timed path needs two or more finite poses at strictly '
+                             'increasing times')
+        self.knot_t, self.knot_p = ts - ts[0], pts
+        m = np.zeros_like(pts)
+        m[0] = np.asarray(start_velocity, dtype=float)
+        m[1:-1] = (pts[2:] - pts[:-2]) / (ts[2:] - ts[:-2])[:, None]
+        self.knot_v = m
+        self.goal = pts[-1].copy()
+        self.goal_heading = None if goal_heading is None else float(goal_heading)
+        self.duration = float(self.knot_t[-1])
+        # Dense samples for the progress and the cross-track error.
+        tt = np.linspace(0.0, self.duration, max(2, int(self.duration / 0.01) + 1))
+        self.points = np.array([self._eval(t)[0] for t in tt])
+        self.times = tt
+        self.s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(self.points, axis=0).T))])
+        self.length = float(self.s[-1])
+
+    def _eval(self, t):
+        if t >= self.duration:
+            return tuple(self.knot_p[-1]), (0.0, 0.0), (0.0, 0.0)
+        t = max(0.0, t)
+        i = min(int(np.searchsorted(self.knot_t, t, side='right')) - 1, len(self.knot_t) - 2)
+        h = self.knot_t[i + 1] - self.knot_t[i]
+        u = (t - self.knot_t[i]) / h
+        p0, p1 = self.knot_p[i], self.knot_p[i + 1]
+        m0, m1 = h * self.knot_v[i], h * self.knot_v[i + 1]
+        pos = ((2 * u**3 - 3 * u**2 + 1) * p0 + (u**3 - 2 * u**2 + u) * m0
+               + (-2 * u**3 + 3 * u**2) * p1 + (u**3 - u**2) * m1)
+        vel = ((6 * u**2 - 6 * u) * p0 + (3 * u**2 - 4 * u + 1) * m0
+               + (-6 * u**2 + 6 * u) * p1 + (3 * u**2 - 2 * u) * m1) / h
+        acc = ((12 * u - 6) * p0 + (6 * u - 4) * m0 + (-12 * u + 6) * p1
+               + (6 * u - 2) * m1) / (h * h)
+        return tuple(pos), tuple(vel), tuple(acc)
+
+    progress = PathReference.progress
+    cross_track = PathReference.cross_track
 
 
 def load_waypoints(path):

@@ -30,9 +30,13 @@ from . import factory
 from .actuation import CommandModel
 from .barrier_gain import PHASE_NAMES
 from .health import Health, OK, WARN
+from .model import wrap
 from .observer import NullObserver
 from .references import ReferenceSample
 
+TURNING = 'turning to the goal heading'
+ALIGNING = 'turning to the path'
+TURN_GAIN = 2.0  # 1/s: heading error to turn rate at the goal
 COUNTERS = ('nonfinite_odom', 'stamp_backwards', 'time_jumps', 'gaps', 'nonfinite_cmd',
             'observer_resets', 'disabled_steps', 'steps')
 
@@ -50,8 +54,8 @@ class Step:
 
     @property
     def ok(self):
-        """Tell whether the law produced this command."""
-        return self.status == 'ok'
+        """Tell whether this command is to be sent (the law's, or a turn at the goal)."""
+        return self.status in ('ok', TURNING, ALIGNING)
 
 
 def stamp_check(last, t, limit):
@@ -116,6 +120,8 @@ class TrackingLoop:
         self.gain_cap = min((g.K_max for g in self.ctl.gains), default=math.inf)
         self.events = []  # why of each clean start since the caller last looked
         self.goal_reached = False
+        self.align = None  # a new path's first heading, until turned to (or not needed)
+        self.aligning = False
 
     # -- state -----------------------------------------------------------------------------
     def clean_start(self, why, restart_reference=False):
@@ -189,6 +195,10 @@ class TrackingLoop:
         if ref is None and getattr(self.ref, 'empty', False):
             self.stopped()
             return Step(0.0, 0.0, 'waiting for a path', f_hat=f_hat)
+        if ref is None and self.align is not None:
+            turn = self._aligning(t, q, tau, f_hat)
+            if turn is not None:
+                return turn
         horizon = self.model.delay * tau
         q_ctl = q
         if self.use_estimate and self.obs.samples > 1:
@@ -198,10 +208,16 @@ class TrackingLoop:
             r = self.ref.sample(t - self.origin + horizon)
         else:
             r = shifted(ref, horizon)
+        sent = (self.ctl.v_prev, self.ctl.omega_prev)  # the law's own is sent only if used
         out = self.ctl.compute(q_pred, r, f_hat, tau)
-        if ref is None and self._at_goal(t, q):
+        goal = self._at_goal(t, q, tau, sent[1]) if ref is None else None
+        if goal == 'reached':
             self.stopped()
             return Step(0.0, 0.0, 'goal reached', out, f_hat, r)
+        if goal == 'turning':
+            v, omega = self._turn(self.ref.goal_heading - q[2], tau, sent)
+            self.model.send((v, omega))
+            return Step(v, omega, TURNING, out, f_hat, r)
         if not (math.isfinite(out.v) and math.isfinite(out.omega)):
             self.counts['nonfinite_cmd'] += 1
             self.clean_start('non-finite command')
@@ -212,36 +228,95 @@ class TrackingLoop:
         self.health.update(t, out.s, out.clipped, out.K, self.gain_cap)
         return Step(out.v, out.omega, 'ok', out, f_hat, r)
 
-    def _at_goal(self, t, q):
+    def _at_goal(self, t, q, tau, omega_sent):
         """
-        Return whether a path's goal is reached: its profile over, the robot near it.
+        Return where the robot is with a path's goal: None, 'turning' or 'reached'.
 
-        At the goal the loop sends zero. A robot pushed off it by more than twice the
-        tolerance is driven back (the reference rests at the goal) and stopped again.
+        The goal is reached once the profile is over, the robot within goal_tolerance of
+        it and, where the path sets a goal heading, within goal_heading_tolerance of that
+        (before: 'turning' in place to it, until the turn can stop within one sample's
+        angular deceleration). At the goal the loop sends zero. A robot pushed off by more
+        than twice a tolerance is driven back and stopped again.
         """
         goal = getattr(self.ref, 'goal', None)
         if goal is None:
-            return False
+            return None
         dist = math.hypot(q[0] - goal[0], q[1] - goal[1])
         tol = self.p['reference.goal_tolerance']
-        if not self.goal_reached and t - self.origin >= self.ref.duration and dist <= tol:
-            self.goal_reached = True
-        elif self.goal_reached and dist > 2.0 * tol:
+        heading = getattr(self.ref, 'goal_heading', None)
+        err = 0.0 if heading is None else abs(wrap(q[2] - heading))
+        h_tol = self.p['reference.goal_heading_tolerance']
+        if self.goal_reached and (dist > 2.0 * tol or err > 2.0 * h_tol):
             self.goal_reached = False
             self.ctl.reset()  # from rest, with fresh gains
-        return self.goal_reached
+        if not self.goal_reached and t - self.origin >= self.ref.duration and dist <= tol:
+            alpha = self.ctl.limits.alpha_max
+            if heading is None or (err <= h_tol and (
+                    alpha <= 0.0 or abs(omega_sent) <= alpha * tau)):
+                self.goal_reached = True
+            else:
+                return 'turning'
+        return 'reached' if self.goal_reached else None
+
+    def _aligning(self, t, q, tau, f_hat):
+        """
+        Turn in place to a new path's first heading when it is far from the robot's.
+
+        As Nav2's rotate-to-heading: a path that starts more than reference.align_angle
+        away from where a (slow) robot faces is turned to first, within the goal heading
+        tolerance; its time starts once aligned. Returns the turning Step, or None.
+        """
+        err = wrap(self.align - q[2])
+        sent = (self.ctl.v_prev, self.ctl.omega_prev)
+        alpha = self.ctl.limits.alpha_max
+        if not self.aligning:
+            if abs(err) <= self.p['reference.align_angle'] or abs(sent[0]) > 0.05:
+                self.align = None  # close enough, or under way: the law follows it
+                return None
+            self.aligning = True
+        elif abs(err) <= self.p['reference.goal_heading_tolerance'] and (
+                alpha <= 0.0 or abs(sent[1]) <= alpha * tau):
+            self.align, self.aligning, self.origin = None, False, t
+            return None
+        v, omega = self._turn(err, tau, sent)
+        self.model.send((v, omega))
+        return Step(v, omega, ALIGNING, None, f_hat, self.ref.sample(0.0))
+
+    def _turn(self, err, tau, sent):
+        """Turn in place by the heading error err (rad) within the limits: (v, omega)."""
+        err = wrap(err)
+        lim = self.ctl.limits
+        # Proportional near the heading, and never faster than stops on it within the
+        # angular acceleration limit: |omega| <= sqrt(2 alpha_max |err|).
+        w = TURN_GAIN * abs(err)
+        if lim.alpha_max > 0.0:
+            w = min(w, math.sqrt(2.0 * lim.alpha_max * abs(err)))
+        v, omega, _ = lim.apply(0.0, math.copysign(w, err), *sent, tau)
+        self.ctl.hold(v, omega)
+        return v, omega
 
     def set_reference(self, reference, t=None):
         """Follow a new reference (a path) from time t (s; None: the next sample)."""
         self.ref = reference
         self.origin = t
         self.goal_reached = False
+        self.align = getattr(reference, 'start_heading', None)
+        self.aligning = False
 
     def state_row(self, t, step):
-        """Return the controller_state row (controller.STATE_FIELDS) of a Step at time t (s)."""
+        """
+        Return the controller_state row (controller.STATE_FIELDS) of a Step at time t (s).
+
+        The law's fields are NaN where it did not run (turning to a new path).
+        """
         out, r = step.out, step.ref
-        return [t, *out.s, out.theta_d, out.thetad_dot, *out.K, *out.phase, step.v,
-                step.omega, *step.f_hat, r.pos[0], r.pos[1], float(out.clipped)]
+        if out is None:
+            law = [math.nan] * 11
+            clipped = math.nan
+        else:
+            law = [*out.s, out.theta_d, out.thetad_dot, *out.K, *out.phase]
+            clipped = float(out.clipped)
+        return [t, *law, step.v, step.omega, *step.f_hat, r.pos[0], r.pos[1], clipped]
 
     # -- what an operator reads ----------------------------------------------------------
     def diagnostic_values(self, q=None, out=None):

@@ -87,7 +87,15 @@ class BtsmcNode(Node):
                 raise ParameterError(f'parameter {pname}: {exc} (range {spec.range_text()})')
             self.p[pname] = spec.validate(value)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        # Simulated time can jump (a replay that loops, /clock reset): tell the node.
+        self._jump_handle = None
+
+    def watch_time_jumps(self):
+        """
+        Call on_time_jump / on_clock_activated when the node clock jumps back or switches.
+
+        Simulated time can jump (a replay that loops, a /clock reset). run_nodes() calls
+        this once the node is built, so the hooks never see a half-constructed node.
+        """
         self._jump_handle = self.get_clock().create_jump_callback(
             JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
                           on_clock_change=True),
@@ -99,14 +107,11 @@ class BtsmcNode(Node):
             change, delta = jump['clock_change'], int(jump['delta'])
         else:
             change, delta = jump.clock_change, jump.delta.nanoseconds
-        try:
-            if change == ClockChange.ROS_TIME_ACTIVATED:
-                self.on_clock_activated()
-            elif change == ClockChange.ROS_TIME_NO_CHANGE and delta < 0:
-                self.get_logger().warn(f'clock jumped back {-delta * 1e-9:.3f} s: resetting')
-                self.on_time_jump(delta)
-        except AttributeError:
-            pass  # during start-up, before the node's own state exists: nothing to reset
+        if change == ClockChange.ROS_TIME_ACTIVATED:
+            self.on_clock_activated()
+        elif change == ClockChange.ROS_TIME_NO_CHANGE and delta < 0:
+            self.get_logger().warn(f'clock jumped back {-delta * 1e-9:.3f} s: resetting')
+            self.on_time_jump(delta)
 
     def on_clock_activated(self):
         """React to the node clock switching from system time to /clock."""
@@ -221,6 +226,7 @@ def run_nodes(factories, args=None):
     try:
         for factory in factories:
             nodes.append(factory())
+            nodes[-1].watch_time_jumps()
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)

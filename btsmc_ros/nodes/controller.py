@@ -212,7 +212,7 @@ class ControllerNode(BtsmcNode):
         self._publish_cmd(step.v, step.omega, stamp)
         # What this node adds: odometry arrival (or the last awaited input) to cmd_vel sent.
         self.stats.step((time.perf_counter_ns() - max(self.rx_ns, self.input_ns)) * 1e-3)
-        self.out = step.out
+        self.out = step.out or self.out
         self.counts['steps'] += 1
         h = self.loop.health
         if h.changed:

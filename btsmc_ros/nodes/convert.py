@@ -124,7 +124,8 @@ def path_from_plan(msg, odom, p):
     Build the PathReference a nav_msgs/Path asks for, from where the robot is (odom).
 
     The path starts at the odometry's position and speed (no jump when it replaces
-    another); an empty plan gives an empty reference (stop). Raises ValueError for a plan
+    another); the last pose's orientation, when a unit quaternion, is the heading to turn
+    to at the goal; an empty plan gives an empty reference (stop). Raises ValueError for a plan
     in another frame than the odometry's (``frame_id``).
     """
     from ..core.factory import path_limits
@@ -133,9 +134,35 @@ def path_from_plan(msg, odom, p):
         raise ValueError(f'plan in frame {msg.header.frame_id!r}, odometry in '
                          f'{p["frame_id"]!r}: path ignored')
     pts = [[ps.pose.position.x, ps.pose.position.y] for ps in msg.poses]
-    speed = 0.0
+    speed, heading = 0.0, None
+    if pts:
+        q = msg.poses[-1].pose.orientation
+        # A unit quaternion sets the goal heading (as in Nav2); all zeros: any heading.
+        if abs(math.sqrt(q.x ** 2 + q.y ** 2 + q.z ** 2 + q.w ** 2) - 1.0) < 1e-3:
+            heading = yaw_of(q)
+    if p['reference.path_timing'] == 'stamps' and pts and odom is not None:
+        return _timed(msg, pts, odom, heading)
     if odom is not None and pts:
         here = odom_state(odom)
         pts = [[here[0], here[1]]] + pts
         speed = abs(odom.twist.twist.linear.x)
-    return PathReference(pts, start_speed=speed, **path_limits(p))
+    return PathReference(pts, start_speed=speed, goal_heading=heading, **path_limits(p))
+
+
+def _timed(msg, pts, odom, heading):
+    """Build the timed path: the poses at their stamps, from where the robot is now."""
+    from ..core.path_reference import TimedPathReference
+    now = stamp_ns(odom.header.stamp)
+    times = [(stamp_ns(ps.header.stamp) - now) * 1e-9 for ps in msg.poses]
+    if any(b <= a for a, b in zip(times, times[1:])):
+        raise ValueError('plan poses stamps do not increase (reference.path_timing: stamps): '
+                         'path ignored')
+    keep = [i for i, t in enumerate(times) if t > 0.0]
+    if not keep:
+        raise ValueError('plan poses stamps are all in the past: path ignored')
+    here = odom_state(odom)
+    v = odom.twist.twist.linear.x
+    return TimedPathReference([0.0] + [times[i] for i in keep],
+                              [[here[0], here[1]]] + [pts[i] for i in keep],
+                              start_velocity=(v * math.cos(here[2]), v * math.sin(here[2])),
+                              goal_heading=heading)
