@@ -190,7 +190,10 @@ def test_closing_the_loop_on_a_recording(tmp_path):
                           '-p', f'bag.path:={out}', '-p', 'bag.topics:=[disturbance_estimate]')
         obs = procs.start('observer', B / 'observer', '--ros-args', '--params-file',
                           ROOT / 'config' / 'recommended.yaml', '--params-file', stamped,
-                          '-p', 'use_sim_time:=true', '-r', 'cmd_vel:=recorded/cmd_vel')
+                          '-p', 'use_sim_time:=true', '-r', 'cmd_vel:=recorded/cmd_vel',
+                          # Reprocessing: queues deep enough to drop nothing while it warms up.
+                          '-p', 'qos_overrides./odom.subscription.depth:=1000', '-p',
+                          'qos_overrides./recorded/cmd_vel.subscription.depth:=1000')
         # The replay waits for the observer; the observer's estimates reach the recorder
         # only once those two have discovered each other (seconds on a loaded machine).
         client = RosClient(procs.env)
@@ -211,7 +214,10 @@ def test_closing_the_loop_on_a_recording(tmp_path):
         procs.stop_all()
     orig = {stamp_of(m): m for _, _, m in read_bag(lockstep_bag)['/disturbance_estimate']}
     new = {stamp_of(m): m for _, _, m in read_bag(out)['/disturbance_estimate']}
-    assert len(new) >= 0.98 * len(orig)
+    missing = sorted(set(orig) - set(new))
+    assert len(new) >= 0.98 * len(orig), (f'{len(missing)} missing, stamps (s) '
+                                          f'{[k * 1e-9 for k in missing[:5]]}...',
+                                          procs.log('observer')[-2000:])
     worst = max(abs(new[k].twist.linear.y - orig[k].twist.linear.y) for k in new if k in orig)
     assert worst < 1e-3
 

@@ -236,7 +236,11 @@ def test_four_robots_in_four_namespaces_do_not_cross_talk(tmp_path):
                                    'controller_state')}
         odom = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: m
                 for _, _, m in msgs[f'/{ns}/odom']}
-        assert len(odom) == 501  # its own 5 s at 100 Hz, no foreign stamps
+        missing = sorted(set(range(0, 5_000_000_001, 10_000_000)) - set(odom))
+        assert len(odom) == 501, (  # its own 5 s at 100 Hz, no foreign stamps
+            ns, f'{len(missing)} missing from {missing[:1]} to {missing[-1:]} ns',
+            (tmp_path / ns / 'logs' / 'recorder.log').read_text()[-1500:],
+            (tmp_path / ns / 'logs' / 'sim_robot.log').read_text()[-1500:])
         solo[ns] = odom[0].pose.pose.position.x
         state = [m.data for _, _, m in msgs[f'/{ns}/controller_state']]
         assert max(abs(state[-1][1]), abs(state[-1][2])) < 0.05

@@ -227,3 +227,17 @@ def test_a_path_far_from_the_robots_heading_is_turned_to_first(theta0, turns):
     xs = np.array([[s.ref.pos[0], s.ref.pos[1]] for s in steps if s.ref is not None])
     assert np.all(np.abs(xs[:, 1]) < 1e-9)  # the reference never left the line
     assert np.max(np.abs(poses[:, 1])) <= 0.05  # nor did the robot, by more than 5 cm
+
+
+def test_goal_detected_when_the_reference_comes_from_a_reference_node():
+    """The reference node publishes the path's samples; the loop's own copy names the goal."""
+    from btsmc_ros.core.tracking import TrackingLoop
+    loop = TrackingLoop(load_preset('recommended'))
+    path = PathReference([[0.0, 0.0], [0.6, 0.0]], speed=0.3)
+    loop.set_reference(path, 0.0)
+    q, dt = np.zeros(3), 0.01
+    for k in range(600):
+        st = loop.step(k * dt, q, ref=path.sample(k * dt))
+        q = q + dt * np.array([st.v * np.cos(q[2]), st.v * np.sin(q[2]), st.omega])
+    assert loop.goal_reached and st.status == 'goal reached' and (st.v, st.omega) == (0, 0)
+    assert math.hypot(q[0] - 0.6, q[1]) <= 0.05

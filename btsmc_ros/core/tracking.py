@@ -210,7 +210,9 @@ class TrackingLoop:
             r = shifted(ref, horizon)
         sent = (self.ctl.v_prev, self.ctl.omega_prev)  # the law's own is sent only if used
         out = self.ctl.compute(q_pred, r, f_hat, tau)
-        goal = self._at_goal(t, q, tau, sent[1]) if ref is None else None
+        # The goal from the loop's own path, also when a reference node publishes the same
+        # path's samples (both follow plan).
+        goal = self._at_goal(t, q, tau, sent[1])
         if goal == 'reached':
             self.stopped()
             return Step(0.0, 0.0, 'goal reached', out, f_hat, r)

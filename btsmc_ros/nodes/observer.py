@@ -51,10 +51,13 @@ class ObserverNode(BtsmcNode):
         self.dropped = 0
         self.resets = 0
         msg_type = cmd_vel_type(self.p['cmd_vel_stamped'])
+        # qos_overrides./odom.subscription.depth (and cmd_vel's) deepen the queues, e.g. to
+        # reprocess a recording without dropping a sample while the node warms up.
+        qos_opts = QoSOverridingOptions.with_default_policies()
         self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS,
-                                 qos_overriding_options=QoSOverridingOptions
-                                 .with_default_policies())
-        self.create_subscription(msg_type, 'cmd_vel', self._on_cmd, CONTROL_QOS)
+                                 qos_overriding_options=qos_opts)
+        self.create_subscription(msg_type, 'cmd_vel', self._on_cmd, CONTROL_QOS,
+                                 qos_overriding_options=qos_opts)
         self.est_pub = self.create_publisher(TwistStamped, 'disturbance_estimate', PUBLISH_QOS)
         self.state_pub = self.create_publisher(Odometry, 'state_estimate', PUBLISH_QOS)
         # A watchdog that runs only while a sample waits for its command.
