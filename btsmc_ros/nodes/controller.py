@@ -73,6 +73,11 @@ class ControllerNode(BtsmcNode):
                                              qos_overriding_options=qos_opts)
         self.state_pub = self.create_publisher(Float64MultiArray, 'controller_state',
                                                PUBLISH_QOS)
+        self.cmd_msg = cmd_vel_type(self.p['cmd_vel_stamped'])()
+        n = len(STATE_FIELDS)
+        self.state_msg = Float64MultiArray()
+        self.state_msg.layout.dim = [MultiArrayDimension(label=','.join(STATE_FIELDS),
+                                                         size=n, stride=n)]
         self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS,
                                  qos_overriding_options=qos_opts)
         self.create_subscription(TwistStamped, 'disturbance_estimate', self._on_estimate,
@@ -219,15 +224,13 @@ class ControllerNode(BtsmcNode):
             log_at(self.get_logger(), h.level, f'tracking {LEVEL_NAMES[h.level]}: {h.message}'
                    if h.level else 'tracking OK again')
         if self.p['publish_state']:
-            state = self.loop.state_row(t_ns * 1e-9, step)
-            m = Float64MultiArray(data=[float(x) for x in state])
-            m.layout.dim = [MultiArrayDimension(label=','.join(STATE_FIELDS),
-                                                size=len(state), stride=len(state))]
-            self.state_pub.publish(m)
+            self.state_msg.data = [float(x) for x in self.loop.state_row(t_ns * 1e-9, step)]
+            self.state_pub.publish(self.state_msg)
 
     def _publish_cmd(self, v, omega, stamp):
+        # One message object, filled each time (publish serialises at once).
         self.last_cmd = cmd_vel(v, omega, self.p['cmd_vel_stamped'], stamp,
-                                self.p['child_frame_id'])
+                                self.p['child_frame_id'], self.cmd_msg)
         self.cmd_pub.publish(self.last_cmd)
 
     def _clean_start(self, why, restart_reference=False):

@@ -39,7 +39,9 @@ def quat_of_yaw(yaw):
 def fill_pose(pose, x, y, yaw):
     """Set a geometry_msgs/Pose to position (x, y, 0) (m) and heading yaw (rad); return it."""
     pose.position.x, pose.position.y = float(x), float(y)
-    pose.orientation = quat_of_yaw(yaw)
+    o = pose.orientation  # in place: no new message object
+    o.x = o.y = 0.0
+    o.z, o.w = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
     return pose
 
 
@@ -53,15 +55,19 @@ def twist_of(msg):
     return msg.twist if isinstance(msg, TwistStamped) else msg
 
 
-def cmd_vel(v, omega, stamped, stamp=None, frame_id=''):
-    """Return a cmd_vel: linear.x = v (m/s), angular.z = omega (rad/s); stamped if asked."""
+def cmd_vel(v, omega, stamped, stamp=None, frame_id='', msg=None):
+    """
+    Return a cmd_vel: linear.x = v (m/s), angular.z = omega (rad/s); stamped if asked.
+
+    ``msg``: a message of that type to fill instead of a new one.
+    """
     if stamped:
-        msg = TwistStamped()
+        msg = msg or TwistStamped()
         if stamp is not None:
             msg.header.stamp = stamp
         msg.header.frame_id = frame_id
     else:
-        msg = Twist()
+        msg = msg or Twist()
     tw = twist_of(msg)
     tw.linear.x, tw.angular.z = float(v), float(omega)
     return msg

@@ -60,6 +60,7 @@ class ObserverNode(BtsmcNode):
                                  qos_overriding_options=qos_opts)
         self.est_pub = self.create_publisher(TwistStamped, 'disturbance_estimate', PUBLISH_QOS)
         self.state_pub = self.create_publisher(Odometry, 'state_estimate', PUBLISH_QOS)
+        self.msgs = (TwistStamped(), Odometry())
         # A watchdog that runs only while a sample waits for its command.
         self.wait_timer = self.create_timer(max(self.p['input_wait'], 1e-3),
                                             self._check_pending, clock=STEADY)
@@ -159,12 +160,12 @@ class ObserverNode(BtsmcNode):
         f_hat = self.obs.update(q, u, tau)
         self.samples += 1
         self.cmd_since_estimate = False
-        self.last_estimate = fill_rates(TwistStamped(), f_hat, msg.header.stamp,
-                                        self.p['frame_id'])
-        self.est_pub.publish(self.last_estimate)
+        # The same message objects each sample (publish serialises at once).
+        est, st = self.msgs
+        self.last_estimate = fill_rates(est, f_hat, msg.header.stamp, self.p['frame_id'])
+        self.est_pub.publish(est)
         q_hat = getattr(self.obs, 'q_hat', None)
         if q_hat is not None:
-            st = Odometry()
             st.header.stamp = msg.header.stamp
             st.header.frame_id = self.p['frame_id']
             st.child_frame_id = msg.child_frame_id

@@ -30,6 +30,7 @@ class ReferenceNode(BtsmcNode):
         super().__init__('reference', **kwargs)
         self.origin_ns = None
         self.pub = self.create_publisher(Odometry, 'reference', PUBLISH_QOS)
+        self.msg = Odometry()
         self.path_pub = self.create_publisher(Path, 'reference_path', LATCHED_QOS)
         self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS)
         self._build()
@@ -64,7 +65,8 @@ class ReferenceNode(BtsmcNode):
 
     def _publish_at(self, t_ns):
         s = self.ref.sample(self._t_traj(t_ns))
-        self.pub.publish(fill_reference(Odometry(), s, ns_to_stamp(t_ns), self.p['frame_id']))
+        # One message object, filled each time (publish serialises at once).
+        self.pub.publish(fill_reference(self.msg, s, ns_to_stamp(t_ns), self.p['frame_id']))
 
     def on_time_jump(self, delta_ns):
         if delta_ns < 0 and self.p['reference.start_on_odom']:

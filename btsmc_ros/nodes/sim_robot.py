@@ -74,6 +74,9 @@ class SimRobot(BtsmcNode):
         self.odom_pub = self.create_publisher(Odometry, 'odom', PUBLISH_QOS)
         self.dist_pub = self.create_publisher(TwistStamped, 'disturbance', PUBLISH_QOS)
         self.truth_pub = self.create_publisher(Odometry, 'ground_truth', PUBLISH_QOS)
+        self.msgs = (Odometry(), Odometry(), TwistStamped())
+        for m in self.msgs[:2]:
+            m.header.frame_id, m.child_frame_id = p['frame_id'], p['child_frame_id']
         self.clock_pub = None
         if self.mode != 'realtime':
             self.clock_pub = self.create_publisher(ClockMsg, '/clock', PUBLISH_QOS)
@@ -148,23 +151,22 @@ class SimRobot(BtsmcNode):
             self.clock_pub.publish(ClockMsg(clock=stamp))
         q = self._measured()
         f = self.robot.disturbance.value(t_ns * 1e-9)
-        odom = Odometry()
+        # The same message objects every step (publish serialises at once): building
+        # messages is most of the Python time of a lockstep step.
+        odom, truth, dist = self.msgs
         odom.header.stamp = stamp
-        odom.header.frame_id = self.p['frame_id']
-        odom.child_frame_id = self.p['child_frame_id']
         fill_pose(odom.pose.pose, *q)
         # Twist in the body frame (REP-105): what the robot does, disturbance included.
         vx, vy, wz = self.robot.body_velocity(t_ns * 1e-9)
-        odom.twist.twist.linear.x = float(vx)
-        odom.twist.twist.linear.y = float(vy)
-        odom.twist.twist.angular.z = float(wz)
+        tw = odom.twist.twist
+        tw.linear.x, tw.linear.y, tw.angular.z = float(vx), float(vy), float(wz)
         self.odom_pub.publish(odom)
-        truth = Odometry(header=odom.header, child_frame_id=odom.child_frame_id)
-        qt = self.robot.q
-        fill_pose(truth.pose.pose, *qt)
-        truth.twist = odom.twist
-        self.truth_pub.publish(truth)
-        self.dist_pub.publish(fill_rates(TwistStamped(), f, stamp, self.p['frame_id']))
+        if self.truth_pub.get_subscription_count():
+            truth.header.stamp = stamp
+            fill_pose(truth.pose.pose, *self.robot.q)
+            truth.twist = odom.twist
+            self.truth_pub.publish(truth)
+        self.dist_pub.publish(fill_rates(dist, f, stamp, self.p['frame_id']))
 
     def _advance_and_publish(self):
         self.robot.step(self._sim_ns() * 1e-9, self.u, self.period_ns * 1e-9)
