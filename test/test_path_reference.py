@@ -76,6 +76,24 @@ def test_l_path_reached_and_held_at_rest(tmp_path, robot):
     assert np.all(r.v[r.t > ref.duration + 0.5] == 0.0)
 
 
+def test_a_waypoints_file_started_sideways_is_turned_to_first(tmp_path):
+    """The realistic diff drive (every zoo effect, 50 Hz) facing +y, the path along +x."""
+    f = tmp_path / 'L.yaml'
+    f.write_text('waypoints: [[0, 0], [2, 0], [2, 2]]\n')
+    p = load_preset('diff_drive_robot', {
+        **ALL, 'robot.model': 'diff_drive', 'sim.rate': 50.0, 'reference.type': 'path',
+        'reference.waypoints_file': str(f), 'reference.speed': 0.3,
+        'disturbance.type': 'none', 'sim.initial_pose': [0.0, 0.0, math.pi / 2],
+        'sim.duration': 25.0})
+    r = simulate(p)
+    ref = PathReference(load_waypoints(f), speed=0.3)
+    assert not r.diverged and np.hypot(*(r.q[-1, :2] - [2.0, 2.0])) <= 0.05
+    assert max(ref.cross_track(q[:2]) for q in r.q) <= 0.05
+    # Judged on the loop's time base (the path's time starts once aligned): the error
+    # to the reference stays within the band a tracked path has.
+    assert np.max(r.position_error) <= 0.06
+
+
 def test_u_turn_path_is_followed_and_stops_at_its_end(tmp_path):
     f = tmp_path / 'U.csv'
     f.write_text('0,0\n2,0\n2,1\n0,1\n')

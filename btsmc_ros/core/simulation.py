@@ -93,7 +93,6 @@ def simulate(params, progress=None):
     tau = 1.0 / rate
     n = int(round(p['sim.duration'] * rate)) + 1
     robot = factory.make_robot(p)
-    ref = factory.make_reference(p)
     loop = TrackingLoop(p, observer=p['observer.type'] != 'none')
     noise_std = np.asarray(p['sim.odom_noise_std'], dtype=float)
     rng = np.random.default_rng(p['sim.seed'])
@@ -116,7 +115,8 @@ def simulate(params, progress=None):
             qm[2] = wrap_angle(qm[2])
         st = loop.step(t, qm)
         out = st.out
-        r = ref.sample(t)
+        # On the loop's time base: a path's time starts once the robot faces it.
+        r = loop.ref.sample(t - (loop.origin or 0.0))
         cols['q'][k], cols['q_meas'][k], cols['f_hat'][k] = q, qm, st.f_hat
         refp[k], heading[k] = r.pos, r.heading
         v_arr[k], w_arr[k] = st.v, st.omega

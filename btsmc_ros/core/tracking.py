@@ -120,7 +120,8 @@ class TrackingLoop:
         self.gain_cap = min((g.K_max for g in self.ctl.gains), default=math.inf)
         self.events = []  # why of each clean start since the caller last looked
         self.goal_reached = False
-        self.align = None  # a new path's first heading, until turned to (or not needed)
+        # A path's first heading, until turned to (or not needed): see _aligning.
+        self.align = getattr(self.ref, 'start_heading', None)
         self.aligning = False
 
     # -- state -----------------------------------------------------------------------------
@@ -278,10 +279,11 @@ class TrackingLoop:
             self.aligning = True
         elif abs(err) <= self.p['reference.goal_heading_tolerance'] and (
                 alpha <= 0.0 or abs(sent[1]) <= alpha * tau):
-            self.align, self.aligning, self.origin = None, False, t
+            self.align, self.aligning = None, False
             return None
         v, omega = self._turn(err, tau, sent)
         self.model.send((v, omega))
+        self.origin = t  # the path's time stands still while turning
         return Step(v, omega, ALIGNING, None, f_hat, self.ref.sample(0.0))
 
     def _turn(self, err, tau, sent):
