@@ -74,6 +74,7 @@ class BtsmcNode(Node):
     done = False        # True ends run_nodes()
     exit_code = 0       # the process's exit status
     DRAIN_SECONDS = 0.0  # take what is queued for up to this long before shutting down
+    ACK_SECONDS = 1.0    # wait this long at most for reliable readers to acknowledge
 
     def __init__(self, name, **kwargs):
         super().__init__(name, **kwargs)
@@ -208,7 +209,8 @@ def run_nodes(factories, args=None):
     the end of its scenario); ``exit_code`` is the process's exit status (the largest of
     the nodes'); a node with ``DRAIN_SECONDS`` > 0 (the recorder) first takes what is still
     queued, while its ``activity()`` counter moves; then every node's ``on_shutdown()``
-    runs, in reverse order of creation. rclpy's own signal handlers would shut the context
+    runs, in reverse order of creation, and its publishers wait ``ACK_SECONDS`` at most for
+    their readers' acknowledgements. rclpy's own signal handlers would shut the context
     down before a node could send a last zero command or close its bag, so the nodes handle
     the signals themselves.
     """
@@ -249,10 +251,14 @@ def run_nodes(factories, args=None):
         for node in reversed(nodes):
             try:
                 node.on_shutdown()
-                # Samples a slow reader (a recorder on a loaded machine) has not taken yet
-                # die with their writer: let them be acknowledged first, briefly.
+                # Samples a slow reader (a recorder on a loaded machine) has not got yet
+                # die with their writer: the middleware's repairs need it alive. Wait for
+                # the acknowledgements, ACK_SECONDS at most in all.
+                until = time.monotonic() + node.ACK_SECONDS
                 for pub in node.publishers:
-                    pub.wait_for_all_acked(Duration(seconds=1.0))
+                    left = until - time.monotonic()
+                    if left > 0.0:
+                        pub.wait_for_all_acked(Duration(seconds=left))
             finally:
                 node.destroy_node()
         rclpy.try_shutdown()
