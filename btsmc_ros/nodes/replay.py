@@ -61,6 +61,9 @@ class Replay(BtsmcNode):
               'replay.service_events',
               'replay.clock_period', 'replay.start_delay', 'replay.wait_subscribers',
               'replay.wait_timeout', 'replay.exit_at_end')
+    # At the end of the bag a slow reader may be seconds behind; what it has not taken is
+    # lost with the writers (the rosbag2 replay test lost 711 of 967 messages with 1 s).
+    ACK_SECONDS = 10.0
 
     def __init__(self, **kwargs):
         super().__init__('replay', **kwargs)
