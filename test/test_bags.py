@@ -83,7 +83,10 @@ def test_killed_recorder_leaves_a_bag_that_repair_restores(tmp_path):
                         (bag / 'bag_0.mcap').stat().st_size > 150_000, 30.0)
         rec.send_signal(signal.SIGKILL)
         rec.wait(5)
-        procs.stop(sim)
+        # Cleanup only: stopped cleanly, sim_robot would wait ACK_SECONDS for the dead
+        # recorder to acknowledge.
+        sim.kill()
+        sim.wait(5)
     finally:
         procs.stop_all()
     problems = bagtool.check(bag)

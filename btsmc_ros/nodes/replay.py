@@ -63,7 +63,7 @@ class Replay(BtsmcNode):
               'replay.wait_timeout', 'replay.exit_at_end')
     # At the end of the bag a slow reader may be seconds behind; what it has not taken is
     # lost with the writers (the rosbag2 replay test lost 711 of 967 messages with 1 s).
-    ACK_SECONDS = 10.0
+    ACK_SECONDS = 5.0
 
     def __init__(self, **kwargs):
         super().__init__('replay', **kwargs)

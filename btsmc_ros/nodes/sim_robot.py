@@ -100,7 +100,7 @@ class SimRobot(BtsmcNode):
     DIAGNOSTIC_NAME = 'simulated robot'
     # Its scenario ends while a recorder on a loaded machine may still be seconds behind
     # (four robots on two cores lost the last 1.5 s of odometry with 1 s): wait longer.
-    ACK_SECONDS = 10.0
+    ACK_SECONDS = 5.0
 
     def diagnostic_status(self):
         vals = {'mode': self.mode, 'step': self.k, 'sim_time_s': f'{self._sim_ns() * 1e-9:.3f}',
