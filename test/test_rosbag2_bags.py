@@ -151,7 +151,8 @@ def test_replay_delivers_every_message(bag, tmp_path):
         mine = [deserialize_message(bytes.fromhex(h), cls) for h in got.get(name, [])]
         if name == '/rosout':  # the live nodes' own log lines arrive there as well
             mine = [m for m in mine if m.name not in ('replay', 'raw_counter')]
-        assert mine == [deserialize_message(r, cls) for r in raws], name
+        assert mine == [deserialize_message(r, cls) for r in raws], (
+            name, f'{len(mine)} of {len(raws)} arrived', log[-1500:])
     assert services or 'service' not in bag.name
 
 

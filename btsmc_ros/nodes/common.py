@@ -257,8 +257,10 @@ def run_nodes(factories, args=None):
                 until = time.monotonic() + node.ACK_SECONDS
                 for pub in node.publishers:
                     left = until - time.monotonic()
-                    if left > 0.0:
-                        pub.wait_for_all_acked(Duration(seconds=left))
+                    if not pub.wait_for_all_acked(Duration(seconds=max(left, 0.0))):
+                        node.get_logger().warn(
+                            f'{pub.topic_name}: not every reader acknowledged within '
+                            f'{node.ACK_SECONDS:g} s: what they have not taken is lost')
             finally:
                 node.destroy_node()
         rclpy.try_shutdown()
