@@ -11,21 +11,32 @@ CFG = ROOT / 'config' / 'recommended.yaml'
 B = VENV / 'bin'
 
 
-def _start(procs, tmp_path):
+def _start(procs, tmp_path, lockstep=False):
+    """
+    Start recorder, controller and sim_robot (unicycle) for a path.
+
+    Real time, or lockstep (simulated time, each step waiting for its command: what the
+    robot does does not depend on the machine's load).
+    """
     params = tmp_path / 'path.yaml'
     params.write_text('/**:\n  ros__parameters:\n'
                       '    reference: {type: path, source: internal, speed: 0.5, accel: 1.0,'
                       ' lateral_accel: 1.0}\n'
                       '    disturbance: {type: none}\n'
                       '    sim: {initial_pose: [0.0, 0.0, 0.0]}\n')
+    sim_time = ['-p', f'use_sim_time:={str(lockstep).lower()}']
     bag = tmp_path / 'bag'
     rec = procs.start('recorder', B / 'recorder', '--ros-args', '-p', f'bag.path:={bag}', '-p',
-                      'bag.topics:=[odom,cmd_vel,controller_state,goal_reached,plan]')
+                      'bag.topics:=[odom,cmd_vel,controller_state,goal_reached,plan]',
+                      *sim_time)
     ctl = procs.start('controller', B / 'controller', '--ros-args', '--params-file', CFG,
-                      '--params-file', params)
+                      '--params-file', params, *sim_time)
     time.sleep(1.5)
+    mode = ['-p', 'clock.mode:=lockstep', '-p', 'lockstep.min_clock_subscribers:=2'] \
+        if lockstep else []
     sim = procs.start('sim_robot', B / 'sim_robot', '--ros-args', '--params-file', CFG,
-                      '--params-file', params, '-p', 'lockstep.min_odom_subscribers:=2')
+                      '--params-file', params, '-p', 'lockstep.min_odom_subscribers:=2',
+                      *mode)
     return bag, (sim, ctl, rec)
 
 
@@ -45,7 +56,7 @@ def test_l_shaped_plan_then_a_u_turn_with_a_goal_heading(procs, tmp_path):
     """
     from btsmc_ros.core.model import wrap, yaw_from_quaternion
     from btsmc_ros.core.path_reference import PathReference
-    bag, nodes = _start(procs, tmp_path)
+    bag, nodes = _start(procs, tmp_path, lockstep=True)
     _publish(procs, '1.0,0.0', '1.0,1.0', '--next', '2.0,1.0', '2.0,1.6',
              f'1.0,1.6,{-math.pi / 2}')
     time.sleep(1.0)
