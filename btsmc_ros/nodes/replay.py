@@ -63,8 +63,7 @@ class Replay(BtsmcNode):
               'replay.wait_timeout', 'replay.exit_at_end')
     # At the end of the bag a reader may be seconds behind: a burst (a bag whose messages
     # share one time) fills its history, and the rest comes by the middleware's repairs,
-    # heartbeat by heartbeat. What it has not taken is lost with the writers (the rosbag2
-    # replay test lost up to 711 of 967 messages on a loaded machine with 1 s and 5 s).
+    # heartbeat by heartbeat. What it has not taken is lost with the writers.
     ACK_SECONDS = 15.0
 
     def __init__(self, **kwargs):

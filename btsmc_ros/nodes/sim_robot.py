@@ -98,8 +98,8 @@ class SimRobot(BtsmcNode):
             f'{p["disturbance.type"]}, {length}')
 
     DIAGNOSTIC_NAME = 'simulated robot'
-    # Its scenario ends while a recorder on a loaded machine may still be seconds behind
-    # (four robots on two cores lost the last 1.5 s of odometry with 1 s): wait longer.
+    # Its scenario ends while a recorder on a loaded machine may still be seconds behind,
+    # and what a reader has not taken is lost with the writer: wait longer.
     ACK_SECONDS = 5.0
 
     def diagnostic_status(self):
