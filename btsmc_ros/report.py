@@ -361,8 +361,8 @@ def main(argv=None):
     out = a.out or str(Path(a.bag).resolve().parent / 'report')
     variants = None
     if a.reestimate or a.gains:
-        p = dict(load_preset(a.preset), **{'observer.type': 'proposed'})
-        variants = {'proposed': p, 'tlo': dict(p, **{'observer.type': 'tlo'})}
+        variants = {name: load_preset(a.preset, {'observer.type': name})
+                    for name in ('proposed', 'tlo')}
         for g in a.gains:
             name, _, vals = g.partition('=')
             try:

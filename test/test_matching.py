@@ -67,3 +67,4 @@ def test_store_keeps_the_newest_and_falls_back_on_the_latest():
     assert sorted(s.values) == [2, 3, 4]
     assert s.take(3) == 'v3' and 3 not in s
     assert s.take(99) == 'v4'  # never came: the latest
+    assert s.take(98, default='held') == 'held'  # or what the caller holds instead

@@ -35,9 +35,9 @@ class StampStore:
     def __contains__(self, t_ns):
         return t_ns in self.values
 
-    def take(self, t_ns):
-        """Remove and return the value of stamp t_ns (the latest when absent)."""
-        return self.values.pop(t_ns, self.latest)
+    def take(self, t_ns, default=None):
+        """Remove and return the value of stamp t_ns (absent: default, or the latest)."""
+        return self.values.pop(t_ns, self.latest if default is None else default)
 
     def clear(self, forget_latest=False):
         """Drop what is stored (and the latest, when time restarted)."""

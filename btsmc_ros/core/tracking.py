@@ -247,19 +247,23 @@ class TrackingLoop:
         dist = math.hypot(q[0] - goal[0], q[1] - goal[1])
         tol = self.p['reference.goal_tolerance']
         heading = getattr(self.ref, 'goal_heading', None)
-        err = 0.0 if heading is None else abs(wrap(q[2] - heading))
-        h_tol = self.p['reference.goal_heading_tolerance']
-        if self.goal_reached and (dist > 2.0 * tol or err > 2.0 * h_tol):
+        err = 0.0 if heading is None else wrap(q[2] - heading)
+        if self.goal_reached and (dist > 2.0 * tol or abs(err) > 2.0 * self.p[
+                'reference.goal_heading_tolerance']):
             self.goal_reached = False
             self.ctl.reset()  # from rest, with fresh gains
         if not self.goal_reached and t - self.origin >= self.ref.duration and dist <= tol:
-            alpha = self.ctl.limits.alpha_max
-            if heading is None or (err <= h_tol and (
-                    alpha <= 0.0 or abs(omega_sent) <= alpha * tau)):
+            if heading is None or self._turned(err, omega_sent, tau):
                 self.goal_reached = True
             else:
                 return 'turning'
         return 'reached' if self.goal_reached else None
+
+    def _turned(self, err, omega_sent, tau):
+        """Tell whether a turn in place is done: within the heading tolerance, able to stop."""
+        alpha = self.ctl.limits.alpha_max
+        return abs(err) <= self.p['reference.goal_heading_tolerance'] and (
+            alpha <= 0.0 or abs(omega_sent) <= alpha * tau)
 
     def _aligning(self, t, q, tau, f_hat):
         """
@@ -271,14 +275,12 @@ class TrackingLoop:
         """
         err = wrap(self.align - q[2])
         sent = (self.ctl.v_prev, self.ctl.omega_prev)
-        alpha = self.ctl.limits.alpha_max
         if not self.aligning:
             if abs(err) <= self.p['reference.align_angle'] or abs(sent[0]) > 0.05:
                 self.align = None  # close enough, or under way: the law follows it
                 return None
             self.aligning = True
-        elif abs(err) <= self.p['reference.goal_heading_tolerance'] and (
-                alpha <= 0.0 or abs(sent[1]) <= alpha * tau):
+        elif self._turned(err, sent[1], tau):
             self.align, self.aligning = None, False
             return None
         v, omega = self._turn(err, tau, sent)

@@ -24,6 +24,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from ..core.health import ERROR, WARN
 from ..core.params import load_preset, ParameterError, SPECS
 
 # Transport watchdogs (waiting for a message) run on the steady clock, never on the node
@@ -174,9 +175,9 @@ class BtsmcNode(Node):
 def log_at(logger, level, text):
     """Log text at a health level (core.health OK, WARN, ERROR: info, warn, error)."""
     # One call site per severity: rclpy refuses a call site whose severity changes.
-    if level >= 2:
+    if level >= ERROR:
         logger.error(text)
-    elif level == 1:
+    elif level == WARN:
         logger.warn(text)
     else:
         logger.info(text)

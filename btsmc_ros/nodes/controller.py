@@ -131,7 +131,8 @@ class ControllerNode(BtsmcNode):
         if self.plan is not None:
             self.plan.odometry(msg)
         t_ns = stamp_ns(msg.header.stamp)
-        if not np.all(np.isfinite(odom_state(msg))):
+        q = odom_state(msg)
+        if not np.all(np.isfinite(q)):
             return self._reject('non-finite odometry', 'nonfinite_odom')
         if msg.header.frame_id.lstrip('/') != self.p['frame_id']:
             return self._reject(f'odometry in frame {msg.header.frame_id!r}, '
@@ -156,7 +157,7 @@ class ControllerNode(BtsmcNode):
             self.stale = False
             self._clean_start('odometry is back')
         self.rx_ns = time.perf_counter_ns()
-        self._run(self.match.odometry(t_ns, msg, self.rx_ns))
+        self._run(self.match.odometry(t_ns, (msg.header.stamp, q), self.rx_ns))
 
     def _on_estimate(self, msg):
         self.input_ns = time.perf_counter_ns()
@@ -189,7 +190,8 @@ class ControllerNode(BtsmcNode):
             self._publish_cmd(0.0, 0.0, self.get_clock().now().to_msg())
 
     # -- the control step ----------------------------------------------------------------
-    def _compute(self, t_ns, msg, f_ext, rmsg):
+    def _compute(self, t_ns, sample, f_ext, rmsg):
+        stamp, q = sample
         self.last_ns = t_ns
         ref_ext = None
         if self.match.need_estimate and f_ext is None:
@@ -200,11 +202,10 @@ class ControllerNode(BtsmcNode):
             if abs(stamp_ns(rmsg.header.stamp) - t_ns) * 1e-9 > self.p['odom_timeout']:
                 return self._reject('reference is stale', 'stale_reference')
             ref_ext = reference_sample(rmsg, t_ns)
-        step = self.loop.step(t_ns * 1e-9, odom_state(msg), f_ext, ref_ext)
+        step = self.loop.step(t_ns * 1e-9, q, f_ext, ref_ext)
         for why in self.loop.events:
             self.get_logger().info(f'{why}: resuming from a clean state (gains, observer reset)')
         self.loop.events.clear()
-        stamp = msg.header.stamp
         if self.plan is not None:
             self.plan.announce(self.loop.goal_reached)
         if not step.ok:

@@ -8,7 +8,7 @@ exactly; the core receives seconds as float.
 import math
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Quaternion, Twist, TwistStamped
+from geometry_msgs.msg import Twist, TwistStamped
 import numpy as np
 
 from ..core.model import yaw_from_quaternion
@@ -29,11 +29,6 @@ def ns_to_stamp(ns):
 def yaw_of(q):
     """Yaw (rad) of a geometry_msgs/Quaternion (REP-103: rotation about z)."""
     return yaw_from_quaternion(q.x, q.y, q.z, q.w)
-
-
-def quat_of_yaw(yaw):
-    """geometry_msgs/Quaternion for a rotation of yaw (rad) about z."""
-    return Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
 
 
 def fill_pose(pose, x, y, yaw):

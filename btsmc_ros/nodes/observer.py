@@ -156,7 +156,7 @@ class ObserverNode(BtsmcNode):
                                    throttle_duration_sec=1.0)
         prev, self.last_ns = self.last_ns, t_ns
         # The command held since the previous sample: the one stamped with it, if stamped.
-        u = self.cmds.values.pop(prev, self.u) if self.p['cmd_vel_stamped'] else self.u
+        u = self.cmds.take(prev, self.u) if self.p['cmd_vel_stamped'] else self.u
         f_hat = self.obs.update(q, u, tau)
         self.samples += 1
         self.cmd_since_estimate = False

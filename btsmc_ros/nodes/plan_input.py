@@ -59,18 +59,18 @@ class PlanInput:
             self.node.get_logger().error(str(exc))
             return
         self.on_path(msg, path)
-        self.goal = None
-        self.announce(False)
+        self.goal = False
+        if self.goal_pub is not None:
+            self.goal_pub.publish(Bool(data=False))  # a new path: not there yet
 
     def announce(self, reached):
         """Publish and log goal_reached when it changes."""
         if reached == self.goal or self.goal_pub is None:
             return
-        first, self.goal = self.goal is None, reached
+        self.goal = reached
         self.goal_pub.publish(Bool(data=reached))
-        if not first:
-            self.node.get_logger().info('goal reached: at rest, publishing zero' if reached
-                                        else 'pushed off the goal: driving back to it')
+        self.node.get_logger().info('goal reached: at rest, publishing zero' if reached
+                                    else 'pushed off the goal: driving back to it')
 
     def odometry(self, msg):
         """Note where the robot is; a path that waited for it is taken now."""
