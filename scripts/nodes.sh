@@ -50,6 +50,8 @@ R=()
 simtime=false; [ "$mode" != realtime ] && [ "$sim" = 1 ] && simtime=true
 n=3; [ -n "$record" ] && n=4
 clock_subs=0; [ "$simtime" = true ] && clock_subs=$n
+# In one process the nodes share one /clock subscription (common.share_clock).
+[ "$simtime" = true ] && [ "$one" = 1 ] && clock_subs=1
 exit_at_end=false; [ "$duration" != 0 ] && exit_at_end=true
 # rclpy lets a --params-file win over -p, so this script's settings go in a last file.
 ov="$logs/nodes_overrides.yaml"

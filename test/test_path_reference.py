@@ -204,9 +204,11 @@ def test_plan_stamps_taken_as_timing_when_asked():
     from nav_msgs.msg import Odometry, Path
     from btsmc_ros.core.path_reference import TimedPathReference
     from btsmc_ros.nodes.convert import path_from_plan
-    odom = Odometry()
-    odom.header.stamp = Time(sec=100)
-    odom.pose.pose.orientation.w = 1.0
+    from btsmc_ros.nodes.wire import Odom
+    msg = Odometry()
+    msg.header.stamp = Time(sec=100)
+    msg.pose.pose.orientation.w = 1.0
+    odom = Odom.of_message(msg)  # what the nodes hand over
     plan = Path()
     plan.header.frame_id = 'odom'
     for k, (x, y) in enumerate([(0.5, 0.0), (1.0, 0.0), (1.0, 1.0)]):

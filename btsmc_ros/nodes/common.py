@@ -197,6 +197,30 @@ def make_executor():
     return EventsExecutor()
 
 
+def share_clock(nodes):
+    """
+    Give nodes of one process that read the same /clock one subscription to it.
+
+    rclpy gives each node its own time source, so each takes every /clock message: in
+    lockstep that is one more message per node per step, for the same value. The first
+    node's source drives the other nodes' clocks too; each clock stays its node's own (its
+    jump callbacks, its ``now()``). Uses rclpy's TimeSource API (``detach_node``,
+    ``attach_clock``) on the node's time source, which rclpy keeps as ``_time_source``.
+    Returns the number of subscriptions dropped.
+    """
+    sources = {}
+    dropped = 0
+    for node in nodes:
+        if not node.get_parameter('use_sim_time').value:
+            continue
+        first = sources.setdefault(node.resolve_topic_name('/clock'), node)
+        if first is not node:
+            node._time_source.detach_node()
+            first._time_source.attach_clock(node.get_clock())
+            dropped += 1
+    return dropped
+
+
 def run(node_factory, args=None):
     """Run one node in its own process; see run_nodes()."""
     return run_nodes([node_factory], args)
@@ -206,14 +230,15 @@ def run_nodes(factories, args=None):
     """
     Run nodes in this process on one executor until SIGINT/SIGTERM or a node is done.
 
-    The contract with each node (a BtsmcNode): ``done`` set true ends the run (sim_robot at
-    the end of its scenario); ``exit_code`` is the process's exit status (the largest of
-    the nodes'); a node with ``DRAIN_SECONDS`` > 0 (the recorder) first takes what is still
-    queued, while its ``activity()`` counter moves; then every node's ``on_shutdown()``
-    runs, in reverse order of creation, and its publishers wait ``ACK_SECONDS`` at most for
-    their readers' acknowledgements. rclpy's own signal handlers would shut the context
-    down before a node could send a last zero command or close its bag, so the nodes handle
-    the signals themselves.
+    The contract with each node (a BtsmcNode): ``done`` set true ends the run within 10 ms
+    (sim_robot at the end of its scenario); ``exit_code`` is the process's exit status
+    (the largest of the nodes'); a node with ``DRAIN_SECONDS`` > 0 (the recorder) first
+    takes what is still queued, while its ``activity()`` counter moves; then every node's
+    ``on_shutdown()`` runs, in reverse order of creation, and its publishers wait
+    ``ACK_SECONDS`` at most for their readers' acknowledgements. rclpy's own signal
+    handlers would shut the context down before a node could send a last zero command or
+    close its bag, so the nodes handle the signals themselves. Nodes that read the same
+    /clock share one subscription to it (``share_clock``).
     """
     rclpy.init(args=args if args is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
@@ -230,11 +255,20 @@ def run_nodes(factories, args=None):
         for factory in factories:
             nodes.append(factory())
             nodes[-1].watch_time_jumps()
+        share_clock(nodes)
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)
-        while rclpy.ok() and not stop['flag'] and not any(n.done for n in nodes):
+        # Each spin_once dispatches one callback; checking every node's flag after each
+        # was a few per cent of a lockstep step: check a hundred times a second.
+        next_check = 0.0
+        while not stop['flag']:
             executor.spin_once(timeout_sec=0.05)
+            now = time.monotonic()
+            if now >= next_check:
+                next_check = now + 0.01
+                if not rclpy.ok() or any(n.done for n in nodes):
+                    break
         drain = max(n.DRAIN_SECONDS for n in nodes)
         drain_until = time.monotonic() + drain
         last, idle_since = [n.activity() for n in nodes], time.monotonic()

@@ -32,8 +32,9 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import SetBool, Trigger
 
 from .common import BtsmcNode, CONTROL_QOS, log_at, PUBLISH_QOS, run, STEADY
-from .convert import cmd_vel, cmd_vel_type, odom_state, rates_of, reference_sample, stamp_ns
+from .convert import cmd_vel, cmd_vel_type, odom_state, rates_of, reference_sample
 from .plan_input import PlanInput
+from .wire import subscribe
 from ..core.controller import STATE_FIELDS
 from ..core.health import LEVEL_NAMES
 from ..core.matching import SampleMatcher
@@ -78,11 +79,10 @@ class ControllerNode(BtsmcNode):
         self.state_msg = Float64MultiArray()
         self.state_msg.layout.dim = [MultiArrayDimension(label=','.join(STATE_FIELDS),
                                                          size=n, stride=n)]
-        self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS,
-                                 qos_overriding_options=qos_opts)
-        self.create_subscription(TwistStamped, 'disturbance_estimate', self._on_estimate,
-                                 CONTROL_QOS)
-        self.create_subscription(Odometry, 'reference', self._on_reference, CONTROL_QOS)
+        subscribe(self, Odometry, 'odom', self._on_odom, CONTROL_QOS,
+                  qos_overriding_options=qos_opts)
+        subscribe(self, TwistStamped, 'disturbance_estimate', self._on_estimate, CONTROL_QOS)
+        subscribe(self, Odometry, 'reference', self._on_reference, CONTROL_QOS)
         self.plan = None
         if self.p['reference.type'] == 'path':
             self.plan = PlanInput(self, self.p, self._on_path, goal_topic=True)
@@ -130,12 +130,12 @@ class ControllerNode(BtsmcNode):
         self.odom_msg = msg
         if self.plan is not None:
             self.plan.odometry(msg)
-        t_ns = stamp_ns(msg.header.stamp)
+        t_ns = msg.stamp_ns
         q = odom_state(msg)
         if not np.all(np.isfinite(q)):
             return self._reject('non-finite odometry', 'nonfinite_odom')
-        if msg.header.frame_id.lstrip('/') != self.p['frame_id']:
-            return self._reject(f'odometry in frame {msg.header.frame_id!r}, '
+        if msg.frame_id.lstrip('/') != self.p['frame_id']:
+            return self._reject(f'odometry in frame {msg.frame_id!r}, '
                                 f'expected {self.p["frame_id"]!r}', 'wrong_frame')
         if self.match.is_held(t_ns):
             return  # the sample we are waiting on, sent again: keep waiting
@@ -157,17 +157,17 @@ class ControllerNode(BtsmcNode):
             self.stale = False
             self._clean_start('odometry is back')
         self.rx_ns = time.perf_counter_ns()
-        self._run(self.match.odometry(t_ns, (msg.header.stamp, q), self.rx_ns))
+        self._run(self.match.odometry(t_ns, q, self.rx_ns))
 
     def _on_estimate(self, msg):
         self.input_ns = time.perf_counter_ns()
         f = rates_of(msg)
         if np.all(np.isfinite(f)):
-            self._run(self.match.estimate(stamp_ns(msg.header.stamp), f))
+            self._run(self.match.estimate(msg.stamp_ns, f))
 
     def _on_reference(self, msg):
         self.input_ns = time.perf_counter_ns()
-        self._run(self.match.reference(stamp_ns(msg.header.stamp), msg))
+        self._run(self.match.reference(msg.stamp_ns, msg))
 
     def _check_waiting(self):
         ready = self.match.poll(time.perf_counter_ns())
@@ -187,11 +187,10 @@ class ControllerNode(BtsmcNode):
         self.get_logger().warn(f'{why}: zero velocity', throttle_duration_sec=1.0)
         self.loop.stopped()
         if self.last_ns is not None:
-            self._publish_cmd(0.0, 0.0, self.get_clock().now().to_msg())
+            self._publish_cmd(0.0, 0.0, self.get_clock().now().nanoseconds)
 
     # -- the control step ----------------------------------------------------------------
-    def _compute(self, t_ns, sample, f_ext, rmsg):
-        stamp, q = sample
+    def _compute(self, t_ns, q, f_ext, rmsg):
         self.last_ns = t_ns
         ref_ext = None
         if self.match.need_estimate and f_ext is None:
@@ -199,7 +198,7 @@ class ControllerNode(BtsmcNode):
         if self.match.need_reference:
             if rmsg is None:
                 return self._reject('no reference received yet')
-            if abs(stamp_ns(rmsg.header.stamp) - t_ns) * 1e-9 > self.p['odom_timeout']:
+            if abs(rmsg.stamp_ns - t_ns) * 1e-9 > self.p['odom_timeout']:
                 return self._reject('reference is stale', 'stale_reference')
             ref_ext = reference_sample(rmsg, t_ns)
         step = self.loop.step(t_ns * 1e-9, q, f_ext, ref_ext)
@@ -214,8 +213,8 @@ class ControllerNode(BtsmcNode):
             if step.status not in QUIET:
                 self.get_logger().warn(f'{step.status}: zero velocity',
                                        throttle_duration_sec=1.0)
-            return self._publish_cmd(0.0, 0.0, stamp)
-        self._publish_cmd(step.v, step.omega, stamp)
+            return self._publish_cmd(0.0, 0.0, t_ns)
+        self._publish_cmd(step.v, step.omega, t_ns)
         # What this node adds: odometry arrival (or the last awaited input) to cmd_vel sent.
         self.stats.step((time.perf_counter_ns() - max(self.rx_ns, self.input_ns)) * 1e-3)
         self.out = step.out or self.out
@@ -228,9 +227,9 @@ class ControllerNode(BtsmcNode):
             self.state_msg.data = [float(x) for x in self.loop.state_row(t_ns * 1e-9, step)]
             self.state_pub.publish(self.state_msg)
 
-    def _publish_cmd(self, v, omega, stamp):
+    def _publish_cmd(self, v, omega, t_ns):
         # One message object, filled each time (publish serialises at once).
-        self.last_cmd = cmd_vel(v, omega, self.p['cmd_vel_stamped'], stamp,
+        self.last_cmd = cmd_vel(v, omega, self.p['cmd_vel_stamped'], t_ns,
                                 self.p['child_frame_id'], self.cmd_msg)
         self.cmd_pub.publish(self.last_cmd)
 
@@ -259,7 +258,7 @@ class ControllerNode(BtsmcNode):
                 self.get_logger().warn(f'no odometry for {age:.2f} s (odom_timeout '
                                        f'{self.p["odom_timeout"]} s): zero velocity')
             self.loop.stopped()
-            self._publish_cmd(0.0, 0.0, self.get_clock().now().to_msg())
+            self._publish_cmd(0.0, 0.0, self.get_clock().now().nanoseconds)
 
     # -- services and diagnostics ---------------------------------------------------------
     def _on_reset(self, request, response):
@@ -271,7 +270,7 @@ class ControllerNode(BtsmcNode):
         self.enabled = bool(request.data)
         self.loop.set_enabled(self.enabled)
         if not self.enabled:
-            self._publish_cmd(0.0, 0.0, self.get_clock().now().to_msg())
+            self._publish_cmd(0.0, 0.0, self.get_clock().now().nanoseconds)
         response.success = True
         response.message = 'enabled' if self.enabled else 'disabled: zero velocity'
         self.get_logger().info(response.message)

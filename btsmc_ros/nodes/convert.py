@@ -2,7 +2,9 @@
 Conversions between ROS 2 messages and the core's plain numbers.
 
 Times are kept as integer nanoseconds where they are compared, so lockstep stamps match
-exactly; the core receives seconds as float.
+exactly; the core receives seconds as float. Received odometry and velocities come as
+`wire.Odom` / `wire.Velocity` (read from the raw bytes); outgoing messages are filled in
+place.
 """
 
 import math
@@ -26,6 +28,12 @@ def ns_to_stamp(ns):
     return Time(sec=sec, nanosec=nsec)
 
 
+def set_stamp(stamp, ns):
+    """Set a builtin_interfaces/Time in place to int nanoseconds ns; return it."""
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+    return stamp
+
+
 def yaw_of(q):
     """Yaw (rad) of a geometry_msgs/Quaternion (REP-103: rotation about z)."""
     return yaw_from_quaternion(q.x, q.y, q.z, q.w)
@@ -45,47 +53,42 @@ def cmd_vel_type(stamped):
     return TwistStamped if stamped else Twist
 
 
-def twist_of(msg):
-    """Return the geometry_msgs/Twist of a Twist or TwistStamped."""
-    return msg.twist if isinstance(msg, TwistStamped) else msg
-
-
-def cmd_vel(v, omega, stamped, stamp=None, frame_id='', msg=None):
+def cmd_vel(v, omega, stamped, t_ns=None, frame_id='', msg=None):
     """
     Return a cmd_vel: linear.x = v (m/s), angular.z = omega (rad/s); stamped if asked.
 
-    ``msg``: a message of that type to fill instead of a new one.
+    ``t_ns``: the stamp (int ns) of a TwistStamped; ``msg``: a message of that type to fill
+    instead of a new one.
     """
     if stamped:
         msg = msg or TwistStamped()
-        if stamp is not None:
-            msg.header.stamp = stamp
+        if t_ns is not None:
+            set_stamp(msg.header.stamp, t_ns)
         msg.header.frame_id = frame_id
+        tw = msg.twist
     else:
-        msg = msg or Twist()
-    tw = twist_of(msg)
+        tw = msg = msg or Twist()
     tw.linear.x, tw.angular.z = float(v), float(omega)
     return msg
 
 
-def odom_state(msg):
-    """nav_msgs/Odometry -> q = [x, y, theta] as ndarray (3,)."""
-    p = msg.pose.pose
-    return np.array([p.position.x, p.position.y, yaw_of(p.orientation)])
+def odom_state(odom):
+    """wire.Odom -> q = [x, y, theta] as ndarray (3,)."""
+    return np.array([odom.x, odom.y, yaw_from_quaternion(odom.qx, odom.qy, odom.qz, odom.qw)])
 
 
-def reference_sample(msg, t_eval_ns=None):
+def reference_sample(odom, t_eval_ns=None):
     """
-    Convert a reference nav_msgs/Odometry to a ReferenceSample (at t_eval_ns if given).
+    Convert a reference (wire.Odom of the reference topic) to a ReferenceSample.
 
-    The message carries position, velocity and heading rate; the acceleration is
-    rebuilt as the normal component that gives that heading rate (the tangential part is
-    not needed by any controller here).
+    At t_eval_ns if given. The message carries position, velocity and heading rate; the
+    acceleration is rebuilt as the normal component that gives that heading rate (the
+    tangential part is not needed by any controller here).
     """
-    t_ns = stamp_ns(msg.header.stamp)
-    pos = np.array([msg.pose.pose.position.x, msg.pose.pose.position.y])
-    vel = np.array([msg.twist.twist.linear.x, msg.twist.twist.linear.y])
-    w = msg.twist.twist.angular.z
+    t_ns = odom.stamp_ns
+    pos = np.array([odom.x, odom.y])
+    vel = np.array([odom.vx, odom.vy])
+    w = odom.wz
     if t_eval_ns is not None and t_eval_ns != t_ns:
         pos = pos + vel * ((t_eval_ns - t_ns) * 1e-9)
         t_ns = t_eval_ns
@@ -93,9 +96,9 @@ def reference_sample(msg, t_eval_ns=None):
     return ReferenceSample(t_ns * 1e-9, pos, vel, acc)
 
 
-def fill_reference(msg, sample, stamp, frame_id):
+def fill_reference(msg, sample, t_ns, frame_id):
     """Fill a nav_msgs/Odometry with a ReferenceSample (the reference topic's layout, README)."""
-    msg.header.stamp = stamp
+    set_stamp(msg.header.stamp, t_ns)
     msg.header.frame_id = frame_id
     msg.child_frame_id = frame_id
     fill_pose(msg.pose.pose, sample.pos[0], sample.pos[1], sample.heading)
@@ -105,9 +108,9 @@ def fill_reference(msg, sample, stamp, frame_id):
     return msg
 
 
-def fill_rates(msg, f, stamp, frame_id):
-    """Fill a geometry_msgs/TwistStamped with f = [f1, f2, f3] (world-frame rates)."""
-    msg.header.stamp = stamp
+def fill_rates(msg, f, t_ns, frame_id):
+    """Fill a geometry_msgs/TwistStamped with f = [f1, f2, f3] (world-frame rates), stamp t_ns."""
+    set_stamp(msg.header.stamp, t_ns)
     msg.header.frame_id = frame_id
     msg.twist.linear.x = float(f[0])
     msg.twist.linear.y = float(f[1])
@@ -115,14 +118,16 @@ def fill_rates(msg, f, stamp, frame_id):
     return msg
 
 
-def rates_of(msg):
-    """geometry_msgs/TwistStamped -> [f1, f2, f3]."""
-    return np.array([msg.twist.linear.x, msg.twist.linear.y, msg.twist.angular.z])
+def rates_of(vel):
+    """wire.Velocity of a disturbance estimate -> [f1, f2, f3]."""
+    return np.array([vel.vx, vel.vy, vel.wz])
 
 
 def path_from_plan(msg, odom, p):
     """
-    Build the PathReference a nav_msgs/Path asks for, from where the robot is (odom).
+    Build the PathReference a nav_msgs/Path asks for, from where the robot is.
+
+    ``odom``: the robot's latest odometry (a wire.Odom).
 
     The path starts at the odometry's position and speed (no jump when it replaces
     another); the last pose's orientation, when a unit quaternion, is the heading to turn
@@ -146,14 +151,14 @@ def path_from_plan(msg, odom, p):
     if odom is not None and pts:
         here = odom_state(odom)
         pts = [[here[0], here[1]]] + pts
-        speed = abs(odom.twist.twist.linear.x)
+        speed = abs(odom.vx)
     return PathReference(pts, start_speed=speed, goal_heading=heading, **path_limits(p))
 
 
 def _timed(msg, pts, odom, heading):
     """Build the timed path: the poses at their stamps, from where the robot is now."""
     from ..core.path_reference import TimedPathReference
-    now = stamp_ns(odom.header.stamp)
+    now = odom.stamp_ns
     times = [(stamp_ns(ps.header.stamp) - now) * 1e-9 for ps in msg.poses]
     if any(b <= a for a, b in zip(times, times[1:])):
         raise ValueError('plan poses stamps do not increase (reference.path_timing: stamps): '
@@ -162,7 +167,7 @@ def _timed(msg, pts, odom, heading):
     if not keep:
         raise ValueError('plan poses stamps are all in the past: path ignored')
     here = odom_state(odom)
-    v = odom.twist.twist.linear.x
+    v = odom.vx
     return TimedPathReference([0.0] + [times[i] for i in keep],
                               [[here[0], here[1]]] + [pts[i] for i in keep],
                               start_velocity=(v * math.cos(here[2]), v * math.sin(here[2])),

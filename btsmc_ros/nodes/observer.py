@@ -27,7 +27,8 @@ import numpy as np
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run, STEADY
-from .convert import cmd_vel_type, fill_pose, fill_rates, odom_state, stamp_ns, twist_of
+from .convert import cmd_vel_type, fill_pose, fill_rates, odom_state, set_stamp
+from .wire import subscribe
 from ..core import factory
 from ..core.matching import Held, StampStore
 from ..core.params import OBSERVER_TUNING
@@ -54,10 +55,10 @@ class ObserverNode(BtsmcNode):
         # qos_overrides./odom.subscription.depth (and cmd_vel's) deepen the queues, e.g. to
         # reprocess a recording without dropping a sample while the node warms up.
         qos_opts = QoSOverridingOptions.with_default_policies()
-        self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS,
-                                 qos_overriding_options=qos_opts)
-        self.create_subscription(msg_type, 'cmd_vel', self._on_cmd, CONTROL_QOS,
-                                 qos_overriding_options=qos_opts)
+        subscribe(self, Odometry, 'odom', self._on_odom, CONTROL_QOS,
+                  qos_overriding_options=qos_opts)
+        subscribe(self, msg_type, 'cmd_vel', self._on_cmd, CONTROL_QOS,
+                  qos_overriding_options=qos_opts)
         self.est_pub = self.create_publisher(TwistStamped, 'disturbance_estimate', PUBLISH_QOS)
         self.state_pub = self.create_publisher(Odometry, 'state_estimate', PUBLISH_QOS)
         self.msgs = (TwistStamped(), Odometry())
@@ -94,14 +95,13 @@ class ObserverNode(BtsmcNode):
             self.get_logger().info('time jumped back: observer reset, re-learning from zero')
 
     def _on_cmd(self, msg):
-        tw = twist_of(msg)
-        if not (math.isfinite(tw.linear.x) and math.isfinite(tw.angular.z)):
+        if not (math.isfinite(msg.vx) and math.isfinite(msg.wz)):
             return
-        u = (tw.linear.x, tw.angular.z)
-        if isinstance(msg, TwistStamped):
+        u = (msg.vx, msg.wz)
+        if msg.stamp_ns is not None:
             # Stamped: the command carries the odometry stamp it answers, so it is matched
             # by stamp, whatever order the topics arrive in (a replay, a busy network).
-            t_ns = stamp_ns(msg.header.stamp)
+            t_ns = msg.stamp_ns
             self.cmds.add(t_ns, u)
             if self.last_ns is not None and t_ns < self.last_ns:
                 return
@@ -111,7 +111,7 @@ class ObserverNode(BtsmcNode):
 
     def _on_odom(self, msg):
         held = self.held.sample
-        if held is not None and held.header.stamp == msg.header.stamp:
+        if held is not None and held.stamp_ns == msg.stamp_ns:
             return  # the sample we are waiting on, sent again: keep waiting
         # A newer sample arrived while waiting: process the old one with what we have.
         self._process(self.held.release())
@@ -130,7 +130,7 @@ class ObserverNode(BtsmcNode):
             return
         self.wait_timer.cancel()
         q = odom_state(msg)
-        t_ns = stamp_ns(msg.header.stamp)
+        t_ns = msg.stamp_ns
         if not np.all(np.isfinite(q)):
             self.dropped += 1
             self.get_logger().warn('non-finite odometry dropped', throttle_duration_sec=1.0)
@@ -162,11 +162,11 @@ class ObserverNode(BtsmcNode):
         self.cmd_since_estimate = False
         # The same message objects each sample (publish serialises at once).
         est, st = self.msgs
-        self.last_estimate = fill_rates(est, f_hat, msg.header.stamp, self.p['frame_id'])
+        self.last_estimate = fill_rates(est, f_hat, t_ns, self.p['frame_id'])
         self.est_pub.publish(est)
         q_hat = getattr(self.obs, 'q_hat', None)
         if q_hat is not None:
-            st.header.stamp = msg.header.stamp
+            set_stamp(st.header.stamp, t_ns)
             st.header.frame_id = self.p['frame_id']
             st.child_frame_id = msg.child_frame_id
             fill_pose(st.pose.pose, *q_hat)

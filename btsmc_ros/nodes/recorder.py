@@ -14,13 +14,13 @@ middleware reports lost are counted, logged and written to metadata custom_data
 
 import datetime
 import importlib
-import struct
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .common import BtsmcNode, run, STEADY
+from .wire import header_stamp_ns
 from ..bags.writer import BagWriter, qos_dict, typestore
 
 KNOWN_TYPES = {
@@ -40,13 +40,6 @@ def has_header(msgtype):
     """Return True when the type's first field is a std_msgs/Header."""
     fields = typestore().fielddefs.get(msgtype, ((), ()))[1]
     return bool(fields) and fields[0][0] == 'header' and 'std_msgs/msg/Header' in str(fields[0])
-
-
-def header_stamp_ns(raw):
-    """Header stamp (ns) of a CDR message that starts with std_msgs/Header."""
-    endian = '<' if raw[1] == 1 else '>'  # CDR encapsulation: 0x0001 little endian
-    sec, nsec = struct.unpack_from(endian + 'iI', raw, 4)
-    return sec * 1_000_000_000 + nsec
 
 
 def message_class(msgtype, missing_ok=False):

@@ -14,8 +14,9 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 
 from .common import BtsmcNode, CONTROL_QOS, LATCHED_QOS, PUBLISH_QOS, run
-from .convert import fill_pose, fill_reference, ns_to_stamp, stamp_ns
+from .convert import fill_pose, fill_reference, ns_to_stamp
 from .plan_input import PlanInput
+from .wire import subscribe
 from ..core import factory
 from ..core.params import TRAJECTORY
 
@@ -32,7 +33,7 @@ class ReferenceNode(BtsmcNode):
         self.pub = self.create_publisher(Odometry, 'reference', PUBLISH_QOS)
         self.msg = Odometry()
         self.path_pub = self.create_publisher(Path, 'reference_path', LATCHED_QOS)
-        self.create_subscription(Odometry, 'odom', self._on_odom, CONTROL_QOS)
+        subscribe(self, Odometry, 'odom', self._on_odom, CONTROL_QOS)
         self._build()
         self.plan = None
         if self.p['reference.type'] == 'path':
@@ -66,7 +67,7 @@ class ReferenceNode(BtsmcNode):
     def _publish_at(self, t_ns):
         s = self.ref.sample(self._t_traj(t_ns))
         # One message object, filled each time (publish serialises at once).
-        self.pub.publish(fill_reference(self.msg, s, ns_to_stamp(t_ns), self.p['frame_id']))
+        self.pub.publish(fill_reference(self.msg, s, t_ns, self.p['frame_id']))
 
     def on_time_jump(self, delta_ns):
         if delta_ns < 0 and self.p['reference.start_on_odom']:
@@ -74,14 +75,14 @@ class ReferenceNode(BtsmcNode):
 
     def _on_path(self, msg, path):
         self.ref = path
-        self.origin_ns = stamp_ns(self.plan.odom.header.stamp)
+        self.origin_ns = self.plan.odom.stamp_ns
         self.get_logger().info(f'new path: {len(msg.poses)} poses, {path.duration:.1f} s')
         self._publish_path()
 
     def _on_odom(self, msg):
         if self.plan is not None:
             self.plan.odometry(msg)
-        t_ns = stamp_ns(msg.header.stamp)
+        t_ns = msg.stamp_ns
         if self.origin_ns is not None and t_ns < self.origin_ns:
             self.on_time_jump(t_ns - self.origin_ns)
         if self.origin_ns is None:

@@ -28,7 +28,8 @@ import numpy as np
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run, STEADY
-from .convert import cmd_vel_type, fill_pose, fill_rates, ns_to_stamp, stamp_ns, twist_of
+from .convert import cmd_vel_type, fill_pose, fill_rates, ns_to_stamp, set_stamp
+from .wire import subscribe
 from ..core import factory
 from ..core.model import wrap
 
@@ -70,7 +71,7 @@ class SimRobot(BtsmcNode):
         self.done = False
         self.t0_ns = 0
         msg_type = cmd_vel_type(p['cmd_vel_stamped'])
-        self.create_subscription(msg_type, 'cmd_vel', self._on_cmd, CONTROL_QOS)
+        subscribe(self, msg_type, 'cmd_vel', self._on_cmd, CONTROL_QOS)
         self.odom_pub = self.create_publisher(Odometry, 'odom', PUBLISH_QOS)
         self.dist_pub = self.create_publisher(TwistStamped, 'disturbance', PUBLISH_QOS)
         self.truth_pub = self.create_publisher(Odometry, 'ground_truth', PUBLISH_QOS)
@@ -115,13 +116,12 @@ class SimRobot(BtsmcNode):
 
     # -- commands ------------------------------------------------------------------------
     def _on_cmd(self, msg):
-        tw = twist_of(msg)
-        v, w = tw.linear.x, tw.angular.z
+        v, w = msg.vx, msg.wz
         if not (math.isfinite(v) and math.isfinite(w)):
             self.get_logger().warn('non-finite cmd_vel ignored', throttle_duration_sec=1.0)
             return
-        if (self.mode == 'lockstep' and isinstance(msg, TwistStamped)
-                and stamp_ns(msg.header.stamp) != self.t0_ns + self._sim_ns()):
+        if (self.mode == 'lockstep' and msg.stamp_ns is not None
+                and msg.stamp_ns != self.t0_ns + self._sim_ns()):
             # A stamped command names the step it answers: a late answer to an earlier
             # step (after a resend) must not drive this one.
             self.stale_cmds += 1
@@ -148,16 +148,16 @@ class SimRobot(BtsmcNode):
         """Publish /clock (simulated modes), odom and disturbance for the current step."""
         t_ns = self._sim_ns()
         if self.mode == 'realtime':
-            stamp = self.get_clock().now().to_msg()
+            stamp = self.get_clock().now().nanoseconds
         else:
-            stamp = ns_to_stamp(self.t0_ns + t_ns)
-            self.clock_pub.publish(ClockMsg(clock=stamp))
+            stamp = self.t0_ns + t_ns
+            self.clock_pub.publish(ClockMsg(clock=ns_to_stamp(stamp)))
         q = self._measured()
         f = self.robot.disturbance.value(t_ns * 1e-9)
         # The same message objects every step (publish serialises at once): building
         # messages is most of the Python time of a lockstep step.
         odom, truth, dist = self.msgs
-        odom.header.stamp = stamp
+        set_stamp(odom.header.stamp, stamp)
         fill_pose(odom.pose.pose, *q)
         # Twist in the body frame (REP-105): what the robot does, disturbance included.
         vx, vy, wz = self.robot.body_velocity(t_ns * 1e-9)
@@ -165,7 +165,7 @@ class SimRobot(BtsmcNode):
         tw.linear.x, tw.linear.y, tw.angular.z = float(vx), float(vy), float(wz)
         self.odom_pub.publish(odom)
         if self.truth_pub.get_subscription_count():
-            truth.header.stamp = stamp
+            set_stamp(truth.header.stamp, stamp)
             fill_pose(truth.pose.pose, *self.robot.q)
             truth.twist = odom.twist
             self.truth_pub.publish(truth)
