@@ -38,12 +38,12 @@ from .wire import subscribe
 from ..core.controller import STATE_FIELDS
 from ..core.health import LEVEL_NAMES
 from ..core.matching import SampleMatcher
+from ..core.odometry_watch import OdometryWatch
 from ..core.params import CONTROL_TUNING, TRAJECTORY
 from ..core.step_stats import StepStats
-from ..core.tracking import stamp_check, TrackingLoop
+from ..core.tracking import TrackingLoop
 
-COUNTS = ('invalid_odom', 'nonfinite_odom', 'wrong_frame', 'stamp_backwards', 'time_jumps',
-          'gaps', 'timeouts', 'nonfinite_cmd', 'stale_reference', 'input_waits', 'steps')
+COUNTS = ('invalid_odom', 'nonfinite_cmd', 'stale_reference', 'input_waits', 'steps')
 QUIET = ('disabled', 'waiting for a path', 'goal reached')  # zero sent, nothing wrong
 LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
 
@@ -62,8 +62,9 @@ class ControllerNode(BtsmcNode):
         self.enabled = True
         self._build()
         self.match = SampleMatcher(self.p['input_wait'])
-        self.last_ns = self.last_rx = self.odom_msg = self.out = self.last_cmd = None
-        self.stale = self.sources_logged = False
+        self.watch = OdometryWatch(self.p['frame_id'], self.p['odom_timeout'])
+        self.odom_msg = self.out = self.last_cmd = None
+        self.sources_logged = False
         self.rx_ns = self.input_ns = 0
         self.stats = StepStats()
         # qos_overrides./cmd_vel.publisher.* and qos_overrides./odom.subscription.* let a
@@ -120,7 +121,8 @@ class ControllerNode(BtsmcNode):
 
     # -- inputs --------------------------------------------------------------------------
     def _on_path(self, msg, path):
-        self.loop.set_reference(path, None if self.last_ns is None else self.last_ns * 1e-9)
+        last = self.watch.last_ns
+        self.loop.set_reference(path, None if last is None else last * 1e-9)
         ref = self.loop.ref
         self.get_logger().info(
             'empty path: stopping' if ref.empty else
@@ -131,31 +133,17 @@ class ControllerNode(BtsmcNode):
         if self.plan is not None:
             self.plan.odometry(msg)
         t_ns = msg.stamp_ns
-        q = odom_state(msg)
-        if not np.all(np.isfinite(q)):
-            return self._reject('non-finite odometry', 'nonfinite_odom')
-        if msg.frame_id.lstrip('/') != self.p['frame_id']:
-            return self._reject(f'odometry in frame {msg.frame_id!r}, '
-                                f'expected {self.p["frame_id"]!r}', 'wrong_frame')
         if self.match.is_held(t_ns):
             return  # the sample we are waiting on, sent again: keep waiting
-        if t_ns == self.last_ns and self.last_cmd is not None:
-            # The same sample again (lockstep resend): the same answer, nothing recomputed.
+        q = odom_state(msg)
+        a = self.watch.arrive(t_ns, q, msg.frame_id, self.get_clock().now().nanoseconds,
+                              answered=self.last_cmd is not None)
+        if a.action == 'refuse':
+            return self._reject(a.why, None)
+        if a.action == 'same':  # a lockstep resend: the same answer, nothing recomputed
             return self.cmd_pub.publish(self.last_cmd)
-        # The loop's own check, here at arrival, so the node's stores are reset with it.
-        kind = stamp_check(self.last_ns, t_ns, int(self.p['odom_timeout'] * 1e9))
-        if kind == 'backwards':
-            return self._reject('odometry stamp went backwards', 'stamp_backwards')
-        if kind == 'jump':  # far back: a replay that loops, a /clock reset
-            self.counts['time_jumps'] += 1
-            self._clean_start(f'time jumped back {(self.last_ns - t_ns) * 1e-9:.3f} s', True)
-        elif kind == 'gap':  # the adaptation must not integrate over it
-            self.counts['gaps'] += 1
-            self._clean_start(f'odometry gap of {(t_ns - self.last_ns) * 1e-9:.3f} s')
-        self.last_rx = self.get_clock().now().nanoseconds
-        if self.stale:
-            self.stale = False
-            self._clean_start('odometry is back')
+        if a.clean:  # checked here at arrival, so the node's stores are reset with the loop
+            self._clean_start(a.clean, a.restart)
         self.rx_ns = time.perf_counter_ns()
         self._run(self.match.odometry(t_ns, q, self.rx_ns))
 
@@ -183,15 +171,16 @@ class ControllerNode(BtsmcNode):
             self.wait_timer.cancel()
 
     def _reject(self, why, counter='invalid_odom'):
-        self.counts[counter] += 1
+        if counter:
+            self.counts[counter] += 1
         self.get_logger().warn(f'{why}: zero velocity', throttle_duration_sec=1.0)
         self.loop.stopped()
-        if self.last_ns is not None:
+        if self.watch.last_ns is not None:
             self._publish_cmd(0.0, 0.0, self.get_clock().now().nanoseconds)
 
     # -- the control step ----------------------------------------------------------------
     def _compute(self, t_ns, q, f_ext, rmsg):
-        self.last_ns = t_ns
+        self.watch.last_ns = t_ns
         ref_ext = None
         if self.match.need_estimate and f_ext is None:
             f_ext = np.zeros(3)  # no estimate yet: none
@@ -236,26 +225,20 @@ class ControllerNode(BtsmcNode):
     def _clean_start(self, why, restart_reference=False):
         self.loop.clean_start(why, restart_reference)
         self.loop.events.clear()
-        self.last_ns = None
+        self.watch.last_ns = None
         self.match.clear(forget_latest=restart_reference)
         self.get_logger().info(f'{why}: resuming from a clean state (gains, observer reset)')
 
     def on_time_jump(self, delta_ns):
         if delta_ns < 0:
-            self.counts['time_jumps'] += 1
-            self.last_rx = None
-            self.stale = False
+            self.watch.clock_jumped()
             self._clean_start(f'clock jumped back {-delta_ns * 1e-9:.3f} s', True)
 
     def _check_timeout(self):
-        if self.last_rx is None:
-            return  # never had odometry: publish nothing
-        age = (self.get_clock().now().nanoseconds - self.last_rx) * 1e-9
-        if age > self.p['odom_timeout']:
-            if not self.stale:
-                self.stale = True
-                self.counts['timeouts'] += 1
-                self.get_logger().warn(f'no odometry for {age:.2f} s (odom_timeout '
+        late = self.watch.overdue(self.get_clock().now().nanoseconds)
+        if late is not None:  # (never had odometry: publish nothing)
+            if late[1]:
+                self.get_logger().warn(f'no odometry for {late[0]:.2f} s (odom_timeout '
                                        f'{self.p["odom_timeout"]} s): zero velocity')
             self.loop.stopped()
             self._publish_cmd(0.0, 0.0, self.get_clock().now().nanoseconds)
@@ -277,16 +260,16 @@ class ControllerNode(BtsmcNode):
         return response
 
     def diagnostic_status(self):
-        vals = {k: str(v) for k, v in self.counts.items()}
+        vals = {k: str(v) for k, v in {**self.watch.counts, **self.counts}.items()}
         vals.update(self.stats.values(self.get_clock().now().nanoseconds))
         vals.update(enabled=str(self.enabled), reference_source='topic' if
                     self.match.need_reference else 'parameters', f_hat_source='topic' if
                     self.match.need_estimate else self.p['observer.source'])
         q = None if self.odom_msg is None else odom_state(self.odom_msg)
         vals.update(self.loop.diagnostic_values(q, self.out))
-        if self.stale:
+        if self.watch.stale:
             return DiagnosticStatus.ERROR, 'odometry timed out: stopped', vals
-        if self.last_rx is None:
+        if self.watch.last_rx is None:
             return DiagnosticStatus.WARN, 'waiting for odometry', vals
         level, message = self.loop.status()
         return LEVELS[level], message, vals

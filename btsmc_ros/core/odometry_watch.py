@@ -1,0 +1,113 @@
+"""
+The controller's watch over its odometry: arrival checks and a time-out. No ROS.
+
+What it decides, the controller node only carries out (README, "Safety"):
+
+- a non-finite pose, a frame other than ``frame_id``, or a stamp that goes back a little
+  is refused: zero velocity, and a counter says why;
+- the stamp last answered, sent again (a lockstep resend), gets the same answer again;
+- a stamp far back (more than ``odom_timeout``: a replay that loops, a /clock reset) or
+  a gap forward of more than ``odom_timeout`` is stepped after a clean start (gains and
+  observer reset; far back also restarts the trajectory's time);
+- odometry older than ``odom_timeout`` on the node clock: zero velocity until it comes
+  back, then a clean start.
+"""
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .tracking import stamp_check
+
+COUNTS = ('nonfinite_odom', 'wrong_frame', 'stamp_backwards', 'time_jumps', 'gaps',
+          'timeouts')
+
+
+class Arrival(NamedTuple):
+    """What to do with one odometry sample."""
+
+    action: str            # 'refuse' (send zero), 'same' (send the last answer), 'step'
+    why: str = ''          # 'refuse': the reason, to log
+    clean: str = ''        # 'step': the reason of a clean start to make first ('' none)
+    restart: bool = False  # that clean start also restarts the trajectory's time
+
+
+class OdometryWatch:
+    """
+    Check odometry samples as they arrive; tell when they stop coming.
+
+    Parameters
+    ----------
+    frame_id : str
+        The frame odometry must be in (a leading '/' is accepted).
+    timeout : float
+        odom_timeout (s): the longest silence, and the largest gap or jump back that is
+        not a restart.
+
+    """
+
+    def __init__(self, frame_id, timeout):
+        self.frame_id = frame_id
+        self.timeout_ns = int(timeout * 1e9)
+        self.counts = dict.fromkeys(COUNTS, 0)
+        self.last_ns = None   # stamp of the last sample stepped (int ns)
+        self.last_rx = None   # node-clock time (ns) the last good sample arrived
+        self.stale = False    # timed out, and nothing good since
+
+    def _refuse(self, counter, why):
+        self.counts[counter] += 1
+        return Arrival('refuse', why)
+
+    def arrive(self, t_ns, q, frame_id, now_ns, answered=True):
+        """
+        Classify the sample q = [x, y, theta] stamped t_ns (int ns) in frame frame_id.
+
+        ``now_ns``: the node clock (ns) at arrival; ``answered``: a command was sent for
+        the last stepped stamp (only then is a resend answered again). Returns an Arrival.
+        """
+        if not np.all(np.isfinite(q)):
+            return self._refuse('nonfinite_odom', 'non-finite odometry')
+        if frame_id.lstrip('/') != self.frame_id:
+            return self._refuse('wrong_frame', f'odometry in frame {frame_id!r}, expected '
+                                f'{self.frame_id!r}')
+        if t_ns == self.last_ns and answered:
+            return Arrival('same')
+        kind = stamp_check(self.last_ns, t_ns, self.timeout_ns)
+        if kind == 'backwards':
+            return self._refuse('stamp_backwards', 'odometry stamp went backwards')
+        clean, restart = '', False
+        if kind == 'jump':
+            self.counts['time_jumps'] += 1
+            clean, restart = f'time jumped back {(self.last_ns - t_ns) * 1e-9:.3f} s', True
+        elif kind == 'gap':
+            self.counts['gaps'] += 1
+            clean = f'odometry gap of {(t_ns - self.last_ns) * 1e-9:.3f} s'
+        if self.stale:
+            self.stale = False
+            clean = clean or 'odometry is back'
+        self.last_rx = now_ns
+        return Arrival('step', clean=clean, restart=restart)
+
+    def overdue(self, now_ns):
+        """
+        Return (age in s, first time) when the odometry is older than the time-out, else None.
+
+        Nothing before the first good sample is overdue (nothing has been sent then).
+        """
+        if self.last_rx is None:
+            return None
+        age = (now_ns - self.last_rx) * 1e-9
+        if age * 1e9 <= self.timeout_ns:
+            return None
+        first = not self.stale
+        if first:
+            self.stale = True
+            self.counts['timeouts'] += 1
+        return age, first
+
+    def clock_jumped(self):
+        """Forget what arrived before: the node clock went back."""
+        self.counts['time_jumps'] += 1
+        self.last_rx = None
+        self.stale = False
+        self.last_ns = None

@@ -1,0 +1,70 @@
+"""The controller's checks of arriving odometry and its time-out (core, no DDS)."""
+
+import math
+
+from btsmc_ros.core.odometry_watch import OdometryWatch
+import pytest
+
+MS = 1_000_000  # ns
+Q = [0.0, 0.0, 0.0]
+
+
+def test_bad_samples_are_refused_and_counted():
+    w = OdometryWatch('odom', 0.5)
+    assert w.arrive(10 * MS, [math.nan, 0, 0], 'odom', 0).action == 'refuse'
+    a = w.arrive(10 * MS, Q, 'map', 0)
+    assert a.action == 'refuse' and "'map'" in a.why
+    assert w.arrive(10 * MS, Q, '/odom', 0).action == 'step'  # a leading slash is the same
+    w.last_ns = 10 * MS  # the node steps it
+    a = w.arrive(5 * MS, Q, 'odom', 0)
+    assert a.action == 'refuse' and 'backwards' in a.why
+    assert (w.counts['nonfinite_odom'], w.counts['wrong_frame'],
+            w.counts['stamp_backwards']) == (1, 1, 1)
+
+
+def test_a_resend_of_the_answered_stamp_gets_the_same_answer():
+    w = OdometryWatch('odom', 0.5)
+    assert w.arrive(10 * MS, Q, 'odom', 0).action == 'step'
+    w.last_ns = 10 * MS
+    assert w.arrive(10 * MS, Q, 'odom', 1, answered=False).action == 'refuse'  # none sent
+    assert w.arrive(10 * MS, Q, 'odom', 1).action == 'same'
+
+
+def test_gap_and_jump_back_ask_for_a_clean_start():
+    w = OdometryWatch('odom', 0.5)
+    w.arrive(1000 * MS, Q, 'odom', 0)
+    w.last_ns = 1000 * MS
+    a = w.arrive(1700 * MS, Q, 'odom', 0)
+    assert a.action == 'step' and a.clean == 'odometry gap of 0.700 s' and not a.restart
+    w.last_ns = 1700 * MS
+    a = w.arrive(100 * MS, Q, 'odom', 0)  # 1.6 s back: time restarted
+    assert a.action == 'step' and a.clean == 'time jumped back 1.600 s' and a.restart
+    assert w.counts['gaps'] == 1 and w.counts['time_jumps'] == 1
+    w.last_ns = 100 * MS
+    assert w.arrive(110 * MS, Q, 'odom', 0) == ('step', '', '', False)
+
+
+def test_time_out_once_then_a_clean_start_when_odometry_is_back():
+    w = OdometryWatch('odom', 0.5)
+    assert w.overdue(10**12) is None  # never had odometry: nothing to stop
+    w.arrive(10 * MS, Q, 'odom', 0)
+    w.last_ns = 10 * MS
+    assert w.overdue(500 * MS) is None  # exactly the time-out is not late
+    age, first = w.overdue(600 * MS)
+    assert age == pytest.approx(0.6) and first and w.stale
+    age, first = w.overdue(700 * MS)
+    assert age == pytest.approx(0.7) and not first  # still late; counted once
+    assert w.counts['timeouts'] == 1
+    a = w.arrive(20 * MS, Q, 'odom', 800 * MS)
+    assert a.clean == 'odometry is back' and not w.stale
+    assert w.overdue(900 * MS) is None
+
+
+def test_a_clock_jump_forgets_what_came_before():
+    w = OdometryWatch('odom', 0.5)
+    w.arrive(10 * MS, Q, 'odom', 10 * MS)
+    w.last_ns = 10 * MS
+    w.clock_jumped()
+    assert w.last_rx is None and w.last_ns is None and w.counts['time_jumps'] == 1
+    assert w.overdue(10**12) is None
+    assert w.arrive(5 * MS, Q, 'odom', 0).action == 'step'  # earlier stamps are fine now
