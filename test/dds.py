@@ -129,7 +129,7 @@ class RosClient:
                 os.environ[k] = v
 
 
-NODE_NAMES = ('sim_robot', 'reference', 'observer', 'controller', 'recorder', 'replay')
+NODE_NAMES = ('sim_robot', 'reference', 'observer', 'controller', 'recorder', 'replay', 'node_set')
 
 
 def proc_table(pgid):
