@@ -204,9 +204,10 @@ def share_clock(nodes):
     rclpy gives each node its own time source, so each takes every /clock message: in
     lockstep that is one more message per node per step, for the same value. The first
     node's source drives the other nodes' clocks too; each clock stays its node's own (its
-    jump callbacks, its ``now()``). Uses rclpy's TimeSource API (``detach_node``,
-    ``attach_clock``) on the node's time source, which rclpy keeps as ``_time_source``.
-    Returns the number of subscriptions dropped.
+    jump callbacks, its ``now()``); use_sim_time set at run time on the first node then
+    switches them all. Uses rclpy's TimeSource API (``detach_node``, ``attach_clock``) on
+    the node's time source, which rclpy keeps as ``_time_source``. Returns the number of
+    subscriptions dropped.
     """
     sources = {}
     dropped = 0
