@@ -24,26 +24,23 @@ the loop rate.
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import TwistStamped
-from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import SetBool, Trigger
 
-from .common import BtsmcNode, CONTROL_QOS, log_at, PUBLISH_QOS, run, STEADY
-from .convert import cmd_vel, cmd_vel_type, odom_state, rates_of, reference_sample
+from .common import BtsmcNode, log_at, PUBLISH_QOS, run
+from .control_inputs import ControlInputs
+from .convert import cmd_vel, cmd_vel_type, odom_state, reference_sample
 from .plan_input import PlanInput
-from .wire import subscribe
 from ..core.controller import STATE_FIELDS
 from ..core.health import LEVEL_NAMES
-from ..core.matching import SampleMatcher
 from ..core.odometry_watch import OdometryWatch
 from ..core.params import CONTROL_TUNING, TRAJECTORY
 from ..core.step_stats import StepStats
 from ..core.tracking import TrackingLoop
 
-COUNTS = ('invalid_odom', 'nonfinite_cmd', 'stale_reference', 'input_waits', 'steps')
+COUNTS = ('invalid_odom', 'nonfinite_cmd', 'stale_reference', 'steps')
 QUIET = ('disabled', 'waiting for a path', 'goal reached')  # zero sent, nothing wrong
 LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
 
@@ -61,42 +58,29 @@ class ControllerNode(BtsmcNode):
         self.counts = dict.fromkeys(COUNTS, 0)
         self.enabled = True
         self._build()
-        self.match = SampleMatcher(self.p['input_wait'])
         self.watch = OdometryWatch(self.p['frame_id'], self.p['odom_timeout'])
         self.odom_msg = self.out = self.last_cmd = None
-        self.sources_logged = False
-        self.rx_ns = self.input_ns = 0
         self.stats = StepStats()
-        # qos_overrides./cmd_vel.publisher.* and qos_overrides./odom.subscription.* let a
-        # robot with other QoS (best-effort odometry, say) be matched from a params file.
-        qos_opts = QoSOverridingOptions.with_default_policies()
-        self.cmd_pub = self.create_publisher(cmd_vel_type(self.p['cmd_vel_stamped']),
-                                             'cmd_vel', PUBLISH_QOS,
-                                             qos_overriding_options=qos_opts)
+        # qos_overrides./cmd_vel.publisher.* sets the command's QoS from a params file.
+        stamped = self.p['cmd_vel_stamped']
+        self.cmd_pub = self.create_publisher(
+            cmd_vel_type(stamped), 'cmd_vel', PUBLISH_QOS,
+            qos_overriding_options=QoSOverridingOptions.with_default_policies())
+        self.cmd_msg = cmd_vel_type(stamped)()
         self.state_pub = self.create_publisher(Float64MultiArray, 'controller_state',
                                                PUBLISH_QOS)
-        self.cmd_msg = cmd_vel_type(self.p['cmd_vel_stamped'])()
         n = len(STATE_FIELDS)
         self.state_msg = Float64MultiArray()
         self.state_msg.layout.dim = [MultiArrayDimension(label=','.join(STATE_FIELDS),
                                                          size=n, stride=n)]
-        subscribe(self, Odometry, 'odom', self._on_odom, CONTROL_QOS,
-                  qos_overriding_options=qos_opts)
-        subscribe(self, TwistStamped, 'disturbance_estimate', self._on_estimate, CONTROL_QOS)
-        subscribe(self, Odometry, 'reference', self._on_reference, CONTROL_QOS)
         self.plan = None
         if self.p['reference.type'] == 'path':
             self.plan = PlanInput(self, self.p, self._on_path, goal_topic=True)
+        self.inputs = ControlInputs(self, self.p, self._on_arrival, self._compute)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(SetBool, '~/enable', self._on_enable)
-        # A watchdog that runs only while a sample waits for its estimate or reference.
-        self.wait_timer = self.create_timer(max(self.p['input_wait'], 1e-3),
-                                            self._check_waiting, clock=STEADY)
-        self.wait_timer.cancel()
-        self.create_timer(1.0, self._resolve_sources, clock=STEADY)
         self.create_timer(min(0.05, self.p['odom_timeout'] / 2.0), self._check_timeout)
         self.start_diagnostics(self.p['diagnostics_period'])
-        self._resolve_sources()
 
     def _build(self):
         self.loop = TrackingLoop(self.p, observer=self.p['observer.source'] != 'none')
@@ -105,19 +89,6 @@ class ControllerNode(BtsmcNode):
     def on_parameters_changed(self, names):
         self._build()
         self.get_logger().info(f'parameters {names} applied: gains and observer reset')
-
-    def _resolve_sources(self):
-        """Apply observer.source / reference.source; 'auto' follows the graph."""
-        o, r = self.p['observer.source'], self.p['reference.source']
-        est = o == 'topic' or (o == 'auto' and self.count_publishers('disturbance_estimate') > 0)
-        ref = r == 'topic' or (r == 'auto' and self.count_publishers('reference') > 0)
-        if (est, ref) != (self.match.need_estimate, self.match.need_reference) or \
-                not self.sources_logged:
-            self.sources_logged = True
-            src = 'topic' if est else ('none' if o == 'none' else 'internal observer')
-            self.get_logger().info(f'f_hat from {src}, reference from '
-                                   f'{"topic" if ref else "parameters"}')
-        self.match.need_estimate, self.match.need_reference = est, ref
 
     # -- inputs --------------------------------------------------------------------------
     def _on_path(self, msg, path):
@@ -128,47 +99,20 @@ class ControllerNode(BtsmcNode):
             'empty path: stopping' if ref.empty else
             f'new path: {len(msg.poses)} poses, {ref.length:.2f} m, {ref.duration:.1f} s')
 
-    def _on_odom(self, msg):
+    def _on_arrival(self, msg, q):
+        """Check an odometry sample as it arrives (core/odometry_watch.py); True: step it."""
         self.odom_msg = msg
         if self.plan is not None:
             self.plan.odometry(msg)
-        t_ns = msg.stamp_ns
-        if self.match.is_held(t_ns):
-            return  # the sample we are waiting on, sent again: keep waiting
-        q = odom_state(msg)
-        a = self.watch.arrive(t_ns, q, msg.frame_id, self.get_clock().now().nanoseconds,
-                              answered=self.last_cmd is not None)
+        a = self.watch.arrive(msg.stamp_ns, q, msg.frame_id,
+                              self.get_clock().now().nanoseconds, self.last_cmd is not None)
         if a.action == 'refuse':
-            return self._reject(a.why, None)
-        if a.action == 'same':  # a lockstep resend: the same answer, nothing recomputed
-            return self.cmd_pub.publish(self.last_cmd)
-        if a.clean:  # checked here at arrival, so the node's stores are reset with the loop
+            self._reject(a.why, None)
+        elif a.action == 'same':  # a lockstep resend: the same answer, nothing recomputed
+            self.cmd_pub.publish(self.last_cmd)
+        elif a.clean:  # at arrival, so the matcher's stores are reset with the loop
             self._clean_start(a.clean, a.restart)
-        self.rx_ns = time.perf_counter_ns()
-        self._run(self.match.odometry(t_ns, q, self.rx_ns))
-
-    def _on_estimate(self, msg):
-        self.input_ns = time.perf_counter_ns()
-        f = rates_of(msg)
-        if np.all(np.isfinite(f)):
-            self._run(self.match.estimate(msg.stamp_ns, f))
-
-    def _on_reference(self, msg):
-        self.input_ns = time.perf_counter_ns()
-        self._run(self.match.reference(msg.stamp_ns, msg))
-
-    def _check_waiting(self):
-        ready = self.match.poll(time.perf_counter_ns())
-        self.counts['input_waits'] += len(ready)
-        self._run(ready)
-
-    def _run(self, ready):
-        for sample in ready:
-            self._compute(*sample)
-        if self.match.waiting:
-            self.wait_timer.reset()
-        else:
-            self.wait_timer.cancel()
+        return a.action == 'step'
 
     def _reject(self, why, counter='invalid_odom'):
         if counter:
@@ -182,9 +126,10 @@ class ControllerNode(BtsmcNode):
     def _compute(self, t_ns, q, f_ext, rmsg):
         self.watch.last_ns = t_ns
         ref_ext = None
-        if self.match.need_estimate and f_ext is None:
+        match = self.inputs.match
+        if match.need_estimate and f_ext is None:
             f_ext = np.zeros(3)  # no estimate yet: none
-        if self.match.need_reference:
+        if match.need_reference:
             if rmsg is None:
                 return self._reject('no reference received yet')
             if abs(rmsg.stamp_ns - t_ns) * 1e-9 > self.p['odom_timeout']:
@@ -205,7 +150,8 @@ class ControllerNode(BtsmcNode):
             return self._publish_cmd(0.0, 0.0, t_ns)
         self._publish_cmd(step.v, step.omega, t_ns)
         # What this node adds: odometry arrival (or the last awaited input) to cmd_vel sent.
-        self.stats.step((time.perf_counter_ns() - max(self.rx_ns, self.input_ns)) * 1e-3)
+        arrived = max(self.inputs.rx_ns, self.inputs.input_ns)
+        self.stats.step((time.perf_counter_ns() - arrived) * 1e-3)
         self.out = step.out or self.out
         self.counts['steps'] += 1
         h = self.loop.health
@@ -226,7 +172,7 @@ class ControllerNode(BtsmcNode):
         self.loop.clean_start(why, restart_reference)
         self.loop.events.clear()
         self.watch.last_ns = None
-        self.match.clear(forget_latest=restart_reference)
+        self.inputs.match.clear(forget_latest=restart_reference)
         self.get_logger().info(f'{why}: resuming from a clean state (gains, observer reset)')
 
     def on_time_jump(self, delta_ns):
@@ -260,11 +206,10 @@ class ControllerNode(BtsmcNode):
         return response
 
     def diagnostic_status(self):
-        vals = {k: str(v) for k, v in {**self.watch.counts, **self.counts}.items()}
+        counts = {**self.watch.counts, **self.counts, 'input_waits': self.inputs.waits}
+        vals = {k: str(v) for k, v in counts.items()}
         vals.update(self.stats.values(self.get_clock().now().nanoseconds))
-        vals.update(enabled=str(self.enabled), reference_source='topic' if
-                    self.match.need_reference else 'parameters', f_hat_source='topic' if
-                    self.match.need_estimate else self.p['observer.source'])
+        vals.update(enabled=str(self.enabled), **self.inputs.sources())
         q = None if self.odom_msg is None else odom_state(self.odom_msg)
         vals.update(self.loop.diagnostic_values(q, self.out))
         if self.watch.stale:
