@@ -214,6 +214,8 @@ def share_clock(nodes):
     for node in nodes:
         if not node.get_parameter('use_sim_time').value:
             continue
+        if not hasattr(node, '_time_source'):  # an rclpy without it: each keeps its own
+            return dropped
         first = sources.setdefault(node.resolve_topic_name('/clock'), node)
         if first is not node:
             node._time_source.detach_node()
