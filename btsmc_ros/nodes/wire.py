@@ -22,6 +22,8 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message
 
+from .convert import stamp_ns
+
 _PLAIN_CDR = {b'\x00\x00': '>', b'\x00\x01': '<'}  # encapsulation id -> struct byte order
 _COVARIANCE = 36 * 8  # float64[36], no length prefix (fixed size)
 
@@ -51,9 +53,8 @@ class Odom(NamedTuple):
         """Build from a nav_msgs/Odometry message object."""
         p, o = m.pose.pose.position, m.pose.pose.orientation
         v, w = m.twist.twist.linear, m.twist.twist.angular
-        return cls(int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec),
-                   m.header.frame_id, m.child_frame_id, p.x, p.y, p.z, o.x, o.y, o.z, o.w,
-                   v.x, v.y, v.z, w.x, w.y, w.z)
+        return cls(stamp_ns(m.header.stamp), m.header.frame_id, m.child_frame_id,
+                   p.x, p.y, p.z, o.x, o.y, o.z, o.w, v.x, v.y, v.z, w.x, w.y, w.z)
 
 
 class Velocity(NamedTuple):
@@ -73,8 +74,7 @@ class Velocity(NamedTuple):
         """Build from a Twist or TwistStamped message object."""
         stamp, frame = None, ''
         if isinstance(m, TwistStamped):
-            stamp = int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
-            frame, m = m.header.frame_id, m.twist
+            stamp, frame, m = stamp_ns(m.header.stamp), m.header.frame_id, m.twist
         return cls(stamp, frame, m.linear.x, m.linear.y, m.linear.z,
                    m.angular.x, m.angular.y, m.angular.z)
 
@@ -105,18 +105,21 @@ def _string(raw, off, e):
     return bytes(raw[off + 4:off + 3 + n]).decode(), off + 4 + n
 
 
+def _stamp(raw, e):
+    """Return the header stamp (int ns): the first 8 bytes of the payload."""
+    sec, nsec = struct.unpack_from(e + 'iI', raw, 4)
+    return sec * 1_000_000_000 + nsec
+
+
 def _header(raw, e):
     """Return (stamp_ns, frame_id, offset after the header) of a std_msgs/Header first."""
-    sec, nsec = struct.unpack_from(e + 'iI', raw, 4)
     frame, off = _string(raw, 12, e)
-    return sec * 1_000_000_000 + nsec, frame, off
+    return _stamp(raw, e), frame, off
 
 
 def header_stamp_ns(raw):
     """Stamp (ns) of a CDR message whose first field is a std_msgs/Header."""
-    e = '<' if raw[1] & 1 else '>'  # encapsulation ids: odd little endian, even big
-    sec, nsec = struct.unpack_from(e + 'iI', raw, 4)
-    return sec * 1_000_000_000 + nsec
+    return _stamp(raw, '<' if raw[1] & 1 else '>')  # encapsulation ids: odd little endian
 
 
 def read_odometry(raw):
