@@ -166,20 +166,20 @@ def zoo_main(a, ap):
     ctl = rates = None
     if a.controllers != ','.join(CONTROLLERS):
         ctl = _parse_list(a.controllers)
-        bad = [c for c in ctl if c not in zoo.CONTROLLERS]
+        bad = [c for c in ctl if c not in zoo.ALL_CONTROLLERS]
         if bad:
-            ap.error(f'--controllers: {bad} not in {tuple(zoo.CONTROLLERS)}')
+            ap.error(f'--controllers: {bad} not in {tuple(zoo.ALL_CONTROLLERS)}')
     if a.rates != ','.join(str(int(r)) for r in RATES):
         rates = _parse_list(a.rates, float)
-    runs = zoo.plan(rates=rates, controllers=ctl, **sel)
+    runs = zoo.plan(rates=rates, controllers=ctl, seeds=tuple(range(a.seeds)), **sel)
     t0 = time.perf_counter()
     records = _pool_map(zoo.run_one, runs, a.jobs)
     sys.stderr.write(f'done in {time.perf_counter() - t0:.1f} s on {machine()}\n')
     print(f'Robot zoo, {len(runs)} runs, measured on {machine()}.')
     print(zoo.markdown(records))
     print(zoo.markdown_quality(records))
-    print('\n### Real-robot targets on the "all" rows\n')
-    print('\n'.join(zoo.targets(records)))
+    print('\n### Real-robot preset against the strongest baseline, "all" and stress rows\n')
+    print('\n'.join(zoo.targets(records, effects=('all', *zoo.STRESS))))
     if a.json:
         doc = {'zoo': {'duration_s': zoo.DURATION, 'window_s': zoo.WINDOW,
                        'effects': zoo.EFFECT_TEXT, 'machine': machine()},
@@ -213,6 +213,8 @@ def main(argv=None):
     ap.add_argument('--effects', default=None,
                     help='zoo: rows, comma separated; "stress" adds the harsher all_* rows')
     ap.add_argument('--references', default=None, help='zoo: references, comma separated')
+    ap.add_argument('--seeds', type=int, default=1,
+                    help='zoo: odometry-noise seeds per cell (worst and median reported)')
     ap.add_argument('--disturbances', default=None, help='zoo: disturbances, comma separated')
     a = ap.parse_args(argv)
     if a.zoo:

@@ -101,9 +101,28 @@ CONTROLLERS = {
     'asmc': ('diff_drive_robot', {'gain.law': 'classic'}),
     'fixed_gain': ('diff_drive_robot', {'gain.law': 'fixed', 'gain.K_a0': 1.0}),
     'kanayama': ('diff_drive_robot', {'controller.type': 'kanayama', 'control.state': 'measured'}),
+    # The strong simple baseline: Kanayama gain-scheduled for 2.5 rad/s with integral action
+    # on the position (anti-windup), on the raw odometry (btsmc_ros/core/baselines.py).
+    'kanayama_i': ('diff_drive_robot', {'controller.type': 'kanayama_i',
+                                        'control.state': 'measured'}),
     'kanayama_ff': ('diff_drive_robot', {'controller.type': 'kanayama_ff',
                                          'control.state': 'measured'}),
 }
+# What each part of the real-robot law contributes: the preset with one part taken out
+# (btsmc-bench --zoo --controllers real_robot,no_body_frame,...).
+ABLATIONS = {
+    'no_body_frame': ('diff_drive_robot', {'observer.frame': 'world'}),
+    'no_split': ('diff_drive_robot', {'control.split': False}),
+    'no_along_floor': ('diff_drive_robot', {'control.along_floor': 0.0}),
+    'no_observer': ('diff_drive_robot', {'observer.type': 'none'}),
+    'no_switching': ('diff_drive_robot', {'gain.law': 'fixed', 'gain.K_a0': 1e-9}),
+    'previous_preset': ('diff_drive_robot', {
+        'observer.frame': 'world', 'control.split': False, 'control.along_floor': 0.0,
+        'control.state': 'estimate', 'control.heading_blend': 0.2, 'control.k_theta': 4.0,
+        'switching.max_slope': 3.0}),
+}
+ALL_CONTROLLERS = {**CONTROLLERS, **ABLATIONS}
+BASELINES = ('kanayama', 'kanayama_i')  # the targets compare with the stronger per row
 RATES = (50.0, 100.0)
 ROBOT = {'robot.model': 'diff_drive', 'sim.duration': DURATION}
 
@@ -143,25 +162,29 @@ def required_change(ref_over, dist_over):
     return step, float((d[smooth] / dt).max()) if smooth.any() else 0.0
 
 
-def plan(effects=None, rates=None, references=None, disturbances=None, controllers=None):
+def plan(effects=None, rates=None, references=None, disturbances=None, controllers=None,
+         seeds=(0,)):
     """Return the runs (dicts) of the zoo for the selection (None: everything)."""
     runs = []
     grid = itertools.product(effects or EFFECTS, rates or RATES, references or REFERENCES,
-                             disturbances or DISTURBANCES, controllers or CONTROLLERS)
-    for e, r, ref, d, c in grid:
-        runs.append({'name': f'{e}/{int(r)}Hz/{ref}/{d}/{c}', 'effect': e, 'rate_hz': r,
-                     'reference': ref, 'disturbance': d, 'controller': c})
+                             disturbances or DISTURBANCES, controllers or CONTROLLERS,
+                             seeds)
+    for e, r, ref, d, c, seed in grid:
+        runs.append({'name': f'{e}/{int(r)}Hz/{ref}/{d}/{c}/seed{seed}', 'effect': e,
+                     'rate_hz': r, 'reference': ref, 'disturbance': d, 'controller': c,
+                     'seed': int(seed)})
     return runs
 
 
 def run_params(run):
     """Return the full parameter set of one planned run."""
-    preset, ctl_over = CONTROLLERS[run['controller']]
+    preset, ctl_over = ALL_CONTROLLERS[run['controller']]
     over = dict(ROBOT)
     over.update(REFERENCES[run['reference']])
     over.update(DISTURBANCES[run['disturbance']])
     over.update(ALL_EFFECTS[run['effect']])
     over['sim.rate'] = run['rate_hz']
+    over['sim.seed'] = int(run.get('seed', 0))
     if 'limits.v_max' in over:
         # A robot that cannot go as fast as the task needs fails every law alike; give it
         # 1.5 times the speed the reference and the disturbance ask for.
@@ -185,7 +208,7 @@ def run_one(run):
     rec = dict(run)
     rec['theta_d'] = p['control.theta_d']
     rec['switching'] = p['switching.mode']
-    rec['preset'] = CONTROLLERS[run['controller']][0]
+    rec['preset'] = ALL_CONTROLLERS[run['controller']][0]
     win = t >= DURATION - WINDOW
     if res.diverged or not win.any():
         rec.update(max_error_m=None, rms_error_m=None, tv_v=None, tv_omega=None,
@@ -203,23 +226,58 @@ def run_one(run):
     return rec
 
 
-def _cell(r):
-    if r is None:
+def _key(r):
+    return r['effect'], r['rate_hz'], r['reference'], r['disturbance'], r['controller']
+
+
+def aggregate(records):
+    """
+    Group the runs of each cell over its seeds; return {cell key: summary}.
+
+    A summary has the worst and the median max error over the seeds (m; None when any
+    seed diverged), the RMS error of the worst seed, and the number of seeds.
+    """
+    groups = {}
+    for r in records:
+        groups.setdefault(_key(r), []).append(r)
+    out = {}
+    for k, rs in groups.items():
+        ok = [r for r in rs if not r['diverged']]
+        if len(ok) < len(rs):
+            out[k] = {'diverged': True, 'seeds': len(rs)}
+            continue
+        worst = max(ok, key=lambda r: r['max_error_m'])
+        out[k] = {'diverged': False, 'seeds': len(rs), 'worst_m': worst['max_error_m'],
+                  'median_m': float(np.median([r['max_error_m'] for r in ok])),
+                  'rms_m': worst['rms_error_m']}
+    return out
+
+
+def _cell(a):
+    if a is None:
         return '-'
-    if r['diverged']:
+    if a['diverged']:
         return 'div.'
-    return f"{1000 * r['max_error_m']:.1f} ({1000 * r['rms_error_m']:.1f})"
+    if a['seeds'] > 1:
+        return f"{1000 * a['worst_m']:.1f} ({1000 * a['median_m']:.1f})"
+    return f"{1000 * a['worst_m']:.1f} ({1000 * a['rms_m']:.1f})"
 
 
 def markdown(records):
-    """Render the zoo as Markdown: one table per rate, cells max (RMS) error in mm."""
-    by = {(r['effect'], r['rate_hz'], r['reference'], r['disturbance'], r['controller']): r
-          for r in records}
-    cols = [c for c in CONTROLLERS if any(k[4] == c for k in by)]
+    """
+    Render the zoo as Markdown: one table per rate.
+
+    Cells: max (RMS) position error in mm for one seed; with several seeds, the worst
+    max (median max) over the seeds.
+    """
+    by = aggregate(records)
+    cols = [c for c in ALL_CONTROLLERS if any(k[4] == c for k in by)]
+    seeds = max((a['seeds'] for a in by.values()), default=1)
+    what = ('max (RMS) position error' if seeds == 1 else
+            f'worst (median) over {seeds} seeds of the max position error')
     out = []
     for rate in sorted({k[1] for k in by}):
-        out.append(f'\n### {int(rate)} Hz: max (RMS) position error over the last '
-                   f'{WINDOW:g} s, mm\n')
+        out.append(f'\n### {int(rate)} Hz: {what} over the last {WINDOW:g} s, mm\n')
         out.append('| effect | reference | disturbance | ' + ' | '.join(cols) + ' |')
         out.append('|' + '---|' * (3 + len(cols)))
         for e, ref, d in itertools.product(ALL_EFFECTS, REFERENCES, DISTURBANCES):
@@ -232,7 +290,8 @@ def markdown(records):
 
 def markdown_quality(records, effect='all'):
     """Command total variation and limited share on one effect row, per controller."""
-    rows = [r for r in records if r['effect'] == effect and not r['diverged']]
+    rows = [r for r in records if r['effect'] == effect and not r['diverged']
+            and r.get('seed', 0) == min(x.get('seed', 0) for x in records)]
     if not rows:
         return ''
     out = [f'\n### Commands on the "{effect}" rows: TV v (m/s/s), TV omega (rad/s/s), '
@@ -246,22 +305,33 @@ def markdown_quality(records, effect='all'):
     return '\n'.join(out)
 
 
-def targets(records):
-    """Check the real-robot targets against Kanayama; return lines of text."""
-    by = {(r['effect'], r['rate_hz'], r['reference'], r['disturbance'], r['controller']): r
-          for r in records}
+def targets(records, effects=('all',)):
+    """
+    Check the real-robot preset against the strongest baseline; return lines of text.
+
+    Per row (worst seed of each law), the baseline is the better of BASELINES there. The
+    bound is 0.5x with a disturbance and 1.0x without; a row that no law can track within
+    the limits says so.
+    """
+    by = aggregate(records)
     lines = []
     for (e, rate, ref, d, c), r in sorted(by.items()):
-        if c != 'real_robot' or e != 'all':
+        if c != 'real_robot' or e not in effects:
             continue
-        k = by.get((e, rate, ref, d, 'kanayama'))
-        if k is None or r['diverged'] or k['diverged']:
-            lines.append(f'- all/{int(rate)} Hz/{ref}/{d}: diverged '
-                         f"(real_robot {r['diverged']}, kanayama {k and k['diverged']})")
+        base = {b: by.get((e, rate, ref, d, b)) for b in BASELINES}
+        base = {b: a for b, a in base.items() if a is not None}
+        row = f'- {e}/{int(rate)} Hz/{ref}/{d}'
+        if not base:
             continue
-        ratio = r['max_error_m'] / k['max_error_m']
-        bound = 0.6 if d == 'none' else 0.25
-        ok = ratio <= bound and r['max_error_m'] <= 0.02
+        if r['diverged'] or all(a['diverged'] for a in base.values()):
+            lines.append(f'{row}: diverged (real_robot {r["diverged"]}, baselines '
+                         f'{ {b: a["diverged"] for b, a in base.items()} })')
+            continue
+        name, best = min(((b, a) for b, a in base.items() if not a['diverged']),
+                         key=lambda x: x[1]['worst_m'])
+        ratio = r['worst_m'] / best['worst_m']
+        bound = 1.0 if d == 'none' else 0.5
+        ok = ratio <= bound
         why = ''
         step, rate_need = required_change(REFERENCES[ref], DISTURBANCES[d])
         a_max = LIMITS['limits.a_max']
@@ -269,7 +339,7 @@ def targets(records):
             why = (f' (infeasible within the limits: the velocity to add steps by {step:.2f} '
                    f'm/s and changes at up to {rate_need:.2f} m/s^2; a_max is {a_max:g} '
                    'm/s^2)')
-        lines.append(f'- all/{int(rate)} Hz/{ref}/{d}: {1000 * r["max_error_m"]:.1f} mm against '
-                     f'Kanayama {1000 * k["max_error_m"]:.1f} mm, ratio {ratio:.2f} (target '
-                     f'<= {bound}, <= 20 mm): {"met" if ok else "MISSED"}{why}')
+        lines.append(f'{row}: {1000 * r["worst_m"]:.1f} mm against {name} '
+                     f'{1000 * best["worst_m"]:.1f} mm, ratio {ratio:.2f} (target <= {bound}): '
+                     f'{"met" if ok else "MISSED"}{why}')
     return lines

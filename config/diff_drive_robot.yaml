@@ -5,10 +5,12 @@
 #     -r odom:=/diff_drive_controller/odom -r cmd_vel:=/diff_drive_controller/cmd_vel
 #
 # Every parameter not set here keeps its value from config/recommended.yaml.
-# The law (docs/method.md, measured in docs/robustness.md): learning-observer feed-forward,
-# a desired heading from the smooth part only, a signed speed along the heading, a
-# boundary layer whose slope the robot can follow, the adaptive barrier gain frozen while a
-# command is limited, and the pose predicted over the commands still in flight.
+# The law (docs/method.md, measured in docs/robustness.md): learning-observer feed-forward
+# learned in the robot's frame, its part along the heading into the speed and only its
+# sideways part into the desired heading, the along-track error in the speed (not in the
+# heading), a signed speed along the heading, a boundary layer whose slope the robot can
+# follow, the adaptive barrier gain frozen while a command is limited, and the pose
+# predicted over the commands still in flight.
 /**:
   ros__parameters:
     cmd_vel_stamped: true        # diff_drive_controller's use_stamped_vel is on in Jazzy
@@ -24,6 +26,7 @@
       K2: [0.1, 0.1, 0.1]
       K3: [0.05, 0.05, 0.05]
       k1: 1.0
+      frame: body                # a wheel servo's speed loss is along the heading
     reference:
       source: internal           # no reference node: follow this trajectory
       type: circle               # from the robot's start pose (0, 0, 0) heading +x
@@ -33,17 +36,17 @@
       omega: 0.2                 # 0.2 m/s along the circle
     control:
       theta_d: smooth            # heading from feed-forward, f_hat and k_p s only
-      state: estimate            # act on the observer's filtered pose
-      blend: 0.0                 # position: the observer's prediction
-      heading_blend: 0.2         # heading: 20 % measured (noise kept out of omega)
+      state: measured            # the observer's prediction lags a load that changes
+      split: true                # f_hat along the heading into v, sideways into theta_d
+      along_floor: 0.5           # ahead of the reference: slow down, do not turn away
       k_p: 2.0                   # 1/s
-      k_theta: 4.0               # 1/s
+      k_theta: 2.0               # 1/s: a slow servo turns late; a stiffer loop rings
     theta_d_rate:
       method: analytic           # from the reference's derivatives: nothing differenced
     switching:
       mode: sat
       phi: 0.05
-      max_slope: 3.0             # 1/s: the layer widens as the gain grows
+      max_slope: 4.0             # 1/s: the layer widens as the gain grows
     gain:
       law: barrier
       adaptation_rate: 10.0

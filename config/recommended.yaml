@@ -11,6 +11,7 @@
       K2: [2.0, 2.0, 2.0]
       K3: [1.0, 1.0, 1.0]
       k1: 1.0
+      frame: world          # world (the paper) | body
     gain:
       law: barrier          # barrier | classic (ASMC baseline) | fixed
       adaptation_rate: 1000.0
@@ -30,6 +31,8 @@
       blend: 0.0
       heading_blend: 1.0
       reverse: true         # smooth form: drive backwards rather than turn round
+      split: false          # smooth form: f_hat along the heading into v only
+      along_floor: 0.0      # smooth form: heading direction kept >= this share of the speed
       k_p: 0.0
       k_theta: 0.0
     compensation:           # the robot's command path as the controller models it
@@ -45,11 +48,17 @@
       a_max: 0.0
       alpha_max: 0.0
     controller:
-      type: barrier_smc     # barrier_smc | kanayama | kanayama_ff
+      type: barrier_smc     # barrier_smc | kanayama | kanayama_ff | kanayama_i
     kanayama:
       k_x: 5.0
       k_y: 25.0
       k_th: 10.0
+      # kanayama_i: gains scheduled for a bandwidth, integral action (the strong baseline)
+      bandwidth: 2.5
+      zeta: 0.7
+      k_i: 2.0
+      i_max: 0.3
+      speed_floor: 0.1
     reference:
       type: paper           # paper | line | circle | lemniscate
       t0: 0.0

@@ -16,10 +16,20 @@ def test_bad_samples_are_refused_and_counted():
     assert a.action == 'refuse' and "'map'" in a.why
     assert w.arrive(10 * MS, Q, '/odom', 0).action == 'step'  # a leading slash is the same
     w.last_ns = 10 * MS  # the node steps it
-    a = w.arrive(5 * MS, Q, 'odom', 0)
-    assert a.action == 'refuse' and 'backwards' in a.why
+    a = w.arrive(10 * MS, Q, 'odom', 0, answered=False)
+    assert a.action == 'refuse' and 'did not advance' in a.why
     assert (w.counts['nonfinite_odom'], w.counts['wrong_frame'],
-            w.counts['stamp_backwards']) == (1, 1, 1)
+            w.counts['stamp_not_advancing']) == (1, 1, 1)
+
+
+def test_a_late_or_reordered_sample_is_dropped_without_a_stop():
+    w = OdometryWatch('odom', 0.5)
+    w.arrive(100 * MS, Q, 'odom', 0)
+    w.last_ns = 100 * MS
+    a = w.arrive(80 * MS, Q, 'odom', 1)  # one sample late: sent before the newest
+    assert a.action == 'drop' and 'last command stands' in a.why
+    assert w.counts['late_dropped'] == 1 and w.last_ns == 100 * MS
+    assert w.arrive(120 * MS, Q, 'odom', 2).action == 'step'  # the next is taken as usual
 
 
 def test_a_resend_of_the_answered_stamp_gets_the_same_answer():

@@ -60,10 +60,22 @@ def test_refused_samples_send_zero_and_gaps_restart():
     loop = _loop()
     loop.step(0.0, [0.0, 0.0, 0.0])
     assert loop.step(0.02, [math.nan, 0.0, 0.0]).status == 'non-finite odometry'
-    assert loop.step(0.0, [0.0, 0.0, 0.0]).status == 'odometry stamp went backwards'
+    assert loop.step(0.0, [0.0, 0.0, 0.0]).status == 'odometry stamp did not advance'
     st = loop.step(5.0, [0.0, 0.0, 0.0])
     assert st.ok and loop.counts['gaps'] == 1
-    assert loop.counts['nonfinite_odom'] == 1 and loop.counts['stamp_backwards'] == 1
+    assert loop.counts['nonfinite_odom'] == 1 and loop.counts['stamp_not_advancing'] == 1
+
+
+def test_a_late_sample_is_dropped_and_the_last_command_stands():
+    loop = _loop()
+    for k in range(20):
+        st = loop.step(0.02 * k, [0.0, 0.0, 0.0])
+    assert st.ok and st.v != 0.0
+    late = loop.step(0.02 * 18.5, [0.0, 0.0, 0.0])  # reordered: older than the newest
+    assert late.status == 'late sample dropped' and not late.ok
+    assert (late.v, late.omega) == (st.v, st.omega)  # not a stop
+    assert loop.counts['late_dropped'] == 1 and loop.last_t == 0.02 * 19
+    assert loop.step(0.02 * 20, [0.0, 0.0, 0.0]).ok
 
 
 def test_health_levels_and_reasons():

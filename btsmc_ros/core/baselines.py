@@ -4,7 +4,8 @@ Baselines the paper compares against (docs/method.md, section 5).
 - TLO: LearningObserver with K3 = 0 (observer.py).
 - ASMC: BarrierSMC with ClassicAdaptiveGain (barrier_gain.py), no barrier.
 - No observer: NullObserver (observer.py).
-- Kanayama (1990) kinematic tracking law, here.
+- Kanayama (1990) kinematic tracking law, here; gain-scheduled for a bandwidth and with
+  integral action (anti-windup) as the strongest simple baseline (KanayamaIntegral).
 """
 
 import math
@@ -14,6 +15,7 @@ import numpy as np
 from .controller import ControlOutput
 from .limits import Limits
 from .model import wrap
+from .references import ReferenceSample
 
 
 def kanayama_law(q, ref, k_x, k_y, k_th, heading=None, speed=None, heading_rate=None):
@@ -97,3 +99,81 @@ class Kanayama:
         s = np.array([q[0] - ref.pos[0], q[1] - ref.pos[1], wrap(q[2] - ref.heading)])
         return ControlOutput(v, omega, s, ref.heading, ref.heading_rate, np.zeros(3),
                              (0, 0, 0), clipped)
+
+
+def scheduled_gains(bandwidth, zeta, speed, speed_floor):
+    """
+    Kanayama gains for a closed-loop bandwidth; return (k_x, k_y, k_th).
+
+    Linearised about the reference, Kanayama's lateral loop is
+    e_y'' + v_r^2 k_th e_y' + v_r^2 k_y e_y = 0; placing it at w_n (rad/s) with damping
+    zeta gives k_y = (w_n / v_r)^2, k_th = 2 zeta w_n / v_r, and the along-track loop
+    k_x = 2 zeta w_n. v_r is floored at ``speed_floor`` (m/s) so that the gains stay finite
+    at rest.
+    """
+    v = max(abs(speed), speed_floor)
+    return 2.0 * zeta * bandwidth, (bandwidth / v) ** 2, 2.0 * zeta * bandwidth / v
+
+
+class KanayamaIntegral(Kanayama):
+    """
+    Kanayama's law gain-scheduled for a bandwidth, with integral action on the position.
+
+    The law tracks the reference shifted by z (world frame, m), where
+    dz/dt = k_i (p_d - p), |z| <= i_max, and z is held while the last command was limited
+    (anti-windup): the 60-line law a competent engineer writes against a constant load.
+
+    Parameters
+    ----------
+    bandwidth : float
+        Closed-loop natural frequency w_n (rad/s); 0 keeps the fixed k_x, k_y, k_th.
+    zeta : float
+        Damping ratio of the scheduled loop.
+    k_i : float
+        Integral gain (1/s); 0 = none.
+    i_max : float
+        Bound on |z| (m).
+    speed_floor : float
+        Smallest reference speed the gains are scheduled for (m/s).
+
+    """
+
+    def __init__(self, k_x=5.0, k_y=25.0, k_th=10.0, limits=None, feedforward=False,
+                 bandwidth=3.0, zeta=0.7, k_i=1.5, i_max=0.3, speed_floor=0.1):
+        self.bandwidth, self.zeta = float(bandwidth), float(zeta)
+        self.k_i, self.i_max, self.speed_floor = float(k_i), float(i_max), float(speed_floor)
+        super().__init__(k_x, k_y, k_th, limits, feedforward)
+
+    def reset(self):
+        """Clear the last command and the integral."""
+        super().reset()
+        self.z = np.zeros(2)
+        self.limited = False
+
+    def hold(self, v=0.0, omega=0.0):
+        """Record a command sent by someone else (a stop); the integral is kept."""
+        super().hold(v, omega)
+        self.limited = False
+
+    def compute(self, q, ref, f_hat, tau):
+        """Return the ControlOutput; s holds the world-frame errors against the path heading."""
+        e = np.array([ref.pos[0] - q[0], ref.pos[1] - q[1]])
+        if not self.limited and self.k_i > 0.0:
+            self.z = self.z + tau * self.k_i * e
+            n = float(np.hypot(*self.z))
+            if n > self.i_max:
+                self.z *= self.i_max / n
+        shifted = ReferenceSample(ref.t, ref.pos + self.z, ref.vel, ref.acc)
+        if self.feedforward:
+            heading, speed, rate = feedforward_reference(ref, f_hat)
+        else:
+            heading, speed, rate = ref.heading, ref.speed, ref.heading_rate
+        k_x, k_y, k_th = (self.k_x, self.k_y, self.k_th) if self.bandwidth <= 0.0 else \
+            scheduled_gains(self.bandwidth, self.zeta, speed, self.speed_floor)
+        v, omega, _ = kanayama_law(q, shifted, k_x, k_y, k_th, heading, speed, rate)
+        v, omega, clipped = self.limits.apply(v, omega, self.v_prev, self.omega_prev, tau)
+        self.clips += clipped
+        self.limited = clipped
+        self.v_prev, self.omega_prev = v, omega
+        s = np.array([q[0] - ref.pos[0], q[1] - ref.pos[1], wrap(q[2] - heading)])
+        return ControlOutput(v, omega, s, heading, rate, np.zeros(3), (0, 0, 0), clipped)

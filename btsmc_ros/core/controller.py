@@ -115,7 +115,8 @@ class BarrierSMC:
     """
 
     def __init__(self, gains, switching, phi, rate, limits=None, theta_d='full', k_p=0.0,
-                 k_theta=0.0, max_slope=0.0, freeze_when_limited=False, reverse=True):
+                 k_theta=0.0, max_slope=0.0, freeze_when_limited=False, reverse=True,
+                 split=False, along_floor=0.0):
         if switching not in MODES:
             raise ValueError(f'switching mode must be one of {MODES}, got {switching!r}')
         if theta_d not in THETA_D_FORMS:
@@ -132,6 +133,9 @@ class BarrierSMC:
         self.max_slope = float(max_slope)
         self.freeze_when_limited = bool(freeze_when_limited)
         self.reverse = bool(reverse)
+        self.split = bool(split)
+        self.along_floor = float(along_floor)
+        self.floored = False
         self.reset()
 
     def reset(self):
@@ -190,7 +194,13 @@ class BarrierSMC:
             a1 = a2 = 0.0
         else:
             c, s = math.cos(q[2]), math.sin(q[2])
-            a1, a2 = self._smooth_direction(q, ref, f_hat, s1, s2)
+            f_dir = f_hat
+            if self.split:
+                # Only the sideways part of f_hat turns the heading; the part along the
+                # heading is a speed the wheels add (or lose) and goes into v alone.
+                lat = -f_hat[0] * s + f_hat[1] * c
+                f_dir = (-lat * s, lat * c)
+            a1, a2 = self._smooth_direction(q, ref, f_dir, s1, s2)
             theta_d = math.atan2(a2, a1)
             # Along the heading: the correction no larger than the robot can brake from.
             e_along = s1 * c + s2 * s
@@ -234,6 +244,16 @@ class BarrierSMC:
             th = q[2] if self.theta_d_prev is None else self.theta_d_prev
             t1, t2 = math.cos(th), math.sin(th)
         along = w1 * t1 + w2 * t2
+        # Ahead of the reference: the along-track error slows the robot through v but may
+        # take no more than (1 - along_floor) of the feed-forward's along-track part from
+        # w, whose direction would otherwise swing as w vanishes.
+        ff = (ref.vel[0] - f_hat[0]) * t1 + (ref.vel[1] - f_hat[1]) * t2
+        floor = self.along_floor * ff
+        self.floored = self.along_floor > 0.0 and sp > 1e-6 and ff > 0.0 and along < floor
+        if self.floored:
+            w1 += (floor - along) * t1
+            w2 += (floor - along) * t2
+            along = floor
         behind = w1 * math.cos(q[2]) + w2 * math.sin(q[2])
         # Change the sense of travel when w clearly points back along the path (hysteresis)
         # and only if the new sense also faces w with less turning: far off the path, w
@@ -253,4 +273,12 @@ class BarrierSMC:
         pd2 = self.v_prev * s + f_hat[1]
         da1 = self.sigma * (ref.acc[0] - self.k_p * (pd1 - ref.vel[0]))
         da2 = self.sigma * (ref.acc[1] - self.k_p * (pd2 - ref.vel[1]))
+        if self.floored:
+            # The along-track part is held at along_floor |xd_dot|: its rate follows that.
+            sp = math.hypot(ref.vel[0], ref.vel[1])
+            t1, t2 = ref.vel[0] / sp, ref.vel[1] / sp
+            d_along = da1 * t1 + da2 * t2
+            want = self.sigma * self.along_floor * (ref.acc[0] * t1 + ref.acc[1] * t2)
+            da1 += (want - d_along) * t1
+            da2 += (want - d_along) * t2
         return (a1 * da2 - a2 * da1) / n2

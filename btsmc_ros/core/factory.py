@@ -6,7 +6,7 @@ import numpy as np
 
 from . import disturbances, references
 from .barrier_gain import AdaptiveBarrierGain, ClassicAdaptiveGain, FixedGain
-from .baselines import Kanayama
+from .baselines import Kanayama, KanayamaIntegral
 from .controller import BarrierSMC
 from .differentiator import make_differentiator
 from .limits import Limits
@@ -24,7 +24,8 @@ def make_observer(p):
     if kind == 'none':
         return NullObserver()
     k3 = [0.0, 0.0, 0.0] if kind == 'tlo' else p['observer.K3']
-    return LearningObserver(p['observer.L'], p['observer.K2'], k3, p['observer.k1'])
+    return LearningObserver(p['observer.L'], p['observer.K2'], k3, p['observer.k1'],
+                            p['observer.frame'])
 
 
 def make_limits(p):
@@ -42,6 +43,12 @@ def make_gain(p):
 
 def make_controller(p):
     """Build the tracking law named by controller.type."""
+    if p['controller.type'] == 'kanayama_i':
+        return KanayamaIntegral(p['kanayama.k_x'], p['kanayama.k_y'], p['kanayama.k_th'],
+                                make_limits(p), bandwidth=p['kanayama.bandwidth'],
+                                zeta=p['kanayama.zeta'], k_i=p['kanayama.k_i'],
+                                i_max=p['kanayama.i_max'],
+                                speed_floor=p['kanayama.speed_floor'])
     if p['controller.type'] in ('kanayama', 'kanayama_ff'):
         return Kanayama(p['kanayama.k_x'], p['kanayama.k_y'], p['kanayama.k_th'],
                         make_limits(p), feedforward=p['controller.type'] == 'kanayama_ff')
@@ -53,7 +60,8 @@ def make_controller(p):
                       k_p=p['control.k_p'], k_theta=p['control.k_theta'],
                       max_slope=p['switching.max_slope'],
                       freeze_when_limited=p['gain.freeze_when_limited'],
-                      reverse=p['control.reverse'])
+                      reverse=p['control.reverse'], split=p['control.split'],
+                      along_floor=p['control.along_floor'])
 
 
 def make_robot(p):

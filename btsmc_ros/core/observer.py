@@ -35,6 +35,21 @@ def steady_state_ratio(L, K2, K3, k1):
     return 1.0 / (1.0 + L * (1.0 - k1) / (K2 + K3))
 
 
+FRAMES = ('world', 'body')
+
+
+def to_body(v, theta):
+    """Rotate a world-frame (x, y, theta) vector into the frame of heading theta."""
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
+
+
+def to_world(v, theta):
+    """Rotate a body-frame (along, left, theta) vector into the world frame."""
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
+
+
 class LearningObserver:
     """
     The learning observer; gains L, K2, K3 are diagonals, shape (3,); k1 a scalar.
@@ -44,7 +59,10 @@ class LearningObserver:
     m/s, rad/s (world frame).
     """
 
-    def __init__(self, L, K2, K3, k1):
+    def __init__(self, L, K2, K3, k1, frame='world'):
+        if frame not in FRAMES:
+            raise ValueError(f'frame must be one of {FRAMES}, got {frame!r}')
+        self.frame = frame
         self.L = np.broadcast_to(np.asarray(L, dtype=float), (3,)).copy()
         self.K2 = np.broadcast_to(np.asarray(K2, dtype=float), (3,)).copy()
         self.K3 = np.broadcast_to(np.asarray(K3, dtype=float), (3,)).copy()
@@ -57,6 +75,7 @@ class LearningObserver:
         self.q_prev = None
         self.e = np.zeros(3)
         self.f_hat = np.zeros(3)
+        self.f_body = np.zeros(3)
         self.samples = 0
 
     def update(self, q, u_prev, tau):
@@ -93,7 +112,14 @@ class LearningObserver:
         e_prev = self.e
         self.e = q - self.q_hat
         self.e[2] = wrap(self.e[2])
-        self.f_hat = self.k1 * self.f_hat + self.K2 * self.e + self.K3 * e_prev
+        if self.frame == 'world':
+            self.f_hat = self.k1 * self.f_hat + self.K2 * self.e + self.K3 * e_prev
+        else:
+            # Learn in the robot's frame: a speed lost along the heading stays along the
+            # heading when the robot turns, instead of leaking into a sideways estimate.
+            e_b, e_prev_b = to_body(self.e, q[2]), to_body(e_prev, th)
+            self.f_body = self.k1 * self.f_body + self.K2 * e_b + self.K3 * e_prev_b
+            self.f_hat = to_world(self.f_body, q[2])
         self.q_prev = q.copy()
         self.samples += 1
         return self.f_hat.copy()

@@ -3,8 +3,10 @@ The controller's watch over its odometry: arrival checks and a time-out. No ROS.
 
 What it decides, the controller node only carries out (README, "Safety"):
 
-- a non-finite pose, a frame other than ``frame_id``, or a stamp that goes back a little
+- a non-finite pose, a frame other than ``frame_id``, or a stamp that does not advance
   is refused: zero velocity, and a counter says why;
+- a sample older than the newest one taken (late, or reordered on a lossy link) is
+  dropped and counted: no zero, the last command stands until a newer sample is answered;
 - the stamp last answered, sent again (a lockstep resend), gets the same answer again;
 - a stamp far back (more than ``odom_timeout``: a replay that loops, a /clock reset) or
   a gap forward of more than ``odom_timeout`` is stepped after a clean start (gains and
@@ -19,14 +21,16 @@ import numpy as np
 
 from .tracking import stamp_check
 
-COUNTS = ('nonfinite_odom', 'wrong_frame', 'stamp_backwards', 'time_jumps', 'gaps',
-          'timeouts')
+COUNTS = ('nonfinite_odom', 'wrong_frame', 'stamp_not_advancing', 'late_dropped',
+          'time_jumps', 'gaps', 'timeouts')
+LATE = 'late odometry sample (older than the newest): dropped, the last command stands'
 
 
 class Arrival(NamedTuple):
     """What to do with one odometry sample."""
 
-    action: str            # 'refuse' (send zero), 'same' (send the last answer), 'step'
+    action: str            # 'refuse' (send zero), 'same' (send the last answer), 'step',
+                           # 'drop' (send nothing: the last command stands)
     why: str = ''          # 'refuse': the reason, to log
     clean: str = ''        # 'step': the reason of a clean start to make first ('' none)
     restart: bool = False  # that clean start also restarts the trajectory's time
@@ -74,7 +78,11 @@ class OdometryWatch:
             return Arrival('same')
         kind = stamp_check(self.last_ns, t_ns, self.timeout_ns)
         if kind == 'backwards':
-            return self._refuse('stamp_backwards', 'odometry stamp went backwards')
+            if t_ns == self.last_ns:
+                return self._refuse('stamp_not_advancing', 'odometry stamp did not advance '
+                                    f'({t_ns * 1e-9:.3f} s again)')
+            self.counts['late_dropped'] += 1
+            return Arrival('drop', LATE)
         clean, restart = '', False
         if kind == 'jump':
             self.counts['time_jumps'] += 1

@@ -105,6 +105,8 @@ SPECS = {p.name: p for p in [
     _p('observer.K3', 'float[3]', 'delayed learning gain K3 (1/s per sample), diagonal',
        0.0, 1e4),
     _p('observer.k1', 'float', 'learning forgetting factor k1 (1 removes the bias)', 0.0, 1.0),
+    _p('observer.frame', 'str', 'frame f is learned in: world (the paper) or body (a speed '
+       'lost along the heading stays there when the robot turns)', choices=('world', 'body')),
     # Adaptive barrier gain (docs/method.md, section 3).
     _p('gain.law', 'str', 'barrier (proposed), classic adaptive SMC (ASMC baseline) or '
        'fixed (K = K_a0, no adaptation)', choices=('barrier', 'classic', 'fixed')),
@@ -135,6 +137,11 @@ SPECS = {p.name: p for p in [
        '(q_hat + blend (q - q_hat)); 1 = measured', 0.0, 1.0),
     _p('control.heading_blend', 'float', 'estimate: share of the measurement in the '
        'heading; 1 = measured, smaller filters heading noise out of omega', 0.0, 1.0),
+    _p('control.split', 'bool', "smooth form: only f_hat's sideways part turns the "
+       'desired heading; its part along the heading goes into v alone'),
+    _p('control.along_floor', 'float', 'smooth form: the along-track error may slow the '
+       'heading direction to no less than this share of the reference speed (0 = off)',
+       0.0, 1.0),
     _p('control.k_p', 'float', 'linear position gain k_p (1/s)', 0.0, 1e4),
     _p('control.k_theta', 'float', 'linear heading gain k_theta (1/s)', 0.0, 1e4),
     _p('control.reverse', 'bool', 'smooth form: drive backwards when the velocity to add '
@@ -159,10 +166,18 @@ SPECS = {p.name: p for p in [
     # Controller choice (baselines) and Kanayama gains.
     _p('controller.type', 'str', 'tracking law: the barrier SMC, Kanayama (1990), or '
        "Kanayama with the observer's feed-forward",
-       choices=('barrier_smc', 'kanayama', 'kanayama_ff')),
+       choices=('barrier_smc', 'kanayama', 'kanayama_ff', 'kanayama_i')),
     _p('kanayama.k_x', 'float', 'Kanayama k_x (1/s)', 0.0, 1e4),
     _p('kanayama.k_y', 'float', 'Kanayama k_y (1/m^2)', 0.0, 1e4),
     _p('kanayama.k_th', 'float', 'Kanayama k_theta (1/m)', 0.0, 1e4),
+    _p('kanayama.bandwidth', 'float', 'kanayama_i: closed-loop bandwidth w_n the gains are '
+       'scheduled for (rad/s); 0 = the fixed k_x, k_y, k_th', 0.0, 1e3),
+    _p('kanayama.zeta', 'float', 'kanayama_i: damping ratio of the scheduled loop', POS, 10.0),
+    _p('kanayama.k_i', 'float', 'kanayama_i: integral gain on the world-frame position error '
+       '(1/s)', 0.0, 1e3),
+    _p('kanayama.i_max', 'float', 'kanayama_i: bound on the integral shift (m)', 0.0, 1e3),
+    _p('kanayama.speed_floor', 'float', 'kanayama_i: smallest reference speed the gains are '
+       'scheduled for (m/s)', POS, 1e3),
     # Reference trajectory.
     _p('reference.type', 'str', 'reference trajectory',
        choices=tuple(references.TYPES) + ('path',)),

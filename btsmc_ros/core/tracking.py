@@ -4,8 +4,9 @@ The tracking loop: one odometry sample in, one command out. No ROS.
 Everything the controller node and the offline simulation do per sample lives here, so
 both behave alike and the safety behaviour is tested without DDS:
 
-- validity: a non-finite pose stops the robot; a stamp that goes backwards a little is
-  refused (stop); far back (more than ``odom_timeout``) is a time jump and a gap forward
+- validity: a non-finite pose stops the robot; a stamp that does not advance is refused
+  (stop); one a little older than the newest (late, reordered) is dropped and the last
+  command stands (no stop: a lossy link would make the robot stutter); far back (more than ``odom_timeout``) is a time jump and a gap forward
   is a gap: both give a clean start (gains, observer, command model reset);
 - tau from the stamps (the first sample uses 1 / expected_rate); the observer restarts
   over an interval longer than ``observer.max_tau`` (its discrete update is unstable
@@ -37,7 +38,8 @@ from .references import ReferenceSample
 TURNING = 'turning to the goal heading'
 ALIGNING = 'turning to the path'
 TURN_GAIN = 2.0  # 1/s: heading error to turn rate at the goal
-COUNTERS = ('nonfinite_odom', 'stamp_backwards', 'time_jumps', 'gaps', 'nonfinite_cmd',
+LATE = 'late sample dropped'
+COUNTERS = ('nonfinite_odom', 'stamp_not_advancing', 'late_dropped', 'time_jumps', 'gaps', 'nonfinite_cmd',
             'observer_resets', 'disabled_steps', 'steps')
 
 
@@ -171,7 +173,10 @@ class TrackingLoop:
             return self._refuse('non-finite odometry', 'nonfinite_odom')
         kind = stamp_check(self.last_t, t, p['odom_timeout'])
         if kind == 'backwards':
-            return self._refuse('odometry stamp went backwards', 'stamp_backwards')
+            if t == self.last_t:
+                return self._refuse('odometry stamp did not advance', 'stamp_not_advancing')
+            self.counts['late_dropped'] += 1
+            return Step(self.ctl.v_prev, self.ctl.omega_prev, LATE)
         if kind == 'jump':
             self.counts['time_jumps'] += 1
             self.clean_start(f'time jumped back {self.last_t - t:.3f} s',

@@ -38,7 +38,7 @@ from ..core.health import LEVEL_NAMES
 from ..core.odometry_watch import OdometryWatch
 from ..core.params import CONTROL_TUNING, TRAJECTORY
 from ..core.step_stats import StepStats
-from ..core.tracking import TrackingLoop
+from ..core.tracking import LATE, TrackingLoop
 
 COUNTS = ('invalid_odom', 'nonfinite_cmd', 'stale_reference', 'steps')
 QUIET = ('disabled', 'waiting for a path', 'goal reached')  # zero sent, nothing wrong
@@ -108,6 +108,8 @@ class ControllerNode(BtsmcNode):
                               self.get_clock().now().nanoseconds, self.last_cmd is not None)
         if a.action == 'refuse':
             self._reject(a.why, None)
+        elif a.action == 'drop':
+            self.get_logger().info(a.why, throttle_duration_sec=5.0)
         elif a.action == 'same':  # a lockstep resend: the same answer, nothing recomputed
             self.cmd_pub.publish(self.last_cmd)
         elif a.clean:  # at arrival, so the matcher's stores are reset with the loop
@@ -141,6 +143,8 @@ class ControllerNode(BtsmcNode):
         self.loop.events.clear()
         if self.plan is not None:
             self.plan.announce(self.loop.goal_reached)
+        if step.status == LATE:  # the watch drops these first; the last command stands
+            return None
         if not step.ok:
             if step.status == 'non-finite command':
                 self.counts['nonfinite_cmd'] += 1

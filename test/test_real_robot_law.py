@@ -1,0 +1,157 @@
+"""
+The real-robot law's parts (body-frame learning, split feed-forward, along-track floor) and
+the strong baseline (Kanayama gain-scheduled, with integral action), without DDS.
+"""
+
+import math
+
+from btsmc_ros import zoo
+from btsmc_ros.core.barrier_gain import FixedGain
+from btsmc_ros.core.baselines import Kanayama, KanayamaIntegral, scheduled_gains
+from btsmc_ros.core.controller import BarrierSMC
+from btsmc_ros.core.limits import Limits
+from btsmc_ros.core.model import wrap
+from btsmc_ros.core.observer import LearningObserver, to_body, to_world
+from btsmc_ros.core.references import ReferenceSample
+import numpy as np
+import pytest
+
+TAU = 0.02
+
+
+def _turning_robot_with_speed_loss(frame, loss=0.1, seconds=30.0):
+    """A robot commanded (0.3 m/s, 0.4 rad/s) whose wheels give `loss` m/s less."""
+    obs = LearningObserver([2.0] * 3, [0.1] * 3, [0.05] * 3, 1.0, frame=frame)
+    q = np.zeros(3)
+    u = (0.3, 0.4)
+    obs.update(q, u, TAU)
+    errs = []
+    for _ in range(int(seconds / TAU)):
+        # Exact arc of the true motion: speed u0 - loss, turn rate u1.
+        v, w = u[0] - loss, u[1]
+        th = q[2]
+        q = q + np.array([v / w * (math.sin(th + w * TAU) - math.sin(th)),
+                          -v / w * (math.cos(th + w * TAU) - math.cos(th)), w * TAU])
+        q[2] = wrap(q[2])
+        f_hat = obs.update(q, u, TAU)
+        truth = to_world([-loss, 0.0, 0.0], q[2])
+        errs.append(np.hypot(*(f_hat[:2] - truth[:2])))
+    return np.array(errs)
+
+
+def test_body_and_world_rotations_are_inverse():
+    v = np.array([0.3, -0.2, 0.1])
+    for th in (0.0, 1.0, -2.5):
+        assert to_world(to_body(v, th), th) == pytest.approx(v)
+    assert to_body([1.0, 0.0, 0.0], math.pi / 2) == pytest.approx([0.0, -1.0, 0.0])
+
+
+def test_body_frame_learning_follows_a_speed_loss_on_a_turning_robot():
+    # The loss is constant in the robot's frame and turns at 0.4 rad/s in the world's: the
+    # world-frame observer lags it for ever; the body-frame one settles on it.
+    body = _turning_robot_with_speed_loss('body')[-500:]
+    world = _turning_robot_with_speed_loss('world')[-500:]
+    assert body.max() < 0.002
+    assert world.max() > 10 * body.max()
+    with pytest.raises(ValueError, match='frame'):
+        LearningObserver(1.0, 1.0, 1.0, 1.0, frame='map')
+
+
+def _smc(**kw):
+    return BarrierSMC([FixedGain(K_a0=1e-9) for _ in range(3)], 'sat', 0.05, None,
+                      theta_d='smooth', k_p=2.0, k_theta=2.0, **kw)
+
+
+def _ref(pos=(0.0, 0.0), vel=(0.2, 0.0)):
+    return ReferenceSample(0.0, np.array(pos, float), np.array(vel, float), np.zeros(2))
+
+
+def test_split_puts_the_along_heading_part_of_f_hat_into_v_only():
+    q = np.array([0.0, 0.0, 0.0])
+    f_along = np.array([-0.15, 0.0, 0.0])  # the wheels lose 0.15 m/s along the heading
+    plain = _smc().compute(q, _ref(), np.zeros(3), TAU)
+    split = _smc(split=True).compute(q, _ref(), f_along, TAU)
+    # Heading untouched, v raised by the loss: 0.2 + 0.15.
+    assert split.theta_d == pytest.approx(plain.theta_d, abs=1e-12)
+    assert split.v == pytest.approx(0.35)
+    # A sideways part still turns the heading: against 0.05 m/s of slip to the left.
+    slip = _smc(split=True).compute(q, _ref(), np.array([0.0, 0.05, 0.0]), TAU)
+    assert slip.theta_d == pytest.approx(math.atan2(-0.05, 0.2))
+
+
+def test_along_floor_keeps_the_heading_when_the_robot_is_ahead():
+    # 0.15 m ahead of the reference: k_p s = 0.3 m/s against a 0.2 m/s reference.
+    q = np.array([0.15, 0.0, 0.0])
+    free = _smc(reverse=False).compute(q, _ref(), np.zeros(3), TAU)
+    held = _smc(reverse=False, along_floor=0.5).compute(q, _ref(), np.zeros(3), TAU)
+    assert abs(wrap(free.theta_d)) == pytest.approx(math.pi)  # would turn round
+    assert held.theta_d == pytest.approx(0.0)                 # keeps facing the path
+    assert held.v == pytest.approx(0.2 - 0.3)  # slows (backs) through v alone
+
+
+def test_scheduled_gains_place_the_lateral_loop():
+    k_x, k_y, k_th = scheduled_gains(2.5, 0.7, 0.2, 0.1)
+    assert (k_x, k_y, k_th) == pytest.approx((3.5, 156.25, 17.5))
+    # e'' + v^2 k_th e' + v^2 k_y e = 0 has w_n^2 = v^2 k_y and 2 zeta w_n = v k_th
+    assert math.sqrt(0.2 ** 2 * k_y) == pytest.approx(2.5)
+    assert scheduled_gains(2.5, 0.7, 0.01, 0.1) == scheduled_gains(2.5, 0.7, 0.1, 0.1)
+
+
+def _line_run(law, loss=0.1, seconds=20.0):
+    """A straight line at 0.3 m/s; the robot loses `loss` m/s of speed. Return final |e|."""
+    q = np.zeros(3)
+    for k in range(int(seconds / TAU)):
+        t = k * TAU
+        r = ReferenceSample(t, np.array([0.3 * t, 0.0]), np.array([0.3, 0.0]), np.zeros(2))
+        out = law.compute(q, r, np.zeros(3), TAU)
+        v = out.v - loss
+        q = q + TAU * np.array([v * math.cos(q[2]), v * math.sin(q[2]), out.omega])
+    return math.hypot(q[0] - 0.3 * seconds, q[1])
+
+
+def test_integral_action_removes_a_constant_speed_loss():
+    plain = _line_run(Kanayama(k_x=3.5, k_y=156.0, k_th=17.5))
+    integral = _line_run(KanayamaIntegral(bandwidth=2.5, zeta=0.7, k_i=2.0))
+    assert plain == pytest.approx(0.1 / 3.5, rel=0.02)  # P only: e = loss / k_x
+    assert integral < 1e-4
+
+
+def test_integral_is_bounded_and_held_while_limited():
+    law = KanayamaIntegral(limits=Limits(v_max=0.1), k_i=5.0, i_max=0.2)
+    far = ReferenceSample(0.0, np.array([10.0, 0.0]), np.array([0.3, 0.0]), np.zeros(2))
+    law.compute(np.zeros(3), far, np.zeros(3), TAU)
+    assert law.limited
+    z = law.z.copy()
+    for _ in range(100):
+        law.compute(np.zeros(3), far, np.zeros(3), TAU)
+    assert law.z == pytest.approx(z)  # frozen: every command hit v_max
+    free = KanayamaIntegral(k_i=5.0, i_max=0.2)
+    for _ in range(500):
+        free.compute(np.zeros(3), far, np.zeros(3), TAU)
+    assert np.hypot(*free.z) == pytest.approx(0.2)
+
+
+def _zoo(effect, disturbance, controller, seed=0):
+    return zoo.run_one({'name': 't', 'effect': effect, 'rate_hz': 50.0,
+                        'reference': 'circle', 'disturbance': disturbance,
+                        'controller': controller, 'seed': seed})['max_error_m']
+
+
+def test_real_robot_preset_against_the_strong_baseline_on_a_slow_servo():
+    # docs/robustness.md: a 100 ms servo under the 40 N push was 168 mm (the preset before
+    # the body frame, the split and the floor) against this baseline's 7.5 mm.
+    ours = _zoo('all_servo100', 'push', 'real_robot')
+    base = _zoo('all_servo100', 'push', 'kanayama_i')
+    assert ours <= 0.006 and ours <= 0.7 * base
+    calm = _zoo('all_servo100', 'none', 'real_robot')
+    assert calm <= 0.003 and calm <= 1.5 * _zoo('all_servo100', 'none', 'kanayama_i')
+
+
+def test_zoo_seeds_change_the_noise_and_are_aggregated():
+    recs = [zoo.run_one(r) for r in zoo.plan(['all'], [50.0], ['circle'], ['none'],
+                                             ['kanayama_i'], seeds=(0, 1, 2))]
+    errs = [r['max_error_m'] for r in recs]
+    assert len(set(errs)) == 3  # three noise draws
+    a = zoo.aggregate(recs)[('all', 50.0, 'circle', 'none', 'kanayama_i')]
+    assert a['seeds'] == 3 and a['worst_m'] == max(errs)
+    assert a['median_m'] == pytest.approx(sorted(errs)[1])
