@@ -1,7 +1,4 @@
-"""
-The real-robot law's parts (body-frame learning, split feed-forward, along-track floor) and
-the strong baseline (Kanayama gain-scheduled, with integral action), without DDS.
-"""
+"""The real-robot law's parts and the strong baseline (Kanayama with integral action)."""
 
 import math
 
@@ -20,7 +17,7 @@ TAU = 0.02
 
 
 def _turning_robot_with_speed_loss(frame, loss=0.1, seconds=30.0):
-    """A robot commanded (0.3 m/s, 0.4 rad/s) whose wheels give `loss` m/s less."""
+    """Drive (0.3 m/s, 0.4 rad/s) with wheels that give `loss` m/s less; return the errors."""
     obs = LearningObserver([2.0] * 3, [0.1] * 3, [0.05] * 3, 1.0, frame=frame)
     q = np.zeros(3)
     u = (0.3, 0.4)
@@ -98,7 +95,7 @@ def test_scheduled_gains_place_the_lateral_loop():
 
 
 def _line_run(law, loss=0.1, seconds=20.0):
-    """A straight line at 0.3 m/s; the robot loses `loss` m/s of speed. Return final |e|."""
+    """Track a line at 0.3 m/s losing `loss` m/s of speed; return the final |e|."""
     q = np.zeros(3)
     for k in range(int(seconds / TAU)):
         t = k * TAU

@@ -29,8 +29,9 @@ LATE = 'late odometry sample (older than the newest): dropped, the last command 
 class Arrival(NamedTuple):
     """What to do with one odometry sample."""
 
-    action: str            # 'refuse' (send zero), 'same' (send the last answer), 'step',
-                           # 'drop' (send nothing: the last command stands)
+    # 'refuse' (send zero), 'same' (send the last answer), 'step', or 'drop' (send
+    # nothing: the last command stands)
+    action: str
     why: str = ''          # 'refuse': the reason, to log
     clean: str = ''        # 'step': the reason of a clean start to make first ('' none)
     restart: bool = False  # that clean start also restarts the trajectory's time

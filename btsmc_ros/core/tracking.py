@@ -6,8 +6,9 @@ both behave alike and the safety behaviour is tested without DDS:
 
 - validity: a non-finite pose stops the robot; a stamp that does not advance is refused
   (stop); one a little older than the newest (late, reordered) is dropped and the last
-  command stands (no stop: a lossy link would make the robot stutter); far back (more than ``odom_timeout``) is a time jump and a gap forward
-  is a gap: both give a clean start (gains, observer, command model reset);
+  command stands (no stop: a lossy link would make the robot stutter); far back (more
+  than ``odom_timeout``) is a time jump and a gap forward is a gap: both give a clean
+  start (gains, observer, command model reset);
 - tau from the stamps (the first sample uses 1 / expected_rate); the observer restarts
   over an interval longer than ``observer.max_tau`` (its discrete update is unstable
   there);
@@ -39,8 +40,8 @@ TURNING = 'turning to the goal heading'
 ALIGNING = 'turning to the path'
 TURN_GAIN = 2.0  # 1/s: heading error to turn rate at the goal
 LATE = 'late sample dropped'
-COUNTERS = ('nonfinite_odom', 'stamp_not_advancing', 'late_dropped', 'time_jumps', 'gaps', 'nonfinite_cmd',
-            'observer_resets', 'disabled_steps', 'steps')
+COUNTERS = ('nonfinite_odom', 'stamp_not_advancing', 'late_dropped', 'time_jumps', 'gaps',
+            'nonfinite_cmd', 'observer_resets', 'disabled_steps', 'steps')
 
 
 @dataclass
