@@ -234,8 +234,8 @@ def aggregate(records):
     """
     Group the runs of each cell over its seeds; return {cell key: summary}.
 
-    A summary has the worst and the median max error over the seeds (m; None when any
-    seed diverged), the RMS error of the worst seed, and the number of seeds.
+    A summary has the number of seeds and whether any diverged; if none did, also the
+    worst and the median max error over the seeds (m) and the RMS error of the worst seed.
     """
     groups = {}
     for r in records:
@@ -290,8 +290,9 @@ def markdown(records):
 
 def markdown_quality(records, effect='all'):
     """Command total variation and limited share on one effect row, per controller."""
+    first = min((r.get('seed', 0) for r in records), default=0)
     rows = [r for r in records if r['effect'] == effect and not r['diverged']
-            and r.get('seed', 0) == min(x.get('seed', 0) for x in records)]
+            and r.get('seed', 0) == first]
     if not rows:
         return ''
     out = [f'\n### Commands on the "{effect}" rows: TV v (m/s/s), TV omega (rad/s/s), '

@@ -75,6 +75,7 @@ class Kanayama:
     def hold(self, v=0.0, omega=0.0):
         """Record a command sent by someone else (a stop)."""
         self.v_prev, self.omega_prev = float(v), float(omega)
+        self.limited = False
 
     gain_caps = 0
     barrier_exits = 0
@@ -84,17 +85,27 @@ class Kanayama:
         self.v_prev = 0.0
         self.omega_prev = 0.0
         self.clips = 0
+        self.limited = False
+
+    def _gains(self, speed):
+        """Return (k_x, k_y, k_th) for the reference speed (m/s): fixed here."""
+        return self.k_x, self.k_y, self.k_th
+
+    def _target(self, q, ref, tau):
+        """Return the reference the law tracks: the reference itself here."""
+        return ref
 
     def compute(self, q, ref, f_hat, tau):
         """Return the ControlOutput; s holds the world-frame errors against the path heading."""
         if self.feedforward:
             heading, speed, rate = feedforward_reference(ref, f_hat)
-            v, omega, _ = kanayama_law(q, ref, self.k_x, self.k_y, self.k_th,
-                                       heading, speed, rate)
         else:
-            v, omega, _ = kanayama_law(q, ref, self.k_x, self.k_y, self.k_th)
+            heading, speed, rate = ref.heading, ref.speed, ref.heading_rate
+        v, omega, _ = kanayama_law(q, self._target(q, ref, tau), *self._gains(speed),
+                                   heading, speed, rate)
         v, omega, clipped = self.limits.apply(v, omega, self.v_prev, self.omega_prev, tau)
         self.clips += clipped
+        self.limited = clipped
         self.v_prev, self.omega_prev = v, omega
         s = np.array([q[0] - ref.pos[0], q[1] - ref.pos[1], wrap(q[2] - ref.heading)])
         return ControlOutput(v, omega, s, ref.heading, ref.heading_rate, np.zeros(3),
@@ -148,32 +159,17 @@ class KanayamaIntegral(Kanayama):
         """Clear the last command and the integral."""
         super().reset()
         self.z = np.zeros(2)
-        self.limited = False
 
-    def hold(self, v=0.0, omega=0.0):
-        """Record a command sent by someone else (a stop); the integral is kept."""
-        super().hold(v, omega)
-        self.limited = False
+    def _gains(self, speed):
+        if self.bandwidth <= 0.0:
+            return super()._gains(speed)
+        return scheduled_gains(self.bandwidth, self.zeta, speed, self.speed_floor)
 
-    def compute(self, q, ref, f_hat, tau):
-        """Return the ControlOutput; s holds the world-frame errors against the path heading."""
-        e = np.array([ref.pos[0] - q[0], ref.pos[1] - q[1]])
+    def _target(self, q, ref, tau):
+        """Integrate the position error (held while limited); return the shifted reference."""
         if not self.limited and self.k_i > 0.0:
-            self.z = self.z + tau * self.k_i * e
+            self.z = self.z + tau * self.k_i * np.array([ref.pos[0] - q[0], ref.pos[1] - q[1]])
             n = float(np.hypot(*self.z))
             if n > self.i_max:
                 self.z *= self.i_max / n
-        shifted = ReferenceSample(ref.t, ref.pos + self.z, ref.vel, ref.acc)
-        if self.feedforward:
-            heading, speed, rate = feedforward_reference(ref, f_hat)
-        else:
-            heading, speed, rate = ref.heading, ref.speed, ref.heading_rate
-        k_x, k_y, k_th = (self.k_x, self.k_y, self.k_th) if self.bandwidth <= 0.0 else \
-            scheduled_gains(self.bandwidth, self.zeta, speed, self.speed_floor)
-        v, omega, _ = kanayama_law(q, shifted, k_x, k_y, k_th, heading, speed, rate)
-        v, omega, clipped = self.limits.apply(v, omega, self.v_prev, self.omega_prev, tau)
-        self.clips += clipped
-        self.limited = clipped
-        self.v_prev, self.omega_prev = v, omega
-        s = np.array([q[0] - ref.pos[0], q[1] - ref.pos[1], wrap(q[2] - heading)])
-        return ControlOutput(v, omega, s, heading, rate, np.zeros(3), (0, 0, 0), clipped)
+        return ReferenceSample(ref.t, ref.pos + self.z, ref.vel, ref.acc)

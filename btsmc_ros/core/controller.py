@@ -135,7 +135,6 @@ class BarrierSMC:
         self.reverse = bool(reverse)
         self.split = bool(split)
         self.along_floor = float(along_floor)
-        self.floored = False
         self.reset()
 
     def reset(self):
@@ -148,6 +147,7 @@ class BarrierSMC:
         self.omega_prev = 0.0
         self.theta_d_prev = None
         self.sigma = 1.0
+        self.floored = None  # the path tangent while the along-track floor holds w
         self.limited = False
         self.clips = 0
 
@@ -249,8 +249,9 @@ class BarrierSMC:
         # w, whose direction would otherwise swing as w vanishes.
         ff = (ref.vel[0] - f_hat[0]) * t1 + (ref.vel[1] - f_hat[1]) * t2
         floor = self.along_floor * ff
-        self.floored = self.along_floor > 0.0 and sp > 1e-6 and ff > 0.0 and along < floor
-        if self.floored:
+        held = self.along_floor > 0.0 and sp > 1e-6 and ff > 0.0 and along < floor
+        self.floored = (t1, t2) if held else None
+        if held:
             w1 += (floor - along) * t1
             w2 += (floor - along) * t2
             along = floor
@@ -273,10 +274,10 @@ class BarrierSMC:
         pd2 = self.v_prev * s + f_hat[1]
         da1 = self.sigma * (ref.acc[0] - self.k_p * (pd1 - ref.vel[0]))
         da2 = self.sigma * (ref.acc[1] - self.k_p * (pd2 - ref.vel[1]))
-        if self.floored:
-            # The along-track part is held at along_floor |xd_dot|: its rate follows that.
-            sp = math.hypot(ref.vel[0], ref.vel[1])
-            t1, t2 = ref.vel[0] / sp, ref.vel[1] / sp
+        if self.floored is not None:
+            # The along-track part is held at along_floor times the feed-forward's: its rate
+            # is that share of the reference's along-track acceleration (f_hat held).
+            t1, t2 = self.floored
             d_along = da1 * t1 + da2 * t2
             want = self.sigma * self.along_floor * (ref.acc[0] * t1 + ref.acc[1] * t2)
             da1 += (want - d_along) * t1
