@@ -157,8 +157,9 @@ def zoo_main(a, ap):
         val = getattr(a, name)
         if val:
             sel[name] = _parse_list(val)
-            if name == 'effects' and 'stress' in sel[name]:
-                sel[name] = tuple(x for x in sel[name] if x != 'stress') + tuple(zoo.STRESS)
+            for group, rows in (('stress', zoo.STRESS), ('faults', zoo.FAULTS)):
+                if name == 'effects' and group in sel[name]:
+                    sel[name] = tuple(x for x in sel[name] if x != group) + tuple(rows)
             bad = [x for x in sel[name] if x not in allowed]
             if bad:
                 ap.error(f'--{name}: {bad} not in {tuple(allowed)}')
@@ -180,6 +181,10 @@ def zoo_main(a, ap):
     print(zoo.markdown_quality(records))
     print('\n### Real-robot preset against the strongest baseline, "all" and stress rows\n')
     print('\n'.join(zoo.targets(records, effects=('all', *zoo.STRESS))))
+    faults = zoo.fault_targets(records)
+    if faults:
+        print('\n### Under odometry faults: against the fault-free run and the baselines\n')
+        print('\n'.join(faults))
     if a.json:
         doc = {'zoo': {'duration_s': zoo.DURATION, 'window_s': zoo.WINDOW,
                        'effects': zoo.EFFECT_TEXT, 'machine': machine()},
@@ -211,7 +216,8 @@ def main(argv=None):
                     help='the robot zoo instead (docs/robustness.md): every law on robots '
                     'from the ideal unicycle to a realistic differential drive')
     ap.add_argument('--effects', default=None,
-                    help='zoo: rows, comma separated; "stress" adds the harsher all_* rows')
+                    help='zoo: rows, comma separated; "stress" adds the harsher all_* rows, '
+                    '"faults" the lossy-odometry rows')
     ap.add_argument('--references', default=None, help='zoo: references, comma separated')
     ap.add_argument('--seeds', type=int, default=1,
                     help='zoo: odometry-noise seeds per cell (worst and median reported)')

@@ -68,7 +68,38 @@ EFFECT_TEXT.update({
     'all_torque2': "'all' with a 2 N m wheel torque limit",
     'all_calib5': "'all' with radii +5 % / -3 %, track +5 %",
 })
-ALL_EFFECTS = {**EFFECTS, **STRESS}
+# Fault rows: the 'all' robot, its odometry through a lossy link (core/faults.py) during
+# the measured last 10 s, to compare with the 'all' row over the same window
+# (btsmc-bench --zoo --effects faults).
+FAULT_START = DURATION - WINDOW
+FAULTS = {
+    'all_drop20': {**ALL, 'faults.drop': 0.2, 'faults.drop_window': [FAULT_START, DURATION]},
+    'all_jitter': {**ALL, 'faults.jitter': 0.04,
+                   'faults.jitter_window': [FAULT_START, DURATION]},
+    'all_duplicate': {**ALL, 'faults.duplicate': 1.0,
+                      'faults.duplicate_window': [FAULT_START, DURATION]},
+    'all_blackout': {**ALL, 'faults.blackout_at': FAULT_START + 3.0,
+                     'faults.blackout_for': 0.5},
+    'all_reset': {**ALL, 'faults.reset_at': FAULT_START + 2.0},
+    # One after the other, as a bad Wi-Fi link does them.
+    'all_lossy': {**ALL, 'faults.drop': 0.2,
+                  'faults.drop_window': [FAULT_START, FAULT_START + 3.0],
+                  'faults.jitter': 0.04,
+                  'faults.jitter_window': [FAULT_START + 3.0, FAULT_START + 6.0],
+                  'faults.blackout_at': FAULT_START + 6.0, 'faults.blackout_for': 0.5,
+                  'faults.duplicate': 1.0,
+                  'faults.duplicate_window': [FAULT_START + 7.0, FAULT_START + 9.0]},
+}
+EFFECT_TEXT.update({
+    'all_drop20': "'all' losing 20 % of its odometry samples over the last 10 s",
+    'all_jitter': "'all' with 0-40 ms of random odometry delay (reordered) over the last 10 s",
+    'all_duplicate': "'all' with every odometry sample twice over the last 10 s",
+    'all_blackout': "'all' with no odometry for 0.5 s at 33 s (past odom_timeout)",
+    'all_reset': "'all' with its odometry restarting at zero at 32 s",
+    'all_lossy': "'all' with 20 % lost [30, 33) s, 0-40 ms jitter [33, 36) s, a 0.5 s "
+                 'blackout at 36 s, every sample twice [37, 39) s',
+})
+ALL_EFFECTS = {**EFFECTS, **STRESS, **FAULTS}
 REFERENCES = {
     'circle': {'reference.type': 'circle', 'reference.center': [0.0, 1.0],
                'reference.radius': 1.0, 'reference.phase': -math.pi / 2,
@@ -343,4 +374,38 @@ def targets(records, effects=('all',)):
         lines.append(f'{row}: {1000 * r["worst_m"]:.1f} mm against {name} '
                      f'{1000 * best["worst_m"]:.1f} mm, ratio {ratio:.2f} (target <= {bound}): '
                      f'{"met" if ok else "MISSED"}{why}')
+    return lines
+
+
+def fault_targets(records):
+    """
+    Check the fault rows; return lines of text.
+
+    Per row (worst seed): the real-robot preset's max error during the faults within 2x
+    its fault-free run (the 'all' row, same window) and no worse than the strongest
+    baseline under the same faults.
+    """
+    by = aggregate(records)
+    lines = []
+    for (e, rate, ref, d, c), r in sorted(by.items()):
+        if c != 'real_robot' or e not in FAULTS:
+            continue
+        free = by.get(('all', rate, ref, d, c))
+        base = [(b, by.get((e, rate, ref, d, b))) for b in BASELINES]
+        base = [(b, a) for b, a in base if a is not None and not a['diverged']]
+        row = f'- {e}/{int(rate)} Hz/{ref}/{d}'
+        if r['diverged']:
+            lines.append(f'{row}: diverged: MISSED')
+            continue
+        parts, ok = [f'{1000 * r["worst_m"]:.1f} mm'], True
+        if free is not None and not free['diverged']:
+            ratio = r['worst_m'] / free['worst_m']
+            ok &= ratio <= 2.0
+            parts.append(f'{ratio:.2f}x fault-free (<= 2)')
+        if base:
+            name, best = min(base, key=lambda x: x[1]['worst_m'])
+            ratio = r['worst_m'] / best['worst_m']
+            ok &= ratio <= 1.0
+            parts.append(f'{ratio:.2f}x {name} {1000 * best["worst_m"]:.1f} mm (<= 1)')
+        lines.append(f'{row}: ' + ', '.join(parts) + f': {"met" if ok else "MISSED"}')
     return lines

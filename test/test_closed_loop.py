@@ -80,7 +80,8 @@ def test_paper_sign_switching_at_100hz_diverges_through_theta_d():
     m = r.metrics()
     assert m['diverged'] and m['diverged_at_s'] < 20.0
     # The cause: theta_d from the switching terms turns by about 1 rad a sample.
-    jumps = abs((r.theta_d[1:200] - r.theta_d[:199] + 3.14159) % 6.28318 - 3.14159)
+    th = r.theta_d[:200]
+    jumps = abs((th[1:] - th[:-1] + 3.14159) % 6.28318 - 3.14159)
     assert jumps.max() > 0.5
 
 

@@ -16,23 +16,42 @@ def _loop(**over):
     return TrackingLoop(p)
 
 
+MS = 1_000_000  # ns
+
+
 def test_command_model_delays_and_lags_by_hand():
-    m = CommandModel(delay=1, lag=0.05)
-    assert m.advance(0.02) == pytest.approx([0.0, 0.0])
-    m.send((1.0, 0.5))          # acts from the next interval on
-    assert m.advance(0.02) == pytest.approx([0.0, 0.0])  # the zero in flight acted
+    m = CommandModel(delay=0.02, lag=0.05)
+    assert m.advance(0) == pytest.approx([0.0, 0.0])
+    m.send((1.0, 0.5))          # acts from 20 ms on
+    assert m.advance(20 * MS) == pytest.approx([0.0, 0.0])  # rest until then
     m.send((1.0, 0.5))
     a = math.exp(-0.02 / 0.05)
     mean = 1.0 - (0.05 / 0.02) * (1.0 - a)   # first-order lag from rest, averaged
-    assert m.advance(0.02) == pytest.approx([mean, 0.5 * mean])
+    assert m.advance(40 * MS) == pytest.approx([mean, 0.5 * mean])
     assert m.velocity == pytest.approx([1.0 - a, 0.5 * (1.0 - a)])
 
 
-def test_prediction_drives_the_commands_in_flight():
-    m = CommandModel(delay=2, lag=0.0)
+def test_command_model_keeps_time_over_a_lost_sample():
+    # 1 m/s sent at 0 and 2 m/s at 20 ms, both 30 ms late; the sample at 40 ms is lost.
+    m = CommandModel(delay=0.03, lag=0.0)
+    m.advance(0)
     m.send((1.0, 0.0))
-    q = m.predict([0.0, 0.0, 0.0], np.zeros(3), 0.1)
-    assert q == pytest.approx([0.1, 0.0, 0.0])  # one zero, then 1 m/s for 0.1 s
+    m.advance(20 * MS)
+    m.send((2.0, 0.0))
+    # Over [20, 60] ms: 10 ms at rest, 20 ms at 1 m/s, 10 ms at 2 m/s.
+    assert m.advance(60 * MS) == pytest.approx([(0.0 + 0.02 + 0.02) / 0.04, 0.0])
+    assert m.acting == pytest.approx([2.0, 0.0])
+
+
+def test_prediction_drives_the_commands_in_flight():
+    m = CommandModel(delay=0.2, lag=0.0)
+    m.advance(0)
+    m.send((1.0, 0.0))
+    m.advance(100 * MS)
+    q = m.predict([0.0, 0.0, 0.0], np.zeros(3))
+    assert q == pytest.approx([0.1, 0.0, 0.0])  # rest to 200 ms, then 1 m/s to 300 ms
+    assert m.predict([0.0, 0.0, 0.0], np.array([0.5, 0.0, 0.0])) == pytest.approx(
+        [0.2, 0.0, 0.0])  # f_hat over the 200 ms ahead
 
 
 def test_disabled_loop_learns_nothing_and_restarts_from_rest():
@@ -58,12 +77,16 @@ def test_disabled_loop_learns_nothing_and_restarts_from_rest():
 
 def test_refused_samples_send_zero_and_gaps_restart():
     loop = _loop()
-    loop.step(0.0, [0.0, 0.0, 0.0])
+    first = loop.step(0.0, [0.0, 0.0, 0.0])
     assert loop.step(0.02, [math.nan, 0.0, 0.0]).status == 'non-finite odometry'
-    assert loop.step(0.0, [0.0, 0.0, 0.0]).status == 'odometry stamp did not advance'
+    assert loop.step(0.0, [0.0, 0.0, 0.0]) is first  # a resend: the same answer
+    a = loop.arrive(0, [0.0, 0.0, 0.0], answered=False)  # nothing went out for it
+    assert a.action == 'refuse' and 'did not advance' in a.why
     st = loop.step(5.0, [0.0, 0.0, 0.0])
-    assert st.ok and loop.counts['gaps'] == 1
-    assert loop.counts['nonfinite_odom'] == 1 and loop.counts['stamp_not_advancing'] == 1
+    assert st.ok and loop.watch.counts['gaps'] == 1 and loop.events[-1][1].startswith(
+        'odometry gap of 5.000 s')
+    assert loop.watch.counts['nonfinite_odom'] == 1
+    assert loop.watch.counts['stamp_not_advancing'] == 1
 
 
 def test_a_late_sample_is_dropped_and_the_last_command_stands():
@@ -74,7 +97,7 @@ def test_a_late_sample_is_dropped_and_the_last_command_stands():
     late = loop.step(0.02 * 18.5, [0.0, 0.0, 0.0])  # reordered: older than the newest
     assert late.status == 'late sample dropped' and not late.ok
     assert (late.v, late.omega) == (st.v, st.omega)  # not a stop
-    assert loop.counts['late_dropped'] == 1 and loop.last_t == 0.02 * 19
+    assert loop.watch.counts['late_dropped'] == 1 and loop.last_t == 0.02 * 19
     assert loop.step(0.02 * 20, [0.0, 0.0, 0.0]).ok
 
 

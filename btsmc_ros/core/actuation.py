@@ -1,8 +1,8 @@
 """
 The controller's model of the robot's command path: what a sent command does, and when.
 
-A real robot applies a command late (transport delay: ``delay`` samples between sending
-at sample k and acting from sample k + delay) and follows it through its wheel servos
+A real robot applies a command late (a transport delay of ``delay`` seconds between
+sending at time t and acting from t + delay) and follows it through its wheel servos
 (modelled as a first-order lag of time constant ``lag``, in s, on v and omega). The
 tracking loop uses this model twice:
 
@@ -10,8 +10,12 @@ tracking loop uses this model twice:
   (:meth:`CommandModel.advance`), not by the command sent at its start: with a delay,
   the latter makes the observer learn the delay itself as a disturbance;
 - the pose is predicted over the commands still in flight (:meth:`CommandModel.predict`)
-  and the reference sampled as many samples ahead, so that the law acts on the state
-  its command will meet (a Smith predictor for the transport delay).
+  and the reference sampled ``delay`` ahead, so that the law acts on the state its
+  command will meet (a Smith predictor for the transport delay).
+
+Everything is on the odometry's time (integer ns), not on sample counts: a lost odometry
+sample (no command sent for it) leaves the commands in flight where they were in time,
+and the interval after it is integrated over its true length.
 
 With delay 0 and lag 0 the model is the identity: the observer sees the previous
 command, as in the paper.
@@ -27,31 +31,33 @@ from .model import wrap
 
 class CommandModel:
     """
-    Delay line plus first-order lag.
+    Delay line plus first-order lag, on the odometry's time.
 
     Parameters
     ----------
-    delay : int
-        Transport delay (control samples).
+    delay : float
+        Transport delay from sending a command to its acting (s), >= 0.
     lag : float
         Velocity time constant of the robot's servos (s); 0 = none.
 
     """
 
-    def __init__(self, delay=0, lag=0.0):
-        if int(delay) != delay or delay < 0:
-            raise ValueError(f'delay must be a whole number of samples >= 0, got {delay}')
+    def __init__(self, delay=0.0, lag=0.0):
+        if not delay >= 0.0:
+            raise ValueError(f'delay must be >= 0 s, got {delay}')
         if not lag >= 0.0:
             raise ValueError(f'lag must be >= 0 s, got {lag}')
-        self.delay = int(delay)
+        self.delay = float(delay)
+        self.delay_ns = int(round(self.delay * 1e9))
         self.lag = float(lag)
         self.reset()
 
     def reset(self):
-        """Put the robot at rest: nothing in flight, no velocity."""
-        self.in_flight = collections.deque([np.zeros(2)] * self.delay)
-        self.acting = np.zeros(2)   # command acting over the current interval
-        self.velocity = np.zeros(2)  # modelled (v, omega) at the current sample
+        """Put the robot at rest: nothing in flight, no velocity, no time yet."""
+        self.in_flight = collections.deque()  # (t_ns it acts from, (v, omega))
+        self.acting = np.zeros(2)    # command acting now
+        self.velocity = np.zeros(2)  # modelled (v, omega) now
+        self.t_ns = None             # the time the model stands at
 
     def _evolve(self, u_act, cmd, tau):
         """Return (velocity at the end, mean velocity) over tau with cmd held."""
@@ -62,41 +68,71 @@ class CommandModel:
         mean = cmd + (u_act - cmd) * (self.lag / tau) * (1.0 - a)
         return end, mean
 
-    def advance(self, tau):
-        """
-        Close the interval of length tau (s) that just ended.
+    def _segments(self, t0_ns, t1_ns, queue):
+        """Yield (duration s, command) pieces over [t0, t1], taking due commands from queue."""
+        t, acting = t0_ns, self.acting
+        while queue and queue[0][0] <= t1_ns:
+            t_act, u = queue.popleft()
+            if t_act > t:
+                yield (t_act - t) * 1e-9, acting
+                t = t_act
+            acting = u
+        if t1_ns > t:
+            yield (t1_ns - t) * 1e-9, acting
+        self._last_acting = acting
 
-        Returns the mean (v, omega) that acted over it, shape (2,), for the observer.
+    def advance(self, t_ns):
         """
-        self.velocity, mean = self._evolve(self.velocity, self.acting, tau)
-        return mean
+        Move the model to the odometry stamp t_ns (int ns); the interval since the last.
+
+        Returns the mean (v, omega) that acted over that interval, shape (2,), for the
+        observer (zeros at the first stamp).
+        """
+        if self.t_ns is None or t_ns <= self.t_ns:
+            self.t_ns = t_ns if self.t_ns is None else self.t_ns
+            return self.velocity.copy()
+        total = (t_ns - self.t_ns) * 1e-9
+        acc = np.zeros(2)
+        for dt, cmd in self._segments(self.t_ns, t_ns, self.in_flight):
+            self.velocity, mean = self._evolve(self.velocity, cmd, dt)
+            acc += dt * mean
+        self.acting = self._last_acting
+        self.t_ns = t_ns
+        return acc / total
 
     def send(self, u):
-        """Record the command sent at this sample (after the limits: what really went out)."""
-        self.in_flight.append(np.array([float(u[0]), float(u[1])]))
-        self.acting = self.in_flight.popleft()
+        """Record the command sent now (after the limits: what really went out)."""
+        u = np.array([float(u[0]), float(u[1])])
+        t = 0 if self.t_ns is None else self.t_ns
+        if self.delay_ns == 0:
+            self.in_flight.clear()
+            self.acting = u
+        else:
+            self.in_flight.append((t + self.delay_ns, u))
 
     def hold(self, u):
         """Overwrite everything in flight with u (a stop: zeros went out and will act)."""
-        u = np.array([float(u[0]), float(u[1])])
-        self.in_flight = collections.deque([u.copy() for _ in range(self.delay)])
-        self.acting = u.copy()
+        self.in_flight.clear()
+        self.acting = np.array([float(u[0]), float(u[1])])
 
-    def predict(self, q, f_hat, tau):
+    def predict(self, q, f_hat):
         """
-        Predict the pose when the next command starts acting, delay samples of tau ahead.
+        Predict the pose at the time the next command starts acting, ``delay`` ahead.
 
         Integrates the unicycle with the commands in flight through the lag and f_hat
         (world frame, shape (3,)). Returns q_pred, shape (3,).
         """
         q = np.array(q, dtype=float)
+        if self.delay_ns == 0 or self.t_ns is None:
+            return q
         u_act = self.velocity.copy()
-        for cmd in self.in_flight:
-            u_end, mean = self._evolve(u_act, cmd, tau)
+        queue = collections.deque(self.in_flight)
+        for dt, cmd in self._segments(self.t_ns, self.t_ns + self.delay_ns, queue):
+            u_end, mean = self._evolve(u_act, cmd, dt)
             # Midpoint heading over the step keeps the arc right to second order.
-            th_mid = q[2] + 0.5 * tau * (mean[1] + f_hat[2])
-            q[0] += tau * (mean[0] * math.cos(th_mid) + f_hat[0])
-            q[1] += tau * (mean[0] * math.sin(th_mid) + f_hat[1])
-            q[2] = wrap(q[2] + tau * (mean[1] + f_hat[2]))
+            th_mid = q[2] + 0.5 * dt * (mean[1] + f_hat[2])
+            q[0] += dt * (mean[0] * math.cos(th_mid) + f_hat[0])
+            q[1] += dt * (mean[0] * math.sin(th_mid) + f_hat[1])
+            q[2] = wrap(q[2] + dt * (mean[1] + f_hat[2]))
             u_act = u_end
         return q

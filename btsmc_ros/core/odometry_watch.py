@@ -19,11 +19,24 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .tracking import stamp_check
-
 COUNTS = ('nonfinite_odom', 'wrong_frame', 'stamp_not_advancing', 'late_dropped',
           'time_jumps', 'gaps', 'timeouts')
 LATE = 'late odometry sample (older than the newest): dropped, the last command stands'
+
+
+def stamp_check(last, t, limit):
+    """
+    Classify the stamp t against the previous one, last (None before the first sample).
+
+    Returns 'ok'; 'backwards' for t <= last within ``limit`` (refused); 'jump' for a jump
+    back further than limit (time itself restarted); 'gap' for a step forward larger than
+    limit. Any unit, the same for all three (s, or integer ns for exact comparisons).
+    """
+    if last is None:
+        return 'ok'
+    if t <= last:
+        return 'backwards' if last - t <= limit else 'jump'
+    return 'gap' if t - last > limit else 'ok'
 
 
 class Arrival(NamedTuple):
@@ -113,6 +126,11 @@ class OdometryWatch:
             self.stale = True
             self.counts['timeouts'] += 1
         return age, first
+
+    def take_over(self, old):
+        """Carry on from the watch ``old`` (rebuilt for new parameters): stamps, counts."""
+        self.counts = old.counts
+        self.last_ns, self.last_rx, self.stale = old.last_ns, old.last_rx, old.stale
 
     def clock_jumped(self):
         """Forget what arrived before: the node clock went back."""

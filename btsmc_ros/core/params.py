@@ -158,9 +158,9 @@ SPECS = {p.name: p for p in [
     _p('limits.a_max', 'float', 'max |dv/dt| (m/s^2), 0 = none', 0.0, 1e4),
     _p('limits.alpha_max', 'float', 'max |domega/dt| (rad/s^2), 0 = none', 0.0, 1e4),
     # The robot's command path as the controller models it (actuation.py).
-    _p('compensation.delay', 'float', 'transport delay of cmd_vel to the wheels (s), '
-       'rounded to whole odometry periods of 1/expected_rate: the observer uses the command '
-       'that acted, the pose is predicted over the commands in flight', 0.0, 10.0),
+    _p('compensation.delay', 'float', 'transport delay of cmd_vel to the wheels (s): '
+       'the observer uses the command that acted, the pose is predicted over the commands '
+       'in flight', 0.0, 10.0),
     _p('compensation.lag', 'float', "velocity time constant of the robot's servos (s), "
        'for the same model; 0 = none', 0.0, 10.0),
     # Controller choice (baselines) and Kanayama gains.
@@ -216,6 +216,25 @@ SPECS = {p.name: p for p in [
     _p('sim.max_step', 'float', 'largest plant integration sub-step (s)', 1e-6, 1.0),
     _p('sim.odom_noise_std', 'float[3]', 'odometry noise std [m, m, rad]', 0.0, 1e3),
     _p('sim.seed', 'int', 'seed for odometry noise', 0, 2**31 - 1),
+    # A lossy odometry link (faults.py), for sim_robot and the offline simulation.
+    _p('faults.drop', 'float', 'probability that an odometry sample is lost', 0.0, 1.0,
+       default=0.0),
+    _p('faults.drop_window', 'float[2]', '[start, end) of the losses (s)', 0.0, 1e9,
+       default=[0.0, 1e9]),
+    _p('faults.jitter', 'float', 'largest extra delay of an odometry sample (s, uniform): '
+       'samples overtake each other', 0.0, 10.0, default=0.0),
+    _p('faults.jitter_window', 'float[2]', '[start, end) of the jitter (s)', 0.0, 1e9,
+       default=[0.0, 1e9]),
+    _p('faults.duplicate', 'float', 'probability that an odometry sample arrives twice',
+       0.0, 1.0, default=0.0),
+    _p('faults.duplicate_window', 'float[2]', '[start, end) of the duplicates (s)', 0.0,
+       1e9, default=[0.0, 1e9]),
+    _p('faults.blackout_at', 'float', 'start of an odometry blackout (s); negative: none',
+       -1.0, 1e9, default=-1.0),
+    _p('faults.blackout_for', 'float', 'length of the blackout (s)', 0.0, 1e9, default=0.0),
+    _p('faults.reset_at', 'float', 'time the published pose restarts at zero, as a '
+       'restarted diff_drive_controller does (s); negative: never', -1.0, 1e9,
+       default=-1.0),
     # Simulated robot (robots.py): the paper's unicycle or a wheel-level diff drive.
     _p('robot.model', 'str', 'simulated robot', choices=('unicycle', 'diff_drive')),
     _p('robot.delay', 'int', 'transport delay of commands (control samples)', 0, 100),
@@ -274,6 +293,14 @@ SPECS = {p.name: p for p in [
        1e-3, 1e3, default=0.1),
     _p('odom_timeout', 'float', 'odometry older than this (s, node clock) stops the robot',
        1e-3, 60.0, default=0.5),
+    _p('odom_jump.action', 'str', 'odometry that jumps further than the robot can move (a '
+       'reset): reanchor keeps the trajectory on the same physical path, stop sends zero '
+       'until ~/reset (an external reference always stops)', choices=('reanchor', 'stop'),
+       default='reanchor'),
+    _p('odom_jump.distance', 'float', 'position change beyond the modelled motion and the '
+       'limits that counts as a jump (m)', POS, 1e6, default=0.2),
+    _p('odom_jump.angle', 'float', 'heading change beyond the modelled motion and the limits '
+       'that counts as a jump (rad)', POS, 2 * math.pi, default=0.5),
     _p('input_wait', 'float', 'longest wait (s, wall) for the estimate or reference that '
        'matches an odometry stamp before the latest one is used', 0.0, 10.0, default=0.05),
     _p('expected_rate', 'float', 'odometry rate the controller expects (Hz): tau of the first '

@@ -14,9 +14,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import factory
+from .faults import OdometryLink
 from .metrics import compute_metrics
 from .model import wrap_angle
-from .tracking import TrackingLoop
+from .tracking import Step, TrackingLoop
 
 DIVERGED_ERROR = 1e3  # m or rad: a run past this is reported as diverged and stopped
 
@@ -108,28 +109,51 @@ def simulate(params, progress=None):
     q = robot.q.copy()
     diverged = False
     k = 0
+    link = OdometryLink(p, np.random.default_rng([p['sim.seed'], 1]))
+    u = (0.0, 0.0)  # the command the robot holds
+    st = None
+    f_hat = np.zeros(3)
     for k in range(n):
         t = ts[k]
+        now = int(round(t * 1e9))
         qm = q + rng.normal(0.0, noise_std) if use_noise else q
         if use_noise:
             qm[2] = wrap_angle(qm[2])
-        st = loop.step(t, qm)
-        out = st.out
+        if link.active:
+            link.send(now, qm)
+            arrivals = link.deliver(now)
+        else:
+            arrivals = [(now, qm)]
+        stepped = None
+        for stamp, qa in arrivals:
+            a = loop.arrive(stamp, qa, now_ns=now)
+            if a.action == 'refuse':
+                stepped = Step(0.0, 0.0, a.why)
+            elif a.action == 'step':
+                stepped = loop.step_ns(stamp, qa)
+            # 'drop': the last command stands; 'same': answered as before
+        if stepped is not None:
+            st = stepped
+            u = (st.v, st.omega)
+            f_hat = st.f_hat if st.f_hat is not None else f_hat
+        elif loop.overdue(now) is not None:
+            u = (0.0, 0.0)
+        out = st.out if st is not None else None
         # On the loop's time base: a path's time starts once the robot faces it.
         r = loop.ref.sample(t - (loop.origin or 0.0))
-        cols['q'][k], cols['q_meas'][k], cols['f_hat'][k] = q, qm, st.f_hat
+        cols['q'][k], cols['q_meas'][k], cols['f_hat'][k] = q, qm, f_hat
         refp[k], heading[k] = r.pos, r.heading
-        v_arr[k], w_arr[k] = st.v, st.omega
+        v_arr[k], w_arr[k] = u
         if out is not None:
             cols['K'][k], cols['phase'][k], theta_d[k] = out.K, out.phase, out.theta_d
             limited[k] = out.clipped
         health[k] = loop.health.level
         # At a path's goal the loop holds the robot at rest: that is an ending, not a fault.
-        if (not st.ok and st.status != 'goal reached') or np.any(
+        if (stepped is not None and not st.ok and st.status != 'goal reached') or np.any(
                 np.abs(q[:2] - r.pos) > DIVERGED_ERROR):
             diverged = True
             break
-        q = robot.step(t, (st.v, st.omega), tau)
+        q = robot.step(t, u, tau)
         if progress is not None and k % 1000 == 0:
             progress(k / n)
     m = k + 1

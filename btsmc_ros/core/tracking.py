@@ -31,17 +31,18 @@ import numpy as np
 from . import factory
 from .actuation import CommandModel
 from .barrier_gain import PHASE_NAMES
-from .health import Health, OK, WARN
+from .health import ERROR, Health, OK, WARN
 from .model import wrap
 from .observer import NullObserver
+from .odometry_watch import OdometryWatch
+from .pose_jump import Anchor, moved
 from .references import ReferenceSample
 
 TURNING = 'turning to the goal heading'
 ALIGNING = 'turning to the path'
 TURN_GAIN = 2.0  # 1/s: heading error to turn rate at the goal
 LATE = 'late sample dropped'
-COUNTERS = ('nonfinite_odom', 'stamp_not_advancing', 'late_dropped', 'time_jumps', 'gaps',
-            'nonfinite_cmd', 'observer_resets', 'disabled_steps', 'steps')
+COUNTERS = ('pose_jumps', 'nonfinite_cmd', 'observer_resets', 'disabled_steps', 'steps')
 
 
 @dataclass
@@ -59,26 +60,6 @@ class Step:
     def ok(self):
         """Tell whether this command is to be sent (the law's, or a turn at the goal)."""
         return self.status in ('ok', TURNING, ALIGNING)
-
-
-def stamp_check(last, t, limit):
-    """
-    Classify the stamp t against the previous one, last (None before the first sample).
-
-    Returns 'ok'; 'backwards' for t <= last within ``limit`` (refused); 'jump' for a jump
-    back further than limit (time itself restarted); 'gap' for a step forward larger than
-    limit. Any unit, the same for all three (s, or integer ns for exact comparisons).
-    """
-    if last is None:
-        return 'ok'
-    if t <= last:
-        return 'backwards' if last - t <= limit else 'jump'
-    return 'gap' if t - last > limit else 'ok'
-
-
-def delay_samples(p):
-    """compensation.delay (s) in whole odometry periods of 1 / expected_rate."""
-    return int(round(p['compensation.delay'] * p['expected_rate']))
 
 
 def shifted(ref, h):
@@ -111,7 +92,12 @@ class TrackingLoop:
         self.ctl = factory.make_controller(p)
         self.obs = factory.make_observer(p) if observer else NullObserver()
         self.ref = factory.make_reference(p)
-        self.model = CommandModel(delay_samples(p), p['compensation.lag'])
+        self.model = CommandModel(p['compensation.delay'], p['compensation.lag'])
+        self.watch = OdometryWatch(p['frame_id'], p['odom_timeout'])
+        self.anchor = Anchor(p['odom_jump.distance'], p['odom_jump.angle'])
+        self.q_prev = None         # the last pose stepped, in the loop's frame
+        self.jump_stopped = None   # why, while stopped after a pose jump
+        self.last_step = None
         self.health = Health(p['gain.eps'], p['diagnostics.band_time'],
                              p['diagnostics.limited_share'], p['diagnostics.error_limit'])
         self.counts = dict.fromkeys(COUNTERS, 0)
@@ -121,7 +107,7 @@ class TrackingLoop:
         self.use_estimate = p['control.state'] == 'estimate'
         # Constant for the loop's life: the cap health compares each gain with.
         self.gain_cap = min((g.K_max for g in self.ctl.gains), default=math.inf)
-        self.events = []  # why of each clean start since the caller last looked
+        self.events = []  # (health level, text) to log, since the caller last looked
         self.goal_reached = False
         # A path's first heading, until turned to (or not needed): see _aligning.
         self.align = getattr(self.ref, 'start_heading', None)
@@ -129,7 +115,12 @@ class TrackingLoop:
 
     # -- state -----------------------------------------------------------------------------
     def clean_start(self, why, restart_reference=False):
-        """Reset gains, observer, command model and health; optionally restart time."""
+        """
+        Reset gains, observer, command model and health; optionally restart time.
+
+        With time restarted (a replay that loops, a /clock reset) the odometry frame is
+        taken as it comes again (no anchor, no pose to check a jump against).
+        """
         self.ctl.reset()
         self.obs.reset()
         self.model.reset()
@@ -137,7 +128,16 @@ class TrackingLoop:
         self.last_t = None
         if restart_reference:
             self.origin = None
-        self.events.append(why)
+            self.anchor.reset()
+            self.q_prev = None
+        self.events.append((OK, f'{why}: resuming from a clean state (gains, observer reset)'))
+
+    def reset(self, why='reset requested'):
+        """Start clean on the operator's request (~/reset), ending a stop after a jump."""
+        self.clean_start(why)
+        self.jump_stopped = None
+        self.anchor.reset()
+        self.q_prev = None
 
     def set_enabled(self, enabled):
         """Enable or disable; disabling sends zero from the next sample on."""
@@ -156,40 +156,96 @@ class TrackingLoop:
         self.ctl.hold(0.0, 0.0)
 
     def _refuse(self, status, counter):
-        self.counts[counter] += 1
+        if counter:
+            self.counts[counter] += 1
         self.stopped()
         return Step(0.0, 0.0, status)
 
     # -- the step ----------------------------------------------------------------------------
+    def arrive(self, t_ns, q, frame_id=None, now_ns=None, answered=True):
+        """
+        Classify an odometry sample as it arrives (odometry_watch.py); return the Arrival.
+
+        ``t_ns`` the stamp (int ns), ``q`` = [x, y, theta], ``frame_id`` its frame (None:
+        the expected one), ``now_ns`` the clock at arrival (None: the stamp). A 'step'
+        that asks for a clean start has had it here (see :attr:`events`).
+        """
+        a = self.watch.arrive(t_ns, q, self.watch.frame_id if frame_id is None else frame_id,
+                              t_ns if now_ns is None else now_ns, answered)
+        if a.action == 'refuse':
+            self.stopped()
+        elif a.clean:
+            self.clean_start(a.clean, a.restart)
+        return a
+
+    def overdue(self, now_ns):
+        """
+        Check for silence past odom_timeout at now_ns; return (age s, first) or None.
+
+        When overdue the robot is to be stopped: the loop takes it that zero went out.
+        """
+        late = self.watch.overdue(now_ns)
+        if late is not None:
+            self.stopped()
+        return late
+
     def step(self, t, q, f_hat=None, ref=None):
         """
-        Process the odometry sample q = [x, y, theta] (m, m, rad) stamped t (s).
+        Check and process the odometry sample q = [x, y, theta] (m, m, rad) stamped t (s).
 
+        The offline form of :meth:`arrive` then :meth:`step_ns` (clock = the stamp).
         ``f_hat`` (3,) from an observer node, when there is one; ``ref`` a ReferenceSample
-        at time t from a reference node, when there is one. Returns a Step.
+        at time t from a reference node, when there is one. Returns a Step: a refused
+        sample gives zero, a late one the last command (status LATE), a resend the last
+        answer.
         """
-        p = self.p
-        q = np.asarray(q, dtype=float)
-        if not np.all(np.isfinite(q)) or not math.isfinite(t):
-            return self._refuse('non-finite odometry', 'nonfinite_odom')
-        kind = stamp_check(self.last_t, t, p['odom_timeout'])
-        if kind == 'backwards':
-            if t == self.last_t:
-                return self._refuse('odometry stamp did not advance', 'stamp_not_advancing')
-            self.counts['late_dropped'] += 1
+        if not math.isfinite(t):
+            return self._refuse('non-finite odometry stamp', None)
+        t_ns = int(round(t * 1e9))
+        a = self.arrive(t_ns, q, answered=self.last_step is not None)
+        if a.action == 'refuse':
+            return Step(0.0, 0.0, a.why)
+        if a.action == 'drop':
             return Step(self.ctl.v_prev, self.ctl.omega_prev, LATE)
-        if kind == 'jump':
-            self.counts['time_jumps'] += 1
-            self.clean_start(f'time jumped back {self.last_t - t:.3f} s',
-                             restart_reference=True)
-        elif kind == 'gap':
-            self.counts['gaps'] += 1
-            self.clean_start(f'odometry gap of {t - self.last_t:.3f} s')
+        if a.action == 'same':
+            return self.last_step
+        return self.step_ns(t_ns, q, f_hat, ref)
+
+    def step_ns(self, t_ns, q, f_hat=None, ref=None):
+        """
+        Process an odometry sample that :meth:`arrive` said to step; return a Step.
+
+        ``t_ns`` its stamp (int ns), the rest as :meth:`step`.
+        """
+        st = self._step(t_ns, np.asarray(q, dtype=float), f_hat, ref)
+        self.last_step = st
+        return st
+
+    def _step(self, t_ns, q_odom, f_hat, ref):
+        p = self.p
+        self.watch.last_ns = t_ns
+        t = t_ns * 1e-9
         if self.origin is None:
             self.origin = t
         tau = 1.0 / p['expected_rate'] if self.last_t is None else t - self.last_t
         self.last_t = t
-        acted = self.model.advance(tau)
+        if self.jump_stopped is not None:
+            return self._refuse(self.jump_stopped, None)
+        acted = self.model.advance(t_ns)
+        q = self.anchor.into(q_odom)
+        if self.q_prev is not None:
+            # Beyond the model the robot may have moved as far as its limits or the
+            # command allow (a gap after a time-out, a command it did not follow).
+            expected = moved(self.q_prev, acted, tau)
+            lim = self.ctl.limits
+            jump = self.anchor.jump(q, expected, max(lim.v_max, abs(acted[0])) * tau,
+                                    max(lim.omega_max, abs(acted[1])) * tau)
+            if jump[0] or jump[1]:
+                turned = self._jumped(jump, q_odom, expected, ref is not None)
+                if turned is not None:
+                    return turned
+                q = expected
+        self.q_prev = q
         if tau > p['observer.max_tau'] and self.obs.samples:
             self.counts['observer_resets'] += 1
             self.obs.reset()
@@ -206,11 +262,11 @@ class TrackingLoop:
             turn = self._aligning(t, q, tau, f_hat)
             if turn is not None:
                 return turn
-        horizon = self.model.delay * tau
+        horizon = self.model.delay
         q_ctl = q
         if self.use_estimate and self.obs.samples > 1:
             q_ctl = self.obs.estimate(p['control.blend'], p['control.heading_blend'])
-        q_pred = self.model.predict(q_ctl, f_hat, tau)
+        q_pred = self.model.predict(q_ctl, f_hat)
         if ref is None:
             r = self.ref.sample(t - self.origin + horizon)
         else:
@@ -236,6 +292,32 @@ class TrackingLoop:
         self.counts['steps'] += 1
         self.health.update(t, out.s, out.clipped, out.K, self.gain_cap)
         return Step(out.v, out.omega, 'ok', out, f_hat, r)
+
+    def refuse_ns(self, t_ns, why):
+        """Answer the sample stamped t_ns with zero for a reason of the caller's; a Step."""
+        self.watch.last_ns = t_ns
+        st = self._refuse(why, None)
+        self.last_step = st
+        return st
+
+    def _jumped(self, jump, q_odom, expected, external):
+        """
+        Take up a pose jump of (m, rad): re-anchor (None: go on) or stop (the Step).
+
+        An external reference is in the odometry frame as published: nothing to re-anchor.
+        """
+        self.counts['pose_jumps'] += 1
+        size = f'odometry jumped {jump[0]:.3f} m, {jump[1]:.3f} rad'
+        if self.p['odom_jump.action'] == 'reanchor' and not external:
+            self.anchor.take_up(q_odom, expected)
+            self.events.append((WARN, f'{size} (an odometry reset?): trajectory '
+                                're-anchored, the same physical path'))
+            return None
+        self.jump_stopped = f'{size}: stopped until ~/reset'
+        self.events.append((ERROR, f'{self.jump_stopped} (odom_jump.action '
+                            f'{self.p["odom_jump.action"]}'
+                            f'{", reference from a topic" if external else ""})'))
+        return self._refuse(self.jump_stopped, None)
 
     def _at_goal(self, t, q, tau, omega_sent):
         """
@@ -308,7 +390,16 @@ class TrackingLoop:
         return v, omega
 
     def set_reference(self, reference, t=None):
-        """Follow a new reference (a path) from time t (s; None: the next sample)."""
+        """
+        Follow a new reference (a path) from time t (s; None: the next sample).
+
+        A path comes in the odometry frame as it is now: an anchor taken up before is
+        dropped (the loop's frame becomes the odometry frame again).
+        """
+        if not self.anchor.identity:
+            self.anchor.reset()
+            self.q_prev = None
+            self.obs.reset()
         self.ref = reference
         self.origin = t
         self.goal_reached = False
@@ -339,7 +430,8 @@ class TrackingLoop:
         last ControlOutput, for the per-channel phase, gain and |s|/eps.
         """
         ctl, h = self.ctl, self.health
-        vals = {f'loop_{k}': str(v) for k, v in self.counts.items()}
+        vals = {k: str(v) for k, v in self.watch.counts.items()}
+        vals.update({f'loop_{k}': str(v) for k, v in self.counts.items()})
         vals.update(gain_caps=str(ctl.gain_caps), barrier_exits=str(ctl.barrier_exits),
                     velocity_clips=str(ctl.clips), position_error_m=f'{h.position_error:.4f}',
                     limited_share_1s=f'{h.share:.2f}', tracking=h.message)
@@ -358,6 +450,8 @@ class TrackingLoop:
 
     def status(self):
         """Return (level, message) of a running loop: health.OK/WARN/ERROR and why."""
+        if self.jump_stopped is not None:
+            return ERROR, self.jump_stopped
         if not self.enabled:
             return WARN, 'disabled'
         if getattr(self.ref, 'empty', False):

@@ -35,10 +35,9 @@ from .convert import cmd_vel, cmd_vel_type, odom_state, reference_sample
 from .plan_input import PlanInput
 from ..core.controller import STATE_FIELDS
 from ..core.health import LEVEL_NAMES
-from ..core.odometry_watch import OdometryWatch
 from ..core.params import CONTROL_TUNING, TRAJECTORY
 from ..core.step_stats import StepStats
-from ..core.tracking import LATE, TrackingLoop
+from ..core.tracking import TrackingLoop
 
 COUNTS = ('invalid_odom', 'nonfinite_cmd', 'stale_reference', 'steps')
 QUIET = ('disabled', 'waiting for a path', 'goal reached')  # zero sent, nothing wrong
@@ -50,15 +49,16 @@ class ControllerNode(BtsmcNode):
         'observer.source', 'observer.max_tau', 'reference.source', 'odom_timeout',
         'input_wait', 'expected_rate', 'diagnostics_period', 'diagnostics.band_time',
         'diagnostics.limited_share', 'diagnostics.error_limit', 'frame_id', 'child_frame_id',
-        'cmd_vel_stamped', 'publish_state')
+        'cmd_vel_stamped', 'publish_state', 'odom_jump.action', 'odom_jump.distance',
+        'odom_jump.angle')
     DIAGNOSTIC_NAME = 'barrier SMC'
 
     def __init__(self, **kwargs):
         super().__init__('controller', **kwargs)
         self.counts = dict.fromkeys(COUNTS, 0)
         self.enabled = True
+        self.loop = None
         self._build()
-        self.watch = OdometryWatch(self.p['frame_id'], self.p['odom_timeout'])
         self.odom_msg = self.out = self.last_cmd = None
         self.stats = StepStats()
         # qos_overrides./cmd_vel.publisher.* sets the command's QoS from a params file.
@@ -83,8 +83,11 @@ class ControllerNode(BtsmcNode):
         self.start_diagnostics(self.p['diagnostics_period'])
 
     def _build(self):
+        old = self.loop
         self.loop = TrackingLoop(self.p, observer=self.p['observer.source'] != 'none')
         self.loop.set_enabled(self.enabled)
+        if old is not None:  # what arrived (and the counts) outlive a parameter change
+            self.loop.watch.take_over(old.watch)
 
     def on_parameters_changed(self, names):
         self._build()
@@ -92,7 +95,7 @@ class ControllerNode(BtsmcNode):
 
     # -- inputs --------------------------------------------------------------------------
     def _on_path(self, msg, path):
-        last = self.watch.last_ns
+        last = self.loop.watch.last_ns
         self.loop.set_reference(path, None if last is None else last * 1e-9)
         ref = self.loop.ref
         self.get_logger().info(
@@ -104,47 +107,51 @@ class ControllerNode(BtsmcNode):
         self.odom_msg = msg
         if self.plan is not None:
             self.plan.odometry(msg)
-        a = self.watch.arrive(msg.stamp_ns, q, msg.frame_id,
-                              self.get_clock().now().nanoseconds, self.last_cmd is not None)
+        a = self.loop.arrive(msg.stamp_ns, q, msg.frame_id,
+                             self.get_clock().now().nanoseconds, self.last_cmd is not None)
         if a.action == 'refuse':
-            self._reject(a.why, None)
+            self._reject(a.why)
         elif a.action == 'drop':
             self.get_logger().info(a.why, throttle_duration_sec=5.0)
         elif a.action == 'same':  # a lockstep resend: the same answer, nothing recomputed
             self.cmd_pub.publish(self.last_cmd)
         elif a.clean:  # at arrival, so the matcher's stores are reset with the loop
-            self._clean_start(a.clean, a.restart)
+            self.inputs.match.clear(forget_latest=a.restart)
+            self._log_events()
         return a.action == 'step'
 
     def _reject(self, why, counter='invalid_odom'):
-        if counter:
-            self.counts[counter] += 1
+        """Zero for a sample refused on arrival (the loop has stopped already)."""
+        self.counts[counter] += 1
         self.get_logger().warn(f'{why}: zero velocity', throttle_duration_sec=1.0)
-        self.loop.stopped()
-        if self.watch.last_ns is not None:
+        if self.loop.watch.last_ns is not None:
             self._publish_cmd(0.0, 0.0, self.get_clock().now().nanoseconds)
+
+    def _log_events(self):
+        for level, text in self.loop.events:
+            log_at(self.get_logger(), level, text)
+        self.loop.events.clear()
 
     # -- the control step ----------------------------------------------------------------
     def _compute(self, t_ns, q, f_ext, rmsg):
-        self.watch.last_ns = t_ns
         ref_ext = None
         match = self.inputs.match
         if match.need_estimate and f_ext is None:
             f_ext = np.zeros(3)  # no estimate yet: none
         if match.need_reference:
+            why, counter = None, 'stale_reference'
             if rmsg is None:
-                return self._reject('no reference received yet')
-            if abs(rmsg.stamp_ns - t_ns) * 1e-9 > self.p['odom_timeout']:
-                return self._reject('reference is stale', 'stale_reference')
+                why, counter = 'no reference received yet', 'invalid_odom'
+            elif abs(rmsg.stamp_ns - t_ns) * 1e-9 > self.p['odom_timeout']:
+                why = 'reference is stale'
+            if why:
+                self.loop.refuse_ns(t_ns, why)
+                return self._reject(why, counter)
             ref_ext = reference_sample(rmsg, t_ns)
-        step = self.loop.step(t_ns * 1e-9, q, f_ext, ref_ext)
-        for why in self.loop.events:
-            self.get_logger().info(f'{why}: resuming from a clean state (gains, observer reset)')
-        self.loop.events.clear()
+        step = self.loop.step_ns(t_ns, q, f_ext, ref_ext)
+        self._log_events()
         if self.plan is not None:
             self.plan.announce(self.loop.goal_reached)
-        if step.status == LATE:  # the watch drops these first; the last command stands
-            return None
         if not step.ok:
             if step.status == 'non-finite command':
                 self.counts['nonfinite_cmd'] += 1
@@ -172,30 +179,26 @@ class ControllerNode(BtsmcNode):
                                 self.p['child_frame_id'], self.cmd_msg)
         self.cmd_pub.publish(self.last_cmd)
 
-    def _clean_start(self, why, restart_reference=False):
-        self.loop.clean_start(why, restart_reference)
-        self.loop.events.clear()
-        self.watch.last_ns = None
-        self.inputs.match.clear(forget_latest=restart_reference)
-        self.get_logger().info(f'{why}: resuming from a clean state (gains, observer reset)')
-
     def on_time_jump(self, delta_ns):
         if delta_ns < 0:
-            self.watch.clock_jumped()
-            self._clean_start(f'clock jumped back {-delta_ns * 1e-9:.3f} s', True)
+            self.loop.watch.clock_jumped()
+            self.loop.clean_start(f'clock jumped back {-delta_ns * 1e-9:.3f} s', True)
+            self.inputs.match.clear(forget_latest=True)
+            self._log_events()
 
     def _check_timeout(self):
-        late = self.watch.overdue(self.get_clock().now().nanoseconds)
+        late = self.loop.overdue(self.get_clock().now().nanoseconds)
         if late is not None:  # (never had odometry: publish nothing)
             if late[1]:
                 self.get_logger().warn(f'no odometry for {late[0]:.2f} s (odom_timeout '
                                        f'{self.p["odom_timeout"]} s): zero velocity')
-            self.loop.stopped()
             self._publish_cmd(0.0, 0.0, self.get_clock().now().nanoseconds)
 
     # -- services and diagnostics ---------------------------------------------------------
     def _on_reset(self, request, response):
-        self._clean_start('reset requested')
+        self.loop.reset('reset requested')
+        self.inputs.match.clear()
+        self._log_events()
         response.success, response.message = True, 'gains and observer reset'
         return response
 
@@ -210,15 +213,16 @@ class ControllerNode(BtsmcNode):
         return response
 
     def diagnostic_status(self):
-        counts = {**self.watch.counts, **self.counts, 'input_waits': self.inputs.waits}
+        counts = {**self.counts, 'input_waits': self.inputs.waits}
         vals = {k: str(v) for k, v in counts.items()}
         vals.update(self.stats.values(self.get_clock().now().nanoseconds))
         vals.update(enabled=str(self.enabled), **self.inputs.sources())
         q = None if self.odom_msg is None else odom_state(self.odom_msg)
         vals.update(self.loop.diagnostic_values(q, self.out))
-        if self.watch.stale:
+        watch = self.loop.watch
+        if watch.stale:
             return DiagnosticStatus.ERROR, 'odometry timed out: stopped', vals
-        if self.watch.last_rx is None:
+        if watch.last_rx is None:
             return DiagnosticStatus.WARN, 'waiting for odometry', vals
         level, message = self.loop.status()
         return LEVELS[level], message, vals

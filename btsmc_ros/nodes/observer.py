@@ -6,9 +6,10 @@ linear.y = f2_hat, angular.z = f3_hat), stamped with the odometry sample it belo
 and `state_estimate` (nav_msgs/Odometry, q_hat).
 
 Sampling interval: tau is taken from consecutive odometry stamps, so jitter and dropped
-samples enter the prediction as they happened. A repeated stamp is answered with the same
-estimate again; an older stamp is dropped (counted); a gap above observer.max_tau resets
-the observer (it re-learns from zero).
+samples enter the prediction as they happened. Odometry is checked as the controller
+checks it (core/odometry_watch.py): a repeated stamp is answered with the same estimate
+again; a non-finite pose, another frame or an older stamp is dropped (counted); a gap
+above observer.max_tau resets the observer (it re-learns from zero).
 
 Command: the prediction over [t_k, t_k+1] needs the command computed from sample k. The
 controller answers each estimate with one cmd_vel, so sample k+1 is processed once a
@@ -23,7 +24,6 @@ import math
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
-import numpy as np
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run, STEADY
@@ -31,8 +31,8 @@ from .convert import cmd_vel_type, fill_pose, fill_rates, odom_state, set_stamp
 from .wire import subscribe
 from ..core import factory
 from ..core.matching import Held, StampStore
+from ..core.odometry_watch import OdometryWatch
 from ..core.params import OBSERVER_TUNING
-from ..core.tracking import stamp_check
 
 
 class ObserverNode(BtsmcNode):
@@ -47,6 +47,7 @@ class ObserverNode(BtsmcNode):
         self.cmd_since_estimate = True
         self.held = Held()
         self.last_ns = None
+        self.watch = OdometryWatch(self.p['frame_id'], self.p['observer.max_tau'])
         self.cmds = StampStore()
         self.last_estimate = None
         self.dropped = 0
@@ -72,7 +73,8 @@ class ObserverNode(BtsmcNode):
     def diagnostic_status(self):
         f = self.last_estimate.twist if self.last_estimate is not None else None
         vals = {'type': self.p['observer.type'], 'samples': self.samples,
-                'dropped': self.dropped, 'resets': self.resets}
+                'dropped': self.dropped, 'resets': self.resets,
+                **{k: v for k, v in self.watch.counts.items() if k != 'timeouts'}}
         if f is not None:
             vals.update(f1_hat=f'{f.linear.x:.4g}', f2_hat=f'{f.linear.y:.4g}',
                         f3_hat=f'{f.angular.z:.4g}')
@@ -81,14 +83,14 @@ class ObserverNode(BtsmcNode):
 
     def on_parameters_changed(self, names):
         self.obs = factory.make_observer(self.p)
-        self.last_ns = None
+        self.last_ns = self.watch.last_ns = None
         self.get_logger().info(f'observer rebuilt for {names}: re-learning from zero')
 
     def on_time_jump(self, delta_ns):
         if delta_ns < 0:
             self.resets += 1
             self.obs.reset()
-            self.last_ns = None
+            self.last_ns = self.watch.last_ns = None
             self.cmds.clear()
             self.cmd_since_estimate = True
             self.held.release()
@@ -131,29 +133,26 @@ class ObserverNode(BtsmcNode):
         self.wait_timer.cancel()
         q = odom_state(msg)
         t_ns = msg.stamp_ns
-        if not np.all(np.isfinite(q)):
-            self.dropped += 1
-            self.get_logger().warn('non-finite odometry dropped', throttle_duration_sec=1.0)
-            return
-        if t_ns == self.last_ns and self.last_estimate is not None:
-            # The same sample again (lockstep resend): answer it the same way.
+        # The controller's validity policy (core/odometry_watch.py); a gap longer than
+        # observer.max_tau restarts the observer (its discrete update needs L tau < 2).
+        a = self.watch.arrive(t_ns, q, msg.frame_id, t_ns, self.last_estimate is not None)
+        if a.action == 'same':  # the same sample again (lockstep resend): the same answer
             self.est_pub.publish(self.last_estimate)
             return
-        kind = stamp_check(self.last_ns, t_ns, int(self.p['observer.max_tau'] * 1e9))
-        if kind == 'jump':
+        if a.action != 'step':
+            self.dropped += 1
+            self.get_logger().warn(f'{a.why}: sample dropped', throttle_duration_sec=1.0)
+            return
+        if a.restart:
             # Far back: time jumped (a replay that loops, a /clock reset). Start again.
             self.on_time_jump(t_ns - self.last_ns)
-        elif kind == 'backwards':
-            self.dropped += 1
-            self.get_logger().warn('odometry stamp did not advance: sample dropped',
-                                   throttle_duration_sec=1.0)
-            return
-        tau = 0.0 if self.last_ns is None else (t_ns - self.last_ns) * 1e-9
-        if kind == 'gap':
+        elif a.clean:
             self.resets += 1
             self.obs.reset()
-            self.get_logger().warn(f'odometry gap {tau:.3f} s > observer.max_tau: reset',
+            self.get_logger().warn(f'{a.clean} > observer.max_tau: reset',
                                    throttle_duration_sec=1.0)
+        tau = 0.0 if self.last_ns is None else (t_ns - self.last_ns) * 1e-9
+        self.watch.last_ns = t_ns
         prev, self.last_ns = self.last_ns, t_ns
         # The command held since the previous sample: the one stamped with it, if stamped.
         u = self.cmds.take(prev, self.u) if self.p['cmd_vel_stamped'] else self.u

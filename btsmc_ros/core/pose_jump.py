@@ -1,0 +1,95 @@
+"""
+Odometry that jumps: a restarted diff_drive_controller or a re-initialised EKF. No ROS.
+
+By REP-105 the odom frame is continuous, so a pose that moves further between two
+samples than the robot can (the motion the command model says acted, plus a margin for
+noise and pushes) is not motion: the frame itself was reset or corrected. The tracking
+loop then either re-anchors, keeping its trajectory on the same physical path, or stops.
+
+The loop's own frame is the odometry frame as it was at the first sample; ``Anchor`` is
+the rigid transform (SE(2)) from the odometry frame now into it, identity until a jump.
+"""
+
+import math
+
+import numpy as np
+
+from .model import wrap
+
+
+def compose(a, b):
+    """Return the SE(2) pose a * b (b expressed in a's frame, then a applied); shape (3,)."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1],
+                     wrap(a[2] + b[2])])
+
+
+def inverse(a):
+    """Return the SE(2) inverse of the pose a; shape (3,)."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return np.array([-c * a[0] - s * a[1], s * a[0] - c * a[1], wrap(-a[2])])
+
+
+def moved(q_prev, mean_velocity, tau):
+    """Return the pose q_prev (3,) moved for tau (s) at the mean body velocity (v, omega)."""
+    v, w = float(mean_velocity[0]), float(mean_velocity[1])
+    th = q_prev[2] + 0.5 * tau * w
+    return np.array([q_prev[0] + tau * v * math.cos(th), q_prev[1] + tau * v * math.sin(th),
+                     wrap(q_prev[2] + tau * w)])
+
+
+class Anchor:
+    """
+    The transform from the odometry frame into the loop's frame, and the jump check.
+
+    Parameters
+    ----------
+    distance : float
+        Largest position change beyond the modelled motion that is still motion (m).
+    angle : float
+        Same for the heading (rad).
+
+    """
+
+    def __init__(self, distance, angle):
+        self.distance = float(distance)
+        self.angle = float(angle)
+        self.reset()
+
+    def reset(self):
+        """Back to the identity: the odometry frame is the loop's frame."""
+        self.T = np.zeros(3)
+        self.jumps = 0
+
+    @property
+    def identity(self):
+        """Tell whether no jump has been taken up."""
+        return not np.any(self.T)
+
+    def into(self, q_odom):
+        """Return the odometry pose q_odom (3,) in the loop's frame."""
+        return compose(self.T, q_odom) if np.any(self.T) else np.asarray(q_odom, dtype=float)
+
+    def out_of(self, p):
+        """Return a position p (2,) of the loop's frame in the odometry frame."""
+        if not np.any(self.T):
+            return np.asarray(p, dtype=float)
+        return compose(inverse(self.T), [p[0], p[1], 0.0])[:2]
+
+    def jump(self, q, expected, extra_distance=0.0, extra_angle=0.0):
+        """
+        Return (position jump m, heading jump rad) of q against the expected pose.
+
+        Both in the loop's frame; (0, 0) when within ``distance`` + ``extra_distance`` and
+        ``angle`` + ``extra_angle``.
+        """
+        d = math.hypot(q[0] - expected[0], q[1] - expected[1])
+        a = abs(wrap(q[2] - expected[2]))
+        if d > self.distance + extra_distance or a > self.angle + extra_angle:
+            return d, a
+        return 0.0, 0.0
+
+    def take_up(self, q_odom, expected):
+        """Re-anchor so that the odometry pose q_odom maps onto the expected pose (loop frame)."""
+        self.T = compose(np.asarray(expected, dtype=float), inverse(q_odom))
+        self.jumps += 1
