@@ -80,7 +80,7 @@ FAULTS = {
                       'faults.duplicate_window': [FAULT_START, DURATION]},
     'all_blackout': {**ALL, 'faults.blackout_at': FAULT_START + 3.0,
                      'faults.blackout_for': 0.5},
-    'all_reset': {**ALL, 'faults.reset_at': FAULT_START + 2.0},
+    'all_reset': {**ALL, 'faults.reset_at': FAULT_START + 5.0},
     # One after the other, as a bad Wi-Fi link does them.
     'all_lossy': {**ALL, 'faults.drop': 0.2,
                   'faults.drop_window': [FAULT_START, FAULT_START + 3.0],
@@ -95,7 +95,7 @@ EFFECT_TEXT.update({
     'all_jitter': "'all' with 0-40 ms of random odometry delay (reordered) over the last 10 s",
     'all_duplicate': "'all' with every odometry sample twice over the last 10 s",
     'all_blackout': "'all' with no odometry for 0.5 s at 33 s (past odom_timeout)",
-    'all_reset': "'all' with its odometry restarting at zero at 32 s",
+    'all_reset': "'all' with its odometry restarting at zero at 35 s",
     'all_lossy': "'all' with 20 % lost [30, 33) s, 0-40 ms jitter [33, 36) s, a 0.5 s "
                  'blackout at 36 s, every sample twice [37, 39) s',
 })

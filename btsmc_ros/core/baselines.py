@@ -82,10 +82,12 @@ class Kanayama:
 
     def reset(self):
         """Clear the last command."""
-        self.v_prev = 0.0
-        self.omega_prev = 0.0
         self.clips = 0
-        self.limited = False
+        self.restart()
+
+    def restart(self):
+        """From rest, keeping what was learned (an integral): after a gap in the odometry."""
+        self.hold(0.0, 0.0)
 
     def _gains(self, speed):
         """Return (k_x, k_y, k_th) for the reference speed (m/s): fixed here."""

@@ -141,6 +141,11 @@ class BarrierSMC:
         """Gains back to the reaching phase, differentiator and last command cleared."""
         for g in self.gains:
             g.reset()
+        self.clips = 0
+        self.restart()
+
+    def restart(self):
+        """From rest, keeping what was adapted (the gains): after a gap in the odometry."""
         if self.rate is not None:
             self.rate.reset()
         self.v_prev = 0.0
@@ -149,7 +154,6 @@ class BarrierSMC:
         self.sigma = 1.0
         self.floored = None  # the path tangent while the along-track floor holds w
         self.limited = False
-        self.clips = 0
 
     def hold(self, v=0.0, omega=0.0):
         """Record a command sent by someone else (a stop): the rate limits start from it."""

@@ -36,6 +36,7 @@ def steady_state_ratio(L, K2, K3, k1):
 
 
 FRAMES = ('world', 'body')
+E_MEAN_SHARE = 0.03  # per sample: the innovation's running mean over about 30 samples
 
 
 def to_body(v, theta):
@@ -71,11 +72,21 @@ class LearningObserver:
 
     def reset(self):
         """Forget the state; the next update re-initialises q_hat at the measurement."""
+        self.f_hat = np.zeros(3)
+        self.f_body = np.zeros(3)
+        self.restart()
+
+    def restart(self):
+        """
+        Start the pose estimate again at the next measurement, keeping f_hat.
+
+        After a gap in the odometry: the disturbance learned is usually still there, the
+        innovation over the gap is not a measure of it.
+        """
         self.q_hat = None
         self.q_prev = None
         self.e = np.zeros(3)
-        self.f_hat = np.zeros(3)
-        self.f_body = np.zeros(3)
+        self.e_mean = np.zeros(3)
         self.samples = 0
 
     def update(self, q, u_prev, tau):
@@ -103,15 +114,12 @@ class LearningObserver:
             self.q_prev = q.copy()
             self.samples = 1
             return self.f_hat.copy()
-        # Prediction over the interval that just ended, with the previous sample's terms.
         th = self.q_prev[2]
-        v, w = float(u_prev[0]), float(u_prev[1])
-        drive = np.array([v * math.cos(th), v * math.sin(th), w])
-        self.q_hat = self.q_hat + tau * (drive + self.L * self.e + self.f_hat)
-        self.q_hat[2] = wrap(self.q_hat[2])
+        self.q_hat = self.predict(u_prev, tau)
         e_prev = self.e
         self.e = q - self.q_hat
         self.e[2] = wrap(self.e[2])
+        self.e_mean += E_MEAN_SHARE * (self.e - self.e_mean)
         if self.frame == 'world':
             self.f_hat = self.k1 * self.f_hat + self.K2 * self.e + self.K3 * e_prev
         else:
@@ -123,6 +131,30 @@ class LearningObserver:
         self.q_prev = q.copy()
         self.samples += 1
         return self.f_hat.copy()
+
+    def predict(self, u_prev, tau):
+        """
+        Return the prediction q_hat of the coming sample, shape (3,); nothing is updated.
+
+        Over the interval that just ended (tau, s), with the previous sample's terms and
+        the command u_prev = [v, omega] held over it. None before the first sample.
+        """
+        if self.q_hat is None:
+            return None
+        th = self.q_prev[2]
+        v, w = float(u_prev[0]), float(u_prev[1])
+        drive = np.array([v * math.cos(th), v * math.sin(th), w])
+        q_hat = self.q_hat + tau * (drive + self.L * self.e + self.f_hat)
+        q_hat[2] = wrap(q_hat[2])
+        return q_hat
+
+    def predict_unbiased(self, u_prev, tau):
+        """Return :meth:`predict` plus the innovation's recent mean (its lag under a load)."""
+        q_hat = self.predict(u_prev, tau)
+        if q_hat is not None:
+            q_hat = q_hat + self.e_mean
+            q_hat[2] = wrap(q_hat[2])
+        return q_hat
 
     def estimate(self, blend=0.0, heading_blend=1.0):
         """
@@ -147,6 +179,14 @@ class NullObserver:
 
     def reset(self):
         """Nothing to forget."""
+
+    restart = reset
+
+    def predict(self, u_prev, tau):
+        """No prediction: None."""
+        return None
+
+    predict_unbiased = predict
 
     def update(self, q, u_prev, tau):
         """Return zeros, shape (3,)."""

@@ -298,9 +298,9 @@ SPECS = {p.name: p for p in [
        'until ~/reset (an external reference always stops)', choices=('reanchor', 'stop'),
        default='reanchor'),
     _p('odom_jump.distance', 'float', 'position change beyond the modelled motion and the '
-       'limits that counts as a jump (m)', POS, 1e6, default=0.2),
+       'limits that counts as a jump (m)', POS, 1e6, default=0.1),
     _p('odom_jump.angle', 'float', 'heading change beyond the modelled motion and the limits '
-       'that counts as a jump (rad)', POS, 2 * math.pi, default=0.5),
+       'that counts as a jump (rad)', POS, 2 * math.pi, default=0.3),
     _p('input_wait', 'float', 'longest wait (s, wall) for the estimate or reference that '
        'matches an odometry stamp before the latest one is used', 0.0, 10.0, default=0.05),
     _p('expected_rate', 'float', 'odometry rate the controller expects (Hz): tau of the first '

@@ -16,6 +16,8 @@ import numpy as np
 
 from .model import wrap
 
+REFINE = 25  # samples over which a jump's transform is averaged
+
 
 def compose(a, b):
     """Return the SE(2) pose a * b (b expressed in a's frame, then a applied); shape (3,)."""
@@ -30,12 +32,17 @@ def inverse(a):
     return np.array([-c * a[0] - s * a[1], s * a[0] - c * a[1], wrap(-a[2])])
 
 
-def moved(q_prev, mean_velocity, tau):
-    """Return the pose q_prev (3,) moved for tau (s) at the mean body velocity (v, omega)."""
+def moved(q_prev, mean_velocity, tau, f=(0.0, 0.0, 0.0)):
+    """
+    Return the pose q_prev (3,) moved for tau (s).
+
+    At the mean body velocity (v, omega) plus the world-frame disturbance f (3,).
+    """
     v, w = float(mean_velocity[0]), float(mean_velocity[1])
-    th = q_prev[2] + 0.5 * tau * w
-    return np.array([q_prev[0] + tau * v * math.cos(th), q_prev[1] + tau * v * math.sin(th),
-                     wrap(q_prev[2] + tau * w)])
+    th = q_prev[2] + 0.5 * tau * (w + f[2])
+    return np.array([q_prev[0] + tau * (v * math.cos(th) + f[0]),
+                     q_prev[1] + tau * (v * math.sin(th) + f[1]),
+                     wrap(q_prev[2] + tau * (w + f[2]))])
 
 
 class Anchor:
@@ -51,15 +58,36 @@ class Anchor:
 
     """
 
-    def __init__(self, distance, angle):
+    def __init__(self, distance, angle, refine=REFINE):
         self.distance = float(distance)
         self.angle = float(angle)
+        self.refine_samples = int(refine)
         self.reset()
 
     def reset(self):
         """Back to the identity: the odometry frame is the loop's frame."""
         self.T = np.zeros(3)
         self.jumps = 0
+        self.estimates = []
+
+    @property
+    def refining(self):
+        """Tell whether the last jump's transform is still being averaged."""
+        return 0 < len(self.estimates) < self.refine_samples
+
+    def refine(self, q_odom, expected):
+        """
+        Average one more estimate of the transform in (the next samples after a jump).
+
+        Each sample gives expected * q_odom^-1; their mean takes the odometry noise of a
+        single sample out of the transform (its heading turns the whole trajectory).
+        """
+        est = compose(np.asarray(expected, dtype=float), inverse(q_odom))
+        first = self.estimates[0]
+        est[2] = first[2] + wrap(est[2] - first[2])
+        self.estimates.append(est)
+        self.T = np.mean(self.estimates, axis=0)
+        self.T[2] = wrap(self.T[2])
 
     @property
     def identity(self):
@@ -92,4 +120,5 @@ class Anchor:
     def take_up(self, q_odom, expected):
         """Re-anchor so that the odometry pose q_odom maps onto the expected pose (loop frame)."""
         self.T = compose(np.asarray(expected, dtype=float), inverse(q_odom))
+        self.estimates = [self.T.copy()]
         self.jumps += 1

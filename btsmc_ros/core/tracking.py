@@ -42,7 +42,7 @@ TURNING = 'turning to the goal heading'
 ALIGNING = 'turning to the path'
 TURN_GAIN = 2.0  # 1/s: heading error to turn rate at the goal
 LATE = 'late sample dropped'
-COUNTERS = ('pose_jumps', 'nonfinite_cmd', 'observer_resets', 'disabled_steps', 'steps')
+COUNTERS = ('pose_jumps', 'nonfinite_cmd', 'observer_restarts', 'disabled_steps', 'steps')
 
 
 @dataclass
@@ -96,6 +96,7 @@ class TrackingLoop:
         self.watch = OdometryWatch(p['frame_id'], p['odom_timeout'])
         self.anchor = Anchor(p['odom_jump.distance'], p['odom_jump.angle'])
         self.q_prev = None         # the last pose stepped, in the loop's frame
+        self.f_last = np.zeros(3)  # the f_hat of that step
         self.jump_stopped = None   # why, while stopped after a pose jump
         self.last_step = None
         self.health = Health(p['gain.eps'], p['diagnostics.band_time'],
@@ -131,6 +132,21 @@ class TrackingLoop:
             self.anchor.reset()
             self.q_prev = None
         self.events.append((OK, f'{why}: resuming from a clean state (gains, observer reset)'))
+
+    def resume(self, why):
+        """
+        Go on after a gap in the odometry (or a time-out): from rest, learning kept.
+
+        The command model starts from rest (zero went out), the observer's pose estimate
+        and the law's rate limits and filters start again; f_hat, the adapted gains and
+        an integral are kept: the disturbance is usually still there.
+        """
+        self.ctl.restart()
+        self.obs.restart()
+        self.model.reset()
+        self.health.reset()
+        self.last_t = None
+        self.events.append((OK, f'{why}: resuming from rest (learned disturbance kept)'))
 
     def reset(self, why='reset requested'):
         """Start clean on the operator's request (~/reset), ending a stop after a jump."""
@@ -174,8 +190,10 @@ class TrackingLoop:
                               t_ns if now_ns is None else now_ns, answered)
         if a.action == 'refuse':
             self.stopped()
+        elif a.restart:
+            self.clean_start(a.clean, restart_reference=True)
         elif a.clean:
-            self.clean_start(a.clean, a.restart)
+            self.resume(a.clean)
         return a
 
     def overdue(self, now_ns):
@@ -232,25 +250,35 @@ class TrackingLoop:
         if self.jump_stopped is not None:
             return self._refuse(self.jump_stopped, None)
         acted = self.model.advance(t_ns)
+        if self.anchor.refining:
+            pred = self.obs.predict_unbiased(acted, tau) if self.obs.samples > 1 else None
+            if pred is not None:
+                self.anchor.refine(q_odom, pred)
         q = self.anchor.into(q_odom)
         if self.q_prev is not None:
             # Beyond the model the robot may have moved as far as its limits or the
             # command allow (a gap after a time-out, a command it did not follow).
-            expected = moved(self.q_prev, acted, tau)
+            expected = moved(self.q_prev, acted, tau, self.f_last)
             lim = self.ctl.limits
             jump = self.anchor.jump(q, expected, max(lim.v_max, abs(acted[0])) * tau,
                                     max(lim.omega_max, abs(acted[1])) * tau)
             if jump[0] or jump[1]:
+                # Anchored on the observer's prediction where there is one: a filtered
+                # pose, so that the odometry noise of two samples does not turn the frame.
+                filtered = self.obs.predict_unbiased(acted, tau) if self.obs.samples > 1 else None
+                if filtered is not None:
+                    expected = filtered
                 turned = self._jumped(jump, q_odom, expected, ref is not None)
                 if turned is not None:
                     return turned
                 q = expected
         self.q_prev = q
         if tau > p['observer.max_tau'] and self.obs.samples:
-            self.counts['observer_resets'] += 1
-            self.obs.reset()
+            self.counts['observer_restarts'] += 1
+            self.obs.restart()
         own = self.obs.update(q, acted, tau)
         f_hat = own if f_hat is None else np.asarray(f_hat, dtype=float)
+        self.f_last = f_hat
         if not self.enabled:
             self.counts['disabled_steps'] += 1
             self.stopped()
