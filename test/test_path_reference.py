@@ -139,7 +139,8 @@ def test_pushed_off_the_goal_the_robot_is_driven_back():
     loop = TrackingLoop(load_preset('diff_drive_robot', {'reference.goal_tolerance': 0.05}))
     loop.set_reference(PathReference([[0.0, 0.0]]), 0.0)  # a goal where the robot is
     assert loop.step(0.0, np.zeros(3)).status == 'goal reached'
-    st = loop.step(0.01, np.array([0.2, 0.0, 0.0]))  # pushed 0.2 m away
+    for k in range(1, 41):  # pushed 0.2 m away at 0.5 m/s (faster would be a pose jump)
+        st = loop.step(0.01 * k, np.array([0.005 * k, 0.0, 0.0]))
     # Driven back: the goal is behind it, so it backs up (the real-robot form reverses).
     assert st.status == 'ok' and not loop.goal_reached and st.v < 0.0
 

@@ -64,9 +64,14 @@ class OdometryLink:
             return compose(inverse(self.origin), q)
         return np.array(q, dtype=float)
 
-    def send(self, t_ns, q):
-        """Send the sample (stamp t_ns int ns, pose q (3,)) produced now, at t_ns."""
-        p, t = self.p, t_ns * 1e-9
+    def send(self, t_ns, q, t=None):
+        """
+        Send the sample (stamp t_ns int ns, pose q (3,)) produced now, at t_ns.
+
+        ``t``: the scenario's time (s) the fault windows refer to (None: the stamp's).
+        """
+        p = self.p
+        t = t_ns * 1e-9 if t is None else t
         q = self._published(t, q)
         b0, b1 = p['faults.blackout_at'], p['faults.blackout_at'] + p['faults.blackout_for']
         if b0 >= 0.0 and b0 <= t < b1:

@@ -6,7 +6,9 @@ sim.max_step with the latest command held, and publishes odom (nav_msgs/Odometry
 `odom`, child `base_link`, twist in `base_link`, REP-105; with sim.odom_noise_std), the
 noise-free `ground_truth` (same type) and the true `disturbance` at sim.rate.
 robot.model picks the paper's unicycle or the wheel-level differential drive
-(core/robots.py: servos, torque limit, calibration error, delay, push).
+(core/robots.py: servos, torque limit, calibration error, delay, push). ``faults.*``
+send odometry through a lossy link (core/faults.py: lost, late and reordered, twice, a
+blackout, a pose reset), in realtime and scaled modes.
 
 Time (clock.mode):
 - realtime: steps on a wall timer, stamps from the system clock, no /clock;
@@ -31,7 +33,9 @@ from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run, STEADY
 from .convert import cmd_vel_type, fill_pose, fill_rates, ns_to_stamp, set_stamp
 from .wire import subscribe
 from ..core import factory
+from ..core.faults import NAMES as FAULTS, OdometryLink
 from ..core.model import wrap
+from ..core.params import ParameterError
 
 
 class SimRobot(BtsmcNode):
@@ -47,7 +51,7 @@ class SimRobot(BtsmcNode):
               'robot.model', 'robot.delay', 'robot.wheel_radius', 'robot.track',
               'robot.radius_error', 'robot.track_error', 'robot.mass', 'robot.inertia',
               'robot.servo_time_constant', 'robot.torque_max', 'robot.lateral_damping',
-              'push.force', 'push.start', 'push.end')
+              'push.force', 'push.start', 'push.end') + FAULTS
 
     def __init__(self, **kwargs):
         super().__init__('sim_robot', **kwargs)
@@ -56,6 +60,10 @@ class SimRobot(BtsmcNode):
         self.period_ns = int(round(1e9 / p['sim.rate']))
         self.n_steps = int(round(p['sim.duration'] * 1e9 / self.period_ns))
         self.robot = factory.make_robot(p)
+        self.link = OdometryLink(p, np.random.default_rng([p['sim.seed'], 1]))
+        if self.link.active and self.mode == 'lockstep':
+            raise ParameterError('faults.* need clock.mode realtime or scaled (lockstep waits '
+                                 'for an answer to every sample)')
         self.noise = np.asarray(p['sim.odom_noise_std'], dtype=float)
         self.rng = np.random.default_rng(p['sim.seed'])
         self.k = 0
@@ -106,6 +114,8 @@ class SimRobot(BtsmcNode):
     def diagnostic_status(self):
         vals = {'mode': self.mode, 'step': self.k, 'sim_time_s': f'{self._sim_ns() * 1e-9:.3f}',
                 'command_timeouts': self.timeouts, 'stale_commands': self.stale_cmds}
+        if self.link.active:
+            vals.update({f'odom_{k}': v for k, v in self.link.counts.items()})
         if not self.started:
             return DiagnosticStatus.WARN, 'waiting for subscribers', vals
         return DiagnosticStatus.OK, 'running', vals
@@ -157,13 +167,19 @@ class SimRobot(BtsmcNode):
         # The same message objects every step (publish serialises at once): building
         # messages is most of the Python time of a lockstep step.
         odom, truth, dist = self.msgs
-        set_stamp(odom.header.stamp, stamp)
-        fill_pose(odom.pose.pose, *q)
         # Twist in the body frame (REP-105): what the robot does, disturbance included.
         vx, vy, wz = self.robot.body_velocity(t_ns * 1e-9)
         tw = odom.twist.twist
         tw.linear.x, tw.linear.y, tw.angular.z = float(vx), float(vy), float(wz)
-        self.odom_pub.publish(odom)
+        if self.link.active:  # through the lossy link: what is due now, in arrival order
+            self.link.send(stamp, q, t_ns * 1e-9)
+            due = self.link.deliver(stamp)
+        else:
+            due = [(stamp, q)]
+        for t_sample, q_sample in due:
+            set_stamp(odom.header.stamp, t_sample)
+            fill_pose(odom.pose.pose, *q_sample)
+            self.odom_pub.publish(odom)
         if self.truth_pub.get_subscription_count():
             set_stamp(truth.header.stamp, stamp)
             fill_pose(truth.pose.pose, *self.robot.q)

@@ -1,0 +1,203 @@
+"""Lost, late, reordered, doubled and reset odometry: the link, the loop, the zoo, DDS."""
+
+import math
+
+from btsmc_ros import zoo
+from btsmc_ros.core.faults import OdometryLink
+from btsmc_ros.core.health import ERROR, WARN
+from btsmc_ros.core.observer import LearningObserver
+from btsmc_ros.core.params import load_preset
+from btsmc_ros.core.pose_jump import compose, inverse
+from btsmc_ros.core.tracking import LATE, TrackingLoop
+from dds import read_bag, ROOT, VENV
+import numpy as np
+import pytest
+import yaml
+
+MS = 1_000_000
+
+
+def _link(**over):
+    p = load_preset('recommended', over)
+    return OdometryLink(p, np.random.default_rng(0))
+
+
+def _through(link, n=500, period=20 * MS):
+    got = []
+    for k in range(n):
+        link.send(k * period, np.array([0.01 * k, 0.0, 0.0]))
+        got += link.deliver(k * period)
+    return [t for t, _ in got]
+
+
+def test_the_link_drops_delays_doubles_and_blacks_out():
+    assert not _link().active and _through(_link()) == [k * 20 * MS for k in range(500)]
+    lost = _through(_link(**{'faults.drop': 0.2}))
+    assert 0.15 < 1.0 - len(lost) / 500 < 0.25
+    late = _through(_link(**{'faults.jitter': 0.05}))
+    assert sorted(late) != late  # overtaken: reordered
+    assert len(_through(_link(**{'faults.duplicate': 1.0, 'faults.duplicate_window':
+                                 [2.0, 4.0]}))) == 600
+    dark = _through(_link(**{'faults.blackout_at': 4.0, 'faults.blackout_for': 0.5}))
+    assert len(dark) == 475 and all(not 4.0 <= t * 1e-9 < 4.5 for t in dark)
+
+
+def test_the_link_restarts_the_published_pose_at_zero():
+    link = _link(**{'faults.reset_at': 1.0})
+    link.send(980 * MS, np.array([1.0, 2.0, 0.5]))
+    link.send(1000 * MS, np.array([1.1, 2.0, 0.5]))
+    link.send(1020 * MS, np.array([1.1, 2.1, 0.6]))
+    (_, a), (_, b), (_, c) = link.deliver(1020 * MS)
+    assert a == pytest.approx([1.0, 2.0, 0.5]) and b == pytest.approx([0.0, 0.0, 0.0])
+    assert c == pytest.approx(compose(inverse([1.1, 2.0, 0.5]), [1.1, 2.1, 0.6]))
+
+
+def test_a_gap_restarts_the_observer_keeping_what_it_learned():
+    obs = LearningObserver(2.0, 0.1, 0.05, 1.0, frame='body')
+    q = np.zeros(3)
+    for k in range(2000):  # 20 % of the speed lost along the heading
+        obs.update(q, (0.5, 0.0), 0.02)
+        q = q + 0.02 * np.array([0.4, 0.0, 0.0])
+    learned = obs.f_hat.copy()
+    assert learned[0] == pytest.approx(-0.1, abs=5e-3)
+    obs.restart()
+    assert obs.update(q + [1.0, 0.0, 0.0], (0.5, 0.0), 0.5) == pytest.approx(learned)
+
+
+def _unicycle_run(loop, seconds, reset_at=None, dt=0.02):
+    """Close the loop on an ideal unicycle; the odometry restarts at zero at reset_at."""
+    q, origin, errors, steps = np.zeros(3), None, [], []
+    for k in range(int(seconds / dt)):
+        t = k * dt
+        if reset_at is not None and t >= reset_at and origin is None:
+            origin = q.copy()
+        meas = q if origin is None else compose(inverse(origin), q)
+        st = loop.step(t, meas)
+        steps.append(st)
+        r = loop.ref.sample(t - loop.origin)
+        errors.append(math.hypot(q[0] - r.pos[0], q[1] - r.pos[1]))
+        q = q + dt * np.array([st.v * math.cos(q[2]), st.v * math.sin(q[2]), st.omega])
+    return np.array(errors), steps
+
+
+def test_an_odometry_reset_keeps_the_robot_on_the_same_physical_path():
+    loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
+    err, _ = _unicycle_run(loop, 30.0, reset_at=15.0)
+    assert loop.counts['pose_jumps'] == 1 and loop.anchor.jumps == 1
+    assert loop.events[-1][0] == WARN and 're-anchored' in loop.events[-1][1]
+    before, after = err[500:750].max(), err[750:].max()
+    assert after < 2.0 * before + 2e-3, (before, after)
+
+
+def test_an_odometry_reset_can_stop_the_robot_until_reset():
+    loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0,
+                                                         'odom_jump.action': 'stop'}))
+    _, steps = _unicycle_run(loop, 20.0, reset_at=15.0)
+    stopped = [s for s in steps[750:]]
+    assert all(s.v == 0.0 and s.omega == 0.0 for s in stopped)
+    assert 'stopped until ~/reset' in stopped[-1].status and loop.status()[0] == ERROR
+    loop.reset()
+    assert loop.step(20.0, np.zeros(3)).ok
+
+
+def test_a_reset_with_an_external_reference_stops():
+    loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
+    ref = loop.ref
+    for k in range(100):
+        st = loop.step(0.02 * k, [0.0, 0.0, 0.0], ref=ref.sample(0.02 * k))
+    st = loop.step(2.0, [1.5, -0.5, 2.0], ref=ref.sample(2.0))
+    assert st.v == 0.0 and 'stopped until ~/reset' in st.status
+    assert 'reference from a topic' in loop.events[-1][1]
+
+
+def test_reordered_samples_never_send_zero():
+    loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
+    link = OdometryLink(load_preset('recommended', {'faults.jitter': 0.05}),
+                        np.random.default_rng(1))
+    zeros = late = 0
+    for k in range(500):
+        link.send(k * 20 * MS, np.array([0.0, 0.0, 0.0]))
+        for t_ns, q in link.deliver(k * 20 * MS):
+            st = loop.step(t_ns * 1e-9, q)
+            late += st.status == LATE
+            zeros += k > 10 and st.v == 0.0 and st.omega == 0.0
+    assert late > 50 and zeros == 0
+
+
+@pytest.mark.parametrize('effect', ['all_drop20', 'all_jitter', 'all_duplicate'])
+def test_zoo_faults_stay_within_twice_the_fault_free_run(effect):
+    run = {'rate_hz': 50.0, 'reference': 'circle', 'disturbance': 'push',
+           'controller': 'real_robot', 'seed': 1}
+    free = zoo.run_one(dict(run, effect='all'))['max_error_m']
+    faulty = zoo.run_one(dict(run, effect=effect))['max_error_m']
+    assert faulty <= 2.0 * free, (effect, faulty, free)
+
+
+@pytest.mark.dds
+def test_sim_robot_faults_over_dds(procs, tmp_path):
+    """Lost, reordered, doubled odometry and a reset through sim_robot; tracking holds."""
+    run = {'effect': 'all', 'rate_hz': 50.0, 'reference': 'circle', 'disturbance': 'push',
+           'controller': 'real_robot', 'seed': 0}
+    p = zoo.run_params(run)
+    robot = {k: v for k, v in p.items() if k.split('.')[0] in ('robot', 'push', 'sim')}
+    robot.update({'sim.duration': 16.0, 'push.start': 2.0, 'sim.exit_at_end': True,
+                  'clock.mode': 'scaled', 'clock.rate_factor': 1.0, 'cmd_vel_stamped': True,
+                  'faults.drop': 0.2, 'faults.drop_window': [4.0, 7.0],
+                  'faults.jitter': 0.04, 'faults.jitter_window': [7.0, 10.0],
+                  'faults.duplicate': 1.0, 'faults.duplicate_window': [10.0, 12.0],
+                  'faults.reset_at': 13.0})
+    tree = {}
+    for k, v in robot.items():
+        node = tree
+        *head, last = k.split('.')
+        for h in head:
+            node = node.setdefault(h, {})
+        node[last] = v
+    cfg = tmp_path / 'robot.yaml'
+    cfg.write_text(yaml.safe_dump({'/**': {'ros__parameters': tree}}))
+    bag = tmp_path / 'bag'
+    b = VENV / 'bin'
+    rec = procs.start('recorder', b / 'recorder', '--ros-args', '-p', f'bag.path:={bag}',
+                      '-p', 'cmd_vel_stamped:=true', '-p', 'use_sim_time:=true', '-p',
+                      'bag.topics:=[cmd_vel,ground_truth,controller_state,/diagnostics]')
+    ctl = procs.start('controller', b / 'controller', '--ros-args', '--params-file',
+                      ROOT / 'config' / 'diff_drive_robot.yaml', '-p', 'use_sim_time:=true',
+                      '-p', 'diagnostics_period:=0.5')
+    sim = procs.start('sim_robot', b / 'sim_robot', '--ros-args', '--params-file', cfg)
+    assert sim.wait(120) == 0, procs.log('sim_robot')[-3000:]
+    for x in (ctl, rec):
+        procs.stop(x)
+    log = procs.log('controller')
+    assert 're-anchored' in log, log[-3000:]
+    msgs = read_bag(bag)
+    diag = [s for _, _, m in msgs['/diagnostics'] for s in m.status if s.name.endswith(
+        'barrier SMC')]
+    last = {kv.key: kv.value for kv in diag[-1].values}
+    assert int(last['late_dropped']) > 10 and int(last['loop_pose_jumps']) == 1
+    from btsmc_ros.core.controller import STATE_FIELDS
+    from btsmc_ros.core.factory import make_reference
+    ref = make_reference(p)
+    truth = [m for _, _, m in msgs['/ground_truth']]
+    t = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in truth])
+    order = np.argsort(t)
+    q = np.array([[m.pose.pose.position.x, m.pose.pose.position.y] for m in truth])[order]
+    t = t[order] - t[order][0]
+    # The trajectory's time starts at the first odometry the controller took: read its
+    # origin off the first controller_state row (its reference is compensation.delay ahead).
+    row = np.array(msgs['/controller_state'][0][2].data)
+    t_row = row[0] - (truth[order[0]].header.stamp.sec
+                      + 1e-9 * truth[order[0]].header.stamp.nanosec)
+    xd = row[[STATE_FIELDS.index('xd'), STATE_FIELDS.index('yd')]]
+    grid = np.arange(0.0, 3.0, 0.001)
+    gap = [math.hypot(*(ref.sample(g).pos - xd)) for g in grid]
+    origin = t_row + p['compensation.delay'] - grid[int(np.argmin(gap))]
+    d = np.array([ref.sample(tk - origin).pos for tk in t])
+    e = np.hypot(q[:, 0] - d[:, 0], q[:, 1] - d[:, 1])
+    faulty = e[(t >= 4.0) & (t < 16.0)].max()
+    print(f'DDS under faults: max {faulty:.4f} m over [4, 16) s')
+    # Same physical circle through all of it (zoo offline: a few mm; the clock is not
+    # lockstep here, so a looser bound).
+    assert faulty < 0.03
+    # No stop on a reordered sample: the commands stay under way through the faults.
+    cmds = [m.twist.linear.x for _, _, m in msgs['/cmd_vel']]
+    assert sum(1 for v in cmds[100:] if v == 0.0) == 0
