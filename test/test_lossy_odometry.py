@@ -93,7 +93,7 @@ def test_an_odometry_reset_can_stop_the_robot_until_reset():
     loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0,
                                                          'odom_jump.action': 'stop'}))
     _, steps = _unicycle_run(loop, 20.0, reset_at=15.0)
-    stopped = [s for s in steps[750:]]
+    stopped = list(steps[750:])
     assert all(s.v == 0.0 and s.omega == 0.0 for s in stopped)
     assert 'stopped until ~/reset' in stopped[-1].status and loop.status()[0] == ERROR
     loop.reset()
