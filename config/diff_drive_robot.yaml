@@ -17,7 +17,8 @@
     frame_id: odom               # must match the odometry's header.frame_id
     child_frame_id: base_link
     expected_rate: 50.0          # the odometry rate of diff_drive_controller (publish_rate)
-    odom_timeout: 0.3            # s without odometry -> zero velocity
+    odom_timeout: 0.5            # s without odometry -> zero velocity (diff_drive_controller
+                                 # stops on its own after cmd_vel_timeout, 0.5 s by default)
     observer:
       source: internal           # no observer node: the learning observer runs inside
       # Per-sample gains, tuned at 50 Hz with one sample of command delay: a slow observer

@@ -44,12 +44,16 @@ def test_gap_and_jump_back_ask_for_a_clean_start():
     w = OdometryWatch('odom', 0.5)
     w.arrive(1000 * MS, Q, 'odom', 0)
     w.last_ns = 1000 * MS
-    a = w.arrive(1700 * MS, Q, 'odom', 0)
+    # A gap the time-out did not answer: the last command kept acting, nothing to restart.
+    assert w.arrive(1600 * MS, Q, 'odom', 600 * MS) == ('step', '', '', False)
+    w.last_ns = 1000 * MS
+    assert w.overdue(1100 * MS) is None and w.overdue(1101 * MS) is not None  # zero sent
+    a = w.arrive(1700 * MS, Q, 'odom', 1200 * MS)
     assert a.action == 'step' and a.clean == 'odometry gap of 0.700 s' and not a.restart
     w.last_ns = 1700 * MS
     a = w.arrive(100 * MS, Q, 'odom', 0)  # 1.6 s back: time restarted
     assert a.action == 'step' and a.clean == 'time jumped back 1.600 s' and a.restart
-    assert w.counts['gaps'] == 1 and w.counts['time_jumps'] == 1
+    assert w.counts['gaps'] == 2 and w.counts['time_jumps'] == 1
     w.last_ns = 100 * MS
     assert w.arrive(110 * MS, Q, 'odom', 0) == ('step', '', '', False)
 

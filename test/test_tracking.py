@@ -82,9 +82,10 @@ def test_refused_samples_send_zero_and_gaps_restart():
     assert loop.step(0.0, [0.0, 0.0, 0.0]) is first  # a resend: the same answer
     a = loop.arrive(0, [0.0, 0.0, 0.0], answered=False)  # nothing went out for it
     assert a.action == 'refuse' and 'did not advance' in a.why
+    assert loop.overdue(int(0.6e9)) is not None  # silence past odom_timeout: zero went out
     st = loop.step(5.0, [0.0, 0.0, 0.0])
     assert st.ok and loop.watch.counts['gaps'] == 1 and loop.events[-1][1].startswith(
-        'odometry gap of 5.000 s')
+        'odometry gap of 5.000 s: resuming from rest')
     assert loop.watch.counts['nonfinite_odom'] == 1
     assert loop.watch.counts['stamp_not_advancing'] == 1
 

@@ -8,11 +8,11 @@ What it decides, the controller node only carries out (README, "Safety"):
 - a sample older than the newest one taken (late, or reordered on a lossy link) is
   dropped and counted: no zero, the last command stands until a newer sample is answered;
 - the stamp last answered, sent again (a lockstep resend), gets the same answer again;
-- a stamp far back (more than ``odom_timeout``: a replay that loops, a /clock reset) or
-  a gap forward of more than ``odom_timeout`` is stepped after a clean start (gains and
-  observer reset; far back also restarts the trajectory's time);
+- a stamp far back (more than ``odom_timeout``: a replay that loops, a /clock reset) is
+  stepped after a clean start that also restarts the trajectory's time;
 - odometry older than ``odom_timeout`` on the node clock: zero velocity until it comes
-  back, then a clean start.
+  back, then a resume from rest (learning kept); a gap that ends before the time-out
+  fired is counted and stepped as it is (the last command kept acting).
 """
 
 from typing import NamedTuple
@@ -102,8 +102,11 @@ class OdometryWatch:
             self.counts['time_jumps'] += 1
             clean, restart = f'time jumped back {(self.last_ns - t_ns) * 1e-9:.3f} s', True
         elif kind == 'gap':
+            # Only a gap that the time-out answered with zero is a resume from rest; one
+            # that ends before the time-out fired left the last command acting.
             self.counts['gaps'] += 1
-            clean = f'odometry gap of {(t_ns - self.last_ns) * 1e-9:.3f} s'
+            if self.stale:
+                clean = f'odometry gap of {(t_ns - self.last_ns) * 1e-9:.3f} s'
         if self.stale:
             self.stale = False
             clean = clean or 'odometry is back'
