@@ -146,11 +146,16 @@ ABLATIONS = {
     'no_split': ('diff_drive_robot', {'control.split': False}),
     'no_along_floor': ('diff_drive_robot', {'control.along_floor': 0.0}),
     'no_observer': ('diff_drive_robot', {'observer.type': 'none'}),
+    'no_integral': ('diff_drive_robot', {'control.k_i': 0.0}),
     'no_switching': ('diff_drive_robot', {'gain.law': 'fixed', 'gain.K_a0': 1e-9}),
+    # The preset before the integral surface (k_p 2, layer slope 4).
+    'before_integral': ('diff_drive_robot', {'control.k_i': 0.0, 'control.k_p': 2.0,
+                                             'switching.max_slope': 4.0}),
+    # The preset before the body-frame observer, the split and the floor as well.
     'previous_preset': ('diff_drive_robot', {
         'observer.frame': 'world', 'control.split': False, 'control.along_floor': 0.0,
         'control.state': 'estimate', 'control.heading_blend': 0.2, 'control.k_theta': 4.0,
-        'switching.max_slope': 3.0}),
+        'switching.max_slope': 3.0, 'control.k_i': 0.0, 'control.k_p': 2.0}),
 }
 ALL_CONTROLLERS = {**CONTROLLERS, **ABLATIONS}
 BASELINES = ('kanayama', 'kanayama_i')  # the targets compare with the stronger per row

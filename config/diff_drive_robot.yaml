@@ -40,14 +40,16 @@
       state: measured            # the observer's prediction lags a load that changes
       split: true                # f_hat along the heading into v, sideways into theta_d
       along_floor: 0.5           # ahead of the reference: slow down, do not turn away
-      k_p: 2.0                   # 1/s
+      k_p: 1.5                   # 1/s
+      k_i: 1.0                   # 1/s: integral sliding surface, s = e + k_i int e
+      i_max: 0.3                 # m
       k_theta: 2.0               # 1/s: a slow servo turns late; a stiffer loop rings
     theta_d_rate:
       method: analytic           # from the reference's derivatives: nothing differenced
     switching:
       mode: sat
       phi: 0.05
-      max_slope: 4.0             # 1/s: the layer widens as the gain grows
+      max_slope: 2.0             # 1/s: the layer widens as the gain grows
     gain:
       law: barrier
       adaptation_rate: 10.0

@@ -34,6 +34,8 @@
       split: false          # smooth form: f_hat along the heading into v only
       along_floor: 0.0      # smooth form: heading direction kept >= this share of the speed
       k_p: 0.0
+      k_i: 0.0              # integral sliding surface (0: the paper's s = e)
+      i_max: 0.3            # m, bound on the integral shift
       k_theta: 0.0
     compensation:           # the robot's command path as the controller models it
       delay: 0.0            # s between cmd_vel and the wheels

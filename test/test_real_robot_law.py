@@ -113,6 +113,18 @@ def test_integral_action_removes_a_constant_speed_loss():
     assert integral < 1e-4
 
 
+def test_integral_sliding_surface_removes_a_constant_speed_loss():
+    from btsmc_ros.core.factory import make_controller
+    from btsmc_ros.core.params import load_preset
+    p = load_preset('diff_drive_robot', {'limits.v_max': 0.0, 'limits.a_max': 0.0,
+                                         'limits.omega_max': 0.0, 'limits.alpha_max': 0.0})
+    plain = _line_run(make_controller({**p, 'control.k_i': 0.0}))
+    integral = _line_run(make_controller(p))
+    # Without it the loss is held off by k_p and the layer's slope (2 + 2 1/s at most).
+    assert plain > 0.1 / (p['control.k_p'] + p['switching.max_slope']) * 0.9
+    assert integral < 1e-3 and integral < 0.05 * plain
+
+
 def test_integral_is_bounded_and_held_while_limited():
     law = KanayamaIntegral(limits=Limits(v_max=0.1), k_i=5.0, i_max=0.2)
     far = ReferenceSample(0.0, np.array([10.0, 0.0]), np.array([0.3, 0.0]), np.zeros(2))
@@ -136,10 +148,11 @@ def _zoo(effect, disturbance, controller, seed=0):
 
 def test_real_robot_preset_against_the_strong_baseline_on_a_slow_servo():
     # docs/robustness.md: a 100 ms servo under the 40 N push was 168 mm (the preset before
-    # the body frame, the split and the floor) against this baseline's 7.5 mm.
+    # the body frame, the split and the floor) against this baseline's 7.5 mm; 2.9 mm worst
+    # of three seeds with the integral surface.
     ours = _zoo('all_servo100', 'push', 'real_robot')
     base = _zoo('all_servo100', 'push', 'kanayama_i')
-    assert ours <= 0.006 and ours <= 0.7 * base
+    assert ours <= 0.004 and ours <= 0.5 * base
     calm = _zoo('all_servo100', 'none', 'real_robot')
     assert calm <= 0.003 and calm <= 1.5 * _zoo('all_servo100', 'none', 'kanayama_i')
 

@@ -38,6 +38,7 @@ import numpy as np
 
 from .limits import Limits
 from .model import wrap
+from .references import ReferenceSample
 from .switching import MODES, switching_term
 
 THETA_D_FORMS = ('full', 'smooth')
@@ -116,7 +117,7 @@ class BarrierSMC:
 
     def __init__(self, gains, switching, phi, rate, limits=None, theta_d='full', k_p=0.0,
                  k_theta=0.0, max_slope=0.0, freeze_when_limited=False, reverse=True,
-                 split=False, along_floor=0.0):
+                 split=False, along_floor=0.0, k_i=0.0, i_max=0.0):
         if switching not in MODES:
             raise ValueError(f'switching mode must be one of {MODES}, got {switching!r}')
         if theta_d not in THETA_D_FORMS:
@@ -135,6 +136,7 @@ class BarrierSMC:
         self.reverse = bool(reverse)
         self.split = bool(split)
         self.along_floor = float(along_floor)
+        self.k_i, self.i_max = float(k_i), float(i_max)
         self.reset()
 
     def reset(self):
@@ -142,6 +144,7 @@ class BarrierSMC:
         for g in self.gains:
             g.reset()
         self.clips = 0
+        self.z = np.zeros(2)
         self.restart()
 
     def restart(self):
@@ -185,6 +188,8 @@ class BarrierSMC:
         """Return the ControlOutput for state q (3,), ReferenceSample ref, f_hat (3,), tau (s)."""
         gx, gy, gth = self.gains
         frozen = self.freeze_when_limited and self.limited
+        if self.k_i > 0.0:
+            ref = self._integral(q, ref, tau)
         s1 = q[0] - ref.pos[0]
         s2 = q[1] - ref.pos[1]
         k1 = self._gain(gx, s1, tau, frozen)
@@ -228,6 +233,22 @@ class BarrierSMC:
         self.v_prev, self.omega_prev = v, omega
         return ControlOutput(v, omega, np.array([s1, s2, s3]), theta_d, thetad_dot,
                              np.array([k1, k2, k3]), (gx.phase, gy.phase, gth.phase), clipped)
+
+    def _integral(self, q, ref, tau):
+        """
+        Integral sliding surface s = e + k_i int e on x, y: the reference shifted by z.
+
+        dz/dt = -k_i e (world frame), |z| <= i_max, held while the last command was
+        limited (anti-windup). What a position integral does that the observer does not:
+        it removes the error the observer's lag leaves under a load that turns with the
+        robot.
+        """
+        if not self.limited:
+            self.z = self.z + tau * self.k_i * np.array([ref.pos[0] - q[0], ref.pos[1] - q[1]])
+            n = float(np.hypot(*self.z))
+            if n > self.i_max:
+                self.z *= self.i_max / n
+        return ReferenceSample(ref.t, ref.pos + self.z, ref.vel, ref.acc)
 
     def _smooth_direction(self, q, ref, f_hat, s1, s2):
         """

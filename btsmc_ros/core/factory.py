@@ -61,7 +61,8 @@ def make_controller(p):
                       max_slope=p['switching.max_slope'],
                       freeze_when_limited=p['gain.freeze_when_limited'],
                       reverse=p['control.reverse'], split=p['control.split'],
-                      along_floor=p['control.along_floor'])
+                      along_floor=p['control.along_floor'], k_i=p['control.k_i'],
+                      i_max=p['control.i_max'])
 
 
 def make_robot(p):
