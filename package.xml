@@ -21,8 +21,10 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <!-- recorder, btsmc-report: not rosdep keys on every platform; see README (pip). -->
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- Also needed, from pip (no rosdep keys for them): mcap and rosbags (recorder, replay,
+       btsmc-report, btsmc-bag), foxglove-sdk (viewer). README, "Building with colcon":
+       pip install mcap rosbags foxglove-sdk -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

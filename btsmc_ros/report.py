@@ -162,11 +162,13 @@ def reestimate(s, variants, onset):
     """
     Run the learning observer over the recorded odometry and commands.
 
-    variants: {name: parameter dict} (observer.* read through factory.make_observer).
+    variants: {name: parameter dict} (observer.* read through factory.make_observer,
+    compensation.* for the command model).
     Returns {name: figures} comparing each estimate
     with the recorded one and, when the bag has it, with the true disturbance over
     [onset + 1, end].
     """
+    from .core.actuation import CommandModel
     from .core.factory import make_observer
     t_ns, q, u = commands_per_sample(s)
     t = (t_ns - t_ns[0]) * 1e-9
@@ -176,11 +178,15 @@ def reestimate(s, variants, onset):
     win = t >= onset + 1.0
     out, series = {}, {}
     for name, p in variants.items():
+        # As the controller does: the observer driven by the velocity that acted over each
+        # interval, through the same command model (delay and lag), not the command sent.
         obs = make_observer(p)
+        model = CommandModel(p['compensation.delay'], p['compensation.lag'])
         f_hat = np.zeros((t_ns.size, 3))
         for k in range(t_ns.size):
             tau = 0.0 if k == 0 else (t_ns[k] - t_ns[k - 1]) * 1e-9
-            f_hat[k] = obs.update(q[k], u[k - 1] if k else (0.0, 0.0), tau)
+            f_hat[k] = obs.update(q[k], model.advance(int(t_ns[k])), tau)
+            model.send(u[k])
         fig = {}
         if rec is not None:
             fig['max_abs_vs_recorded'] = [float(x) for x in np.nanmax(np.abs(f_hat - rec), 0)]
@@ -247,18 +253,25 @@ def plot(tr, out, title, onset, eps):
     ax.legend()
     files.append(_save(fig, out / 'trajectory.png'))
 
-    fig, axs = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    # Left the whole run on limits that leave the start-up transient out; right the few
+    # seconds around the disturbance onset, where the transient is a vertical line on 60 s.
+    fig, axs = plt.subplots(3, 2, figsize=(11, 7), sharex='col',
+                            gridspec_kw={'width_ratios': (3, 2)})
+    near = (t >= onset - 1.0) & (t <= onset + 4.0)
     for i, (lab, unit) in enumerate((('x_e', 'm'), ('y_e', 'm'), ('theta_e', 'rad'))):
-        a = axs[i]
-        a.plot(t, tr['e'][:, i], 'C0', lw=0.8, label=lab)
-        a.axhspan(-eps, eps, color='C2', alpha=0.15, label=f'+-eps = {eps:g}')
-        a.axvline(onset, color='C3', ls=':', label='disturbance onset')
-        lim = max(4 * eps, 1.2 * np.nanmax(np.abs(tr['e'][t >= min(2.0, t[-1]), i])))
-        a.set_ylim(-lim, lim)
-        a.set_ylabel(f'{lab} ({unit})')
-        a.legend(loc='upper right', fontsize=7)
-    axs[-1].set_xlabel('time (s)')
-    axs[0].set_title(f'{title}: tracking errors (first 2 s outside the y range)')
+        for j, a in enumerate(axs[i]):
+            sel = slice(None) if j == 0 else near
+            a.plot(t[sel], tr['e'][sel, i], 'C0', lw=0.8, label=lab)
+            a.axhspan(-eps, eps, color='C2', alpha=0.15, label=f'+-eps = {eps:g}')
+            a.axvline(onset, color='C3', ls=':', label='disturbance onset')
+            a.set_ylim(-_robust_limit(t, tr['e'][:, i], 4 * eps),
+                       _robust_limit(t, tr['e'][:, i], 4 * eps))
+        axs[i, 0].set_ylabel(f'{lab} ({unit})')
+        axs[i, 0].legend(loc='upper right', fontsize=7)
+    for a in axs[-1]:
+        a.set_xlabel('time (s)')
+    axs[0, 0].set_title(f'{title}: tracking errors (start-up off the scale)')
+    axs[0, 1].set_title('around the disturbance onset')
     files.append(_save(fig, out / 'errors.png'))
 
     if tr['f'] is not None:
@@ -274,17 +287,30 @@ def plot(tr, out, title, onset, eps):
         files.append(_save(fig, out / 'disturbance.png'))
 
     fig, axs = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
-    axs[0].plot(t, tr['v'], 'C0', lw=0.8, label='v')
-    axs[0].set_ylabel('v (m/s)')
-    axs[1].plot(t, tr['omega'], 'C1', lw=0.8, label='omega')
-    axs[1].set_ylabel('omega (rad/s)')
-    for a in axs:
+    for a, key, unit, color in ((axs[0], 'v', 'm/s', 'C0'), (axs[1], 'omega', 'rad/s', 'C1')):
+        x = np.asarray(tr[key], dtype=float)
+        a.plot(t, x, color, lw=0.8, label=key)
+        lim = _robust_limit(t, x, 0.1)
+        a.set_ylim(-lim, lim)
+        peak = float(np.nanmax(np.abs(x))) if x.size else 0.0
+        if peak > lim:
+            a.text(0.01, 0.04, f'peak |{key}| {peak:.3g} {unit} (start-up) off the scale',
+                   transform=a.transAxes, fontsize=7)
+        a.set_ylabel(f'{key} ({unit})')
         a.axvline(onset, color='C3', ls=':', label='disturbance onset')
         a.legend(loc='upper right', fontsize=7)
     axs[-1].set_xlabel('time (s)')
     axs[0].set_title(f'{title}: commands (cmd_vel)')
     files.append(_save(fig, out / 'commands.png'))
     return files
+
+
+def _robust_limit(t, x, floor, settle=2.0):
+    """Return a y limit for x(t): 1.2 times its largest |x| after the first settle s."""
+    x = np.asarray(x, dtype=float)
+    later = x[t >= min(settle, t[-1])] if t.size else x
+    later = later[np.isfinite(later)]
+    return max(floor, 1.2 * float(np.max(np.abs(later)))) if later.size else floor
 
 
 def _save(fig, path):

@@ -183,14 +183,14 @@ def test_sim_robot_faults_over_dds(procs, tmp_path):
     q = np.array([[m.pose.pose.position.x, m.pose.pose.position.y] for m in truth])[order]
     t = t[order] - t[order][0]
     # The trajectory's time starts at the first odometry the controller took: read its
-    # origin off the first controller_state row (its reference is compensation.delay ahead).
+    # origin off the first controller_state row (the reference at that sample's stamp).
     row = np.array(msgs['/controller_state'][0][2].data)
     t_row = row[0] - (truth[order[0]].header.stamp.sec
                       + 1e-9 * truth[order[0]].header.stamp.nanosec)
     xd = row[[STATE_FIELDS.index('xd'), STATE_FIELDS.index('yd')]]
     grid = np.arange(0.0, 3.0, 0.001)
     gap = [math.hypot(*(ref.sample(g).pos - xd)) for g in grid]
-    origin = t_row + p['compensation.delay'] - grid[int(np.argmin(gap))]
+    origin = t_row - grid[int(np.argmin(gap))]
     d = np.array([ref.sample(tk - origin).pos for tk in t])
     e = np.hypot(q[:, 0] - d[:, 0], q[:, 1] - d[:, 1])
     faulty = e[(t >= 4.0) & (t < 16.0)].max()

@@ -45,7 +45,8 @@ def test_gap_and_jump_back_ask_for_a_clean_start():
     w.arrive(1000 * MS, Q, 'odom', 0)
     w.last_ns = 1000 * MS
     # A gap the time-out did not answer: the last command kept acting, nothing to restart.
-    assert w.arrive(1600 * MS, Q, 'odom', 600 * MS) == ('step', '', '', False)
+    a = w.arrive(1600 * MS, Q, 'odom', 600 * MS)
+    assert (a.action, a.clean) == ('step', '') and 'before the time-out fired' in a.why
     w.last_ns = 1000 * MS
     assert w.overdue(1100 * MS) is None and w.overdue(1101 * MS) is not None  # zero sent
     a = w.arrive(1700 * MS, Q, 'odom', 1200 * MS)
@@ -82,3 +83,13 @@ def test_a_clock_jump_forgets_what_came_before():
     assert w.last_rx is None and w.last_ns is None and w.counts['time_jumps'] == 1
     assert w.overdue(10**12) is None
     assert w.arrive(5 * MS, Q, 'odom', 0).action == 'step'  # earlier stamps are fine now
+
+
+def test_stamps_that_never_advance_are_named_not_taken_for_resends():
+    w = OdometryWatch('odom', 0.5)
+    assert w.arrive(0, Q, 'odom', 0).action == 'step'
+    w.last_ns = 0
+    assert w.arrive(0, Q, 'odom', 20 * MS).action == 'same'  # a resend: same stamp, pose
+    a = w.arrive(0, [0.01, 0.0, 0.0], 'odom', 40 * MS)  # zero stamps on a moving robot
+    assert a.action == 'refuse' and 'header.stamp filled in' in a.why
+    assert w.overdue(600 * MS) is not None and 'did not advance' in w.refused

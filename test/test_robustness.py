@@ -141,11 +141,28 @@ def test_time_jump_back_and_odometry_return_restart_cleanly(live_controller):
     after = got['state'][n_before:]
     assert len(after) >= 45, 'the controller stopped answering after the jump'
     assert after[0].data[6] == 10.0  # K_a(0): the gains restarted
-    # Odometry stops for 1 s (> odom_timeout) and comes back.
-    t = 50 * step
-    send(t + 10**9, _odom(t + 10**9, -1.0, 1.0, 0.0))
+    # A 1 s gap that arrives with the clock (no time-out could fire): stepped as it is,
+    # and said.
+    t = 50 * step + 10**9
+    send(t, _odom(t, -1.0, 1.0, 0.0))
+    client.spin(0.3)
+    assert 'before the time-out fired' in procs.log('controller')
+    # Silence on a running clock: the time-out stops the robot; odometry coming back
+    # resumes from rest.
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+    clock = client.node.create_publisher(Clock, '/clock', 10)
+    for k in range(1, 21):
+        tk = t + k * 50_000_000
+        clock.publish(Clock(clock=Time(sec=int(tk // 10**9), nanosec=int(tk % 10**9))))
+        client.spin(0.02)
+    n_cmd = len(got['cmd'])
     client.spin(0.3)
     log = procs.log('controller')
-    assert 'odometry gap' in log
-    assert got['state'][-1].data[6] == 10.0
+    assert 'no odometry for' in log and got['cmd'][-1].linear.x == 0.0
+    t += 2 * 10**9
+    send(t, _odom(t, -1.0, 1.0, 0.0))
+    client.spin(0.3)
+    assert 'resuming from rest (learned disturbance kept)' in procs.log('controller')
+    assert len(got['cmd']) > n_cmd
     assert all(math.isfinite(m.linear.x) for m in got['cmd'])

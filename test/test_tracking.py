@@ -113,3 +113,25 @@ def test_health_levels_and_reasons():
     h.update(4.0, [0.6, 0.0, 0.0], False, [2.0, 1.0, 1.0], 2.0)
     assert h.level == ERROR and 'position error 0.600 m' in h.message
     assert 'gain at K_max on x' in h.message
+
+
+def test_health_converging_start_and_held_changes():
+    h = Health(eps=0.05, band_time=1.0, limited_share=0.5, error_limit=0.5)
+    h.update(0.0, [2.0, 1.0, 0.0], False, [1.0] * 3, 2.0)
+    for k in range(1, 100):  # a start 2.2 m away, closing at 0.5 m/s
+        h.update(0.02 * k, [2.0 - 0.01 * k, 1.0, 0.0], False, [1.0] * 3, 2.0)
+    assert h.level == WARN and 'converging: position error' in h.message
+    h.update(2.0, [2.0, 1.0, 0.0], False, [1.0] * 3, 2.0)  # growing again: ERROR
+    assert h.level == ERROR and h.changed
+    # A reason that comes and goes faster than HOLD is not logged each time.
+    h = Health(eps=0.05, band_time=1.0, limited_share=0.5, error_limit=0.5)
+    changes = 0
+    for k in range(200):
+        cap = 2.0 if k % 10 < 5 else 1.0
+        h.update(0.02 * k, [0.01, 0.0, 0.0], False, [1.0, 1.0, cap], 2.0)
+        changes += h.changed
+    assert changes == 0
+    for k in range(200, 300):  # at the cap for 2 s: logged once, after HOLD
+        h.update(0.02 * k, [0.01, 0.0, 0.0], False, [1.0, 1.0, 2.0], 2.0)
+        changes += h.changed
+    assert changes == 1 and h.level == WARN

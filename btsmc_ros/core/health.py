@@ -9,8 +9,11 @@ tracking fails even though every message is valid:
   ``band_time`` (s), when more than ``limited_share`` of the last second's commands
   were limited, or while a channel's gain sits at K_max.
 
-The message names every reason; :attr:`Health.changed` tells the caller to log once
-per change of the message, not per sample.
+Until the error has first come within ``error_limit`` (a start away from the trajectory)
+a large error that is shrinking is WARN 'converging', not ERROR. The message names every
+reason; :attr:`Health.changed` tells the caller to log a change once it has held for
+``HOLD`` seconds (an ERROR at once), so a reason that comes and goes several times a second
+is not logged each time.
 """
 
 import collections
@@ -18,6 +21,7 @@ import math
 
 OK, WARN, ERROR = 0, 1, 2
 LEVEL_NAMES = ('OK', 'WARN', 'ERROR')
+HOLD = 1.0  # s a new level and reasons must hold before they are logged
 
 
 class Health:
@@ -51,7 +55,10 @@ class Health:
         self.position_error = 0.0
         self.share = 0.0
         self.at_cap = ()
-        self._key = (OK, ())
+        self._key = (OK, ())       # the state last reported
+        self._pending = None       # (key, since) of a state not yet held for HOLD
+        self.converged = False     # the error has been within error_limit once
+        self.errors = collections.deque()  # (t, position error) over the last second
 
     def update(self, t, s, limited, gains, gain_cap):
         """
@@ -70,15 +77,24 @@ class Health:
         self.window.append((t, bool(limited)))
         while self.window and self.window[0][0] <= t - 1.0:
             self.window.popleft()
+        self.errors.append((t, err))
+        while self.errors and self.errors[0][0] <= t - 1.0:
+            self.errors.popleft()
+        self.converged = self.converged or err <= self.error_limit
         self.share = sum(c for _, c in self.window) / len(self.window)
         self.at_cap = tuple(ch for ch, k in zip('xyt', gains)
                             if math.isfinite(gain_cap) and k >= gain_cap)
         reasons = []
         level = OK
         if err > self.error_limit:
-            level = ERROR
-            reasons.append(('error', f'position error {err:.3f} m above the limit '
-                                     f'{self.error_limit:g} m'))
+            shrinking = len(self.errors) > 1 and err < self.errors[0][1]
+            if not self.converged and shrinking:
+                level = WARN
+                reasons.append(('converging', f'converging: position error {err:.3f} m'))
+            else:
+                level = ERROR
+                reasons.append(('error', f'position error {err:.3f} m above the limit '
+                                         f'{self.error_limit:g} m'))
         if self.out_since is not None and t - self.out_since > self.band_time:
             level = max(level, WARN)
             reasons.append(('band', f'|s| above eps = {self.eps:g} m for '
@@ -94,7 +110,12 @@ class Health:
         message = '; '.join(text for _, text in reasons) if reasons else 'tracking'
         # Log on a change of level or reason, not on every changed figure in the text.
         key = (level, tuple(tag for tag, _ in reasons))
-        self.changed = key != self._key
-        self._key = key
+        self.changed = False
+        if key == self._key:
+            self._pending = None
+        elif self._pending is None or self._pending[0] != key:
+            self._pending = (key, t)
+        if self._pending is not None and (level == ERROR or t - self._pending[1] >= HOLD):
+            self.changed, self._key, self._pending = True, key, None
         self.level, self.message = level, message
         return level

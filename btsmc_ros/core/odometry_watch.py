@@ -45,7 +45,7 @@ class Arrival(NamedTuple):
     # 'refuse' (send zero), 'same' (send the last answer), 'step', or 'drop' (send
     # nothing: the last command stands)
     action: str
-    why: str = ''          # 'refuse': the reason, to log
+    why: str = ''          # 'refuse': the reason, to log ('step': a note to log, or '')
     clean: str = ''        # 'step': the reason of a clean start to make first ('' none)
     restart: bool = False  # that clean start also restarts the trajectory's time
 
@@ -70,10 +70,13 @@ class OdometryWatch:
         self.counts = dict.fromkeys(COUNTS, 0)
         self.last_ns = None   # stamp of the last sample stepped (int ns)
         self.last_rx = None   # node-clock time (ns) the last good sample arrived
+        self.last_q = None    # the pose of the last sample stepped
+        self.refused = ''     # why the last sample was refused, if none was good since
         self.stale = False    # timed out, and nothing good since
 
     def _refuse(self, counter, why):
         self.counts[counter] += 1
+        self.refused = why
         return Arrival('refuse', why)
 
     def arrive(self, t_ns, q, frame_id, now_ns, answered=True):
@@ -89,7 +92,12 @@ class OdometryWatch:
             return self._refuse('wrong_frame', f'odometry in frame {frame_id!r}, expected '
                                 f'{self.frame_id!r}')
         if t_ns == self.last_ns and answered:
-            return Arrival('same')
+            if self.last_q is None or np.allclose(q, self.last_q, rtol=0.0, atol=1e-9):
+                return Arrival('same')
+            # Not a resend: the pose moved under the same stamp.
+            return self._refuse('stamp_not_advancing', 'odometry stamp did not advance '
+                                f'({t_ns * 1e-9:.3f} s again) while the pose changed: is '
+                                'header.stamp filled in?')
         kind = stamp_check(self.last_ns, t_ns, self.timeout_ns)
         if kind == 'backwards':
             if t_ns == self.last_ns:
@@ -97,7 +105,7 @@ class OdometryWatch:
                                     f'({t_ns * 1e-9:.3f} s again)')
             self.counts['late_dropped'] += 1
             return Arrival('drop', LATE)
-        clean, restart = '', False
+        clean, restart, note = '', False, ''
         if kind == 'jump':
             self.counts['time_jumps'] += 1
             clean, restart = f'time jumped back {(self.last_ns - t_ns) * 1e-9:.3f} s', True
@@ -105,13 +113,19 @@ class OdometryWatch:
             # Only a gap that the time-out answered with zero is a resume from rest; one
             # that ends before the time-out fired left the last command acting.
             self.counts['gaps'] += 1
+            gap = f'odometry gap of {(t_ns - self.last_ns) * 1e-9:.3f} s'
             if self.stale:
-                clean = f'odometry gap of {(t_ns - self.last_ns) * 1e-9:.3f} s'
+                clean = gap
+            else:
+                note = (f'{gap}, longer than odom_timeout, before the time-out fired: the '
+                        'last command acted throughout')
         if self.stale:
             self.stale = False
             clean = clean or 'odometry is back'
         self.last_rx = now_ns
-        return Arrival('step', clean=clean, restart=restart)
+        self.last_q = np.array(q, dtype=float)
+        self.refused = ''
+        return Arrival('step', note, clean, restart)
 
     def overdue(self, now_ns):
         """

@@ -55,6 +55,7 @@ class Step:
     out: object = None          # ControlOutput when the law ran
     f_hat: np.ndarray = None
     ref: ReferenceSample = None  # the reference the law tracked (at the predicted time)
+    now: ReferenceSample = None  # the reference at the sample's own time
 
     @property
     def ok(self):
@@ -194,6 +195,8 @@ class TrackingLoop:
             self.clean_start(a.clean, restart_reference=True)
         elif a.clean:
             self.resume(a.clean)
+        elif a.why:
+            self.events.append((WARN, a.why))
         return a
 
     def overdue(self, now_ns):
@@ -297,8 +300,9 @@ class TrackingLoop:
         q_pred = self.model.predict(q_ctl, f_hat)
         if ref is None:
             r = self.ref.sample(t - self.origin + horizon)
+            now = r if horizon == 0.0 else self.ref.sample(t - self.origin)
         else:
-            r = shifted(ref, horizon)
+            r, now = shifted(ref, horizon), ref
         sent = (self.ctl.v_prev, self.ctl.omega_prev)  # the law's own is sent only if used
         out = self.ctl.compute(q_pred, r, f_hat, tau)
         # The goal from the loop's own path, also when a reference node publishes the same
@@ -306,20 +310,20 @@ class TrackingLoop:
         goal = self._at_goal(t, q, tau, sent[1])
         if goal == 'reached':
             self.stopped()
-            return Step(0.0, 0.0, 'goal reached', out, f_hat, r)
+            return Step(0.0, 0.0, 'goal reached', out, f_hat, r, now)
         if goal == 'turning':
             v, omega = self._turn(self.ref.goal_heading - q[2], tau, sent)
             self.model.send((v, omega))
-            return Step(v, omega, TURNING, out, f_hat, r)
+            return Step(v, omega, TURNING, out, f_hat, r, now)
         if not (math.isfinite(out.v) and math.isfinite(out.omega)):
             self.counts['nonfinite_cmd'] += 1
             self.clean_start('non-finite command')
             self.stopped()
-            return Step(0.0, 0.0, 'non-finite command', out, f_hat, r)
+            return Step(0.0, 0.0, 'non-finite command', out, f_hat, r, now)
         self.model.send((out.v, out.omega))
         self.counts['steps'] += 1
         self.health.update(t, out.s, out.clipped, out.K, self.gain_cap)
-        return Step(out.v, out.omega, 'ok', out, f_hat, r)
+        return Step(out.v, out.omega, 'ok', out, f_hat, r, now)
 
     def refuse_ns(self, t_ns, why):
         """Answer the sample stamped t_ns with zero for a reason of the caller's; a Step."""
@@ -438,16 +442,20 @@ class TrackingLoop:
         """
         Return the controller_state row (controller.STATE_FIELDS) of a Step at time t (s).
 
-        The law's fields are NaN where it did not run (turning to a new path).
+        The law's fields are NaN where it did not run (turning to a new path). xd, yd are
+        the reference at the sample's own time (not the predicted one the law tracked),
+        in the odometry frame as it is now, so that a recording pairs odometry and
+        reference at the same stamp.
         """
-        out, r = step.out, step.ref
+        out, r = step.out, step.now or step.ref
         if out is None:
             law = [math.nan] * 11
             clipped = math.nan
         else:
             law = [*out.s, out.theta_d, out.thetad_dot, *out.K, *out.phase]
             clipped = float(out.clipped)
-        return [t, *law, step.v, step.omega, *step.f_hat, r.pos[0], r.pos[1], clipped]
+        pos = self.anchor.out_of(r.pos)
+        return [t, *law, step.v, step.omega, *step.f_hat, pos[0], pos[1], clipped]
 
     # -- what an operator reads ----------------------------------------------------------
     def diagnostic_values(self, q=None, out=None):

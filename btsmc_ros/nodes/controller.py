@@ -117,7 +117,7 @@ class ControllerNode(BtsmcNode):
             self.cmd_pub.publish(self.last_cmd)
         elif a.clean:  # at arrival, so the matcher's stores are reset with the loop
             self.inputs.match.clear(forget_latest=a.restart)
-            self._log_events()
+        self._log_events()
         return a.action == 'step'
 
     def _reject(self, why, counter='invalid_odom'):
@@ -190,8 +190,11 @@ class ControllerNode(BtsmcNode):
         late = self.loop.overdue(self.get_clock().now().nanoseconds)
         if late is not None:  # (never had odometry: publish nothing)
             if late[1]:
-                self.get_logger().warn(f'no odometry for {late[0]:.2f} s (odom_timeout '
-                                       f'{self.p["odom_timeout"]} s): zero velocity')
+                why = self.loop.watch.refused
+                what = (f'no usable odometry for {late[0]:.2f} s (it arrives, refused: '
+                        f'{why})' if why else f'no odometry for {late[0]:.2f} s')
+                self.get_logger().warn(f'{what} (odom_timeout {self.p["odom_timeout"]} s): '
+                                       'zero velocity')
             self._publish_cmd(0.0, 0.0, self.get_clock().now().nanoseconds)
 
     # -- services and diagnostics ---------------------------------------------------------
@@ -221,7 +224,8 @@ class ControllerNode(BtsmcNode):
         vals.update(self.loop.diagnostic_values(q, self.out))
         watch = self.loop.watch
         if watch.stale:
-            return DiagnosticStatus.ERROR, 'odometry timed out: stopped', vals
+            why = f' (arriving, refused: {watch.refused})' if watch.refused else ''
+            return DiagnosticStatus.ERROR, f'odometry timed out{why}: stopped', vals
         if watch.last_rx is None:
             return DiagnosticStatus.WARN, 'waiting for odometry', vals
         level, message = self.loop.status()

@@ -33,10 +33,12 @@ from ..core import factory
 from ..core.matching import Held, StampStore
 from ..core.odometry_watch import OdometryWatch
 from ..core.params import OBSERVER_TUNING
+from ..core.pose_jump import Anchor
 
 
 class ObserverNode(BtsmcNode):
-    PARAMS = OBSERVER_TUNING + ('observer.max_tau', 'input_wait', 'frame_id',
+    PARAMS = OBSERVER_TUNING + ('observer.max_tau', 'odom_jump.distance', 'odom_jump.angle',
+                                'input_wait', 'frame_id',
                                 'cmd_vel_stamped', 'diagnostics_period')
     DIAGNOSTIC_NAME = 'learning observer'
 
@@ -48,6 +50,7 @@ class ObserverNode(BtsmcNode):
         self.held = Held()
         self.last_ns = None
         self.watch = OdometryWatch(self.p['frame_id'], self.p['observer.max_tau'])
+        self.jumps = Anchor(self.p['odom_jump.distance'], self.p['odom_jump.angle'])
         self.cmds = StampStore()
         self.last_estimate = None
         self.dropped = 0
@@ -156,6 +159,13 @@ class ObserverNode(BtsmcNode):
         prev, self.last_ns = self.last_ns, t_ns
         # The command held since the previous sample: the one stamped with it, if stamped.
         u = self.cmds.take(prev, self.u) if self.p['cmd_vel_stamped'] else self.u
+        expected = self.obs.predict(u, tau)
+        if expected is not None and any(self.jumps.jump(q, expected, abs(u[0]) * tau,
+                                                        abs(u[1]) * tau)):
+            # The odometry frame was reset: that is not a disturbance to learn.
+            self.resets += 1
+            self.obs.restart()
+            self.get_logger().warn('odometry jumped: observer pose restarted (f_hat kept)')
         f_hat = self.obs.update(q, u, tau)
         self.samples += 1
         self.cmd_since_estimate = False

@@ -118,6 +118,9 @@ class SimRobot(BtsmcNode):
             vals.update({f'odom_{k}': v for k, v in self.link.counts.items()})
         if not self.started:
             return DiagnosticStatus.WARN, 'waiting for subscribers', vals
+        if self.n_steps and self.k > self.n_steps:
+            return DiagnosticStatus.OK, (f'scenario over at {self.p["sim.duration"]:g} s: '
+                                         'publishing nothing'), vals
         return DiagnosticStatus.OK, 'running', vals
 
     def on_parameters_changed(self, names):
@@ -202,8 +205,10 @@ class SimRobot(BtsmcNode):
             self.get_logger().info(f'simulated {self._sim_ns() * 1e-9:.0f} s')
 
     def _finish(self):
+        keep = ('exiting' if self.p['sim.exit_at_end'] else 'publishing nothing more '
+                '(sim.exit_at_end:=true exits here, sim.duration:=0 runs without end)')
         self.get_logger().info(f'end of scenario at {self.n_steps * self.period_ns * 1e-9:g} s'
-                               f' ({self.timeouts} command time-outs)')
+                               f' ({self.timeouts} command time-outs): {keep}')
         self.waiting_since = None
         if self.p['sim.exit_at_end']:
             self.done = True

@@ -57,7 +57,8 @@ class Viewer(BtsmcNode):
             raise ParameterError(f'viewer.port {port} on {host}: cannot listen ({exc})') \
                 from None
         self.channels = {}
-        self.subs = []
+        self.types = {}   # the type each channel was opened with
+        self.subs = {}
         self.forwarded = 0
         self.trajectory = Path()
         self.trajectory.header.frame_id = 'odom'
@@ -79,12 +80,24 @@ class Viewer(BtsmcNode):
         return self.fg.Channel(topic, message_encoding='cdr', schema=schema)
 
     def _discover(self):
-        """Open a channel for each wanted topic once its type is known on the graph."""
+        """
+        Open a channel for each wanted topic once its type is known on the graph.
+
+        A channel opened at start-up with the expected type follows the publishers' type
+        when the graph shows another one (cmd_vel as TwistStamped beside a Twist default).
+        """
         types = dict(self.get_topic_names_and_types())
         for topic in self.wanted:
-            if topic in self.channels or topic not in types:
+            if topic not in types:
                 continue
-            self._open(topic, types[topic][0])
+            seen = types[topic][0]
+            if topic in self.channels:
+                if self.types.get(topic) in (None, seen) or len(types[topic]) > 1:
+                    continue
+                self.get_logger().info(f'{topic}: published as {seen}, not '
+                                       f'{self.types[topic]}: channel re-opened')
+                self._close(topic)
+            self._open(topic, seen)
 
     def _open(self, topic, msgtype):
         cls = message_class(msgtype, missing_ok=True)
@@ -93,13 +106,18 @@ class Viewer(BtsmcNode):
             self.channels[topic] = None
             return
         ch = self._channel(topic, msgtype)
-        self.channels[topic] = ch
+        self.channels[topic], self.types[topic] = ch, msgtype
         # A view may drop a sample: best effort matches reliable and best-effort writers. The
         # reference path is published once, transient local: ask for it the same way.
         qos = LATCHED_QOS if topic.endswith('reference_path') else VIEW_QOS
-        self.subs.append(self.create_subscription(
+        self.subs[topic] = self.create_subscription(
             cls, topic, lambda raw, ch=ch, topic=topic: self._forward(ch, topic, raw), qos,
-            raw=True))
+            raw=True)
+
+    def _close(self, topic):
+        self.destroy_subscription(self.subs.pop(topic))
+        self.channels.pop(topic).close()
+        self.types.pop(topic, None)
 
     def _forward(self, ch, topic, raw):
         ch.log(bytes(raw), log_time=self.get_clock().now().nanoseconds)
