@@ -99,7 +99,17 @@ EFFECT_TEXT.update({
     'all_lossy': "'all' with 20 % lost [30, 33) s, 0-40 ms jitter [33, 36) s, a 0.5 s "
                  'blackout at 36 s, every sample twice [37, 39) s',
 })
-ALL_EFFECTS = {**EFFECTS, **STRESS, **FAULTS}
+# Trajectories faster than the robot: the 'all' robot with v_max 0.25 m/s under references
+# 1.75 times as fast (the circle at 0.35 m/s), v_max not raised to what the task needs
+# (btsmc-bench --zoo --effects fast).
+FAST_FACTOR = 1.75
+FAST = {'all_fast': {**ALL, 'limits.v_max': 0.25},
+        'all_fast_torque2': {**ALL, 'limits.v_max': 0.25, 'robot.torque_max': 2.0}}
+EFFECT_TEXT.update({
+    'all_fast': "'all' with v_max 0.25 m/s under references 1.75x as fast (circle 0.35 m/s)",
+    'all_fast_torque2': "'all_fast' with a 2 N m wheel torque limit (the push beyond it)",
+})
+ALL_EFFECTS = {**EFFECTS, **STRESS, **FAULTS, **FAST}
 REFERENCES = {
     'circle': {'reference.type': 'circle', 'reference.center': [0.0, 1.0],
                'reference.radius': 1.0, 'reference.phase': -math.pi / 2,
@@ -131,13 +141,14 @@ CONTROLLERS = {
     'paper_literal': ('paper', {}),
     'asmc': ('diff_drive_robot', {'gain.law': 'classic'}),
     'fixed_gain': ('diff_drive_robot', {'gain.law': 'fixed', 'gain.K_a0': 1.0}),
-    'kanayama': ('diff_drive_robot', {'controller.type': 'kanayama', 'control.state': 'measured'}),
+    'kanayama': ('diff_drive_robot', {'controller.type': 'kanayama', 'control.state': 'measured',
+                                      'progress.enable': False}),
     # The strong simple baseline: Kanayama gain-scheduled for 2.5 rad/s with integral action
     # on the position (anti-windup), on the raw odometry (btsmc_ros/core/baselines.py).
     'kanayama_i': ('diff_drive_robot', {'controller.type': 'kanayama_i',
-                                        'control.state': 'measured'}),
+                                        'control.state': 'measured', 'progress.enable': False}),
     'kanayama_ff': ('diff_drive_robot', {'controller.type': 'kanayama_ff',
-                                         'control.state': 'measured'}),
+                                         'control.state': 'measured', 'progress.enable': False}),
 }
 # What each part of the real-robot law contributes: the preset with one part taken out
 # (btsmc-bench --zoo --controllers real_robot,no_body_frame,...).
@@ -147,15 +158,18 @@ ABLATIONS = {
     'no_along_floor': ('diff_drive_robot', {'control.along_floor': 0.0}),
     'no_observer': ('diff_drive_robot', {'observer.type': 'none'}),
     'no_integral': ('diff_drive_robot', {'control.k_i': 0.0}),
+    'no_progress': ('diff_drive_robot', {'progress.enable': False}),
     'no_switching': ('diff_drive_robot', {'gain.law': 'fixed', 'gain.K_a0': 1e-9}),
     # The preset before the integral surface (k_p 2, layer slope 4).
     'before_integral': ('diff_drive_robot', {'control.k_i': 0.0, 'control.k_p': 2.0,
-                                             'switching.max_slope': 4.0}),
+                                             'switching.max_slope': 4.0,
+                                             'progress.enable': False}),
     # The preset before the body-frame observer, the split and the floor as well.
     'previous_preset': ('diff_drive_robot', {
         'observer.frame': 'world', 'control.split': False, 'control.along_floor': 0.0,
         'control.state': 'estimate', 'control.heading_blend': 0.2, 'control.k_theta': 4.0,
-        'switching.max_slope': 3.0, 'control.k_i': 0.0, 'control.k_p': 2.0}),
+        'switching.max_slope': 3.0, 'control.k_i': 0.0, 'control.k_p': 2.0,
+        'progress.enable': False}),
 }
 ALL_CONTROLLERS = {**CONTROLLERS, **ABLATIONS}
 BASELINES = ('kanayama', 'kanayama_i')  # the targets compare with the stronger per row
@@ -221,7 +235,12 @@ def run_params(run):
     over.update(ALL_EFFECTS[run['effect']])
     over['sim.rate'] = run['rate_hz']
     over['sim.seed'] = int(run.get('seed', 0))
-    if 'limits.v_max' in over:
+    fast = run['effect'] in FAST
+    if fast:
+        for k in ('reference.omega', 'reference.speed'):
+            if k in over:
+                over[k] *= FAST_FACTOR
+    if 'limits.v_max' in over and not fast:
         # A robot that cannot go as fast as the task needs fails every law alike; give it
         # 1.5 times the speed the reference and the disturbance ask for.
         need = required_speed(REFERENCES[run['reference']], DISTURBANCES[run['disturbance']])
@@ -253,6 +272,12 @@ def run_one(run):
     e = res.position_error[win]
     tw = t[win]
     span = max(tw[-1] - tw[0], 1e-9)
+    if p['progress.enable'] or run['effect'] in FAST:
+        c = res.contour_error()[win]
+        rate = res.ref_rate[win]
+        rec.update(contour_error_m=float(c.max()),
+                   lag_s=float(t[-1] - res.ref_time[-1]),
+                   mean_rate=float(rate.mean()))
     rec.update(max_error_m=float(e.max()), rms_error_m=float(np.sqrt(np.mean(e * e))),
                tv_v=float(np.abs(np.diff(res.v[win])).sum() / span),
                tv_omega=float(np.abs(np.diff(res.omega[win])).sum() / span),

@@ -58,6 +58,8 @@
       eps: 0.05
       K_max: 2.0
       freeze_when_limited: true  # anti-windup
+    progress:
+      enable: true               # too fast a trajectory is followed late, on the curve
     compensation:                # the robot's command path, as far as you know it
       delay: 0.02                # s from cmd_vel to the wheels (one 50 Hz sample)
       lag: 0.05                  # s, wheel servo velocity time constant

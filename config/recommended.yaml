@@ -37,6 +37,15 @@
       k_i: 0.0              # integral sliding surface (0: the paper's s = e)
       i_max: 0.3            # m, bound on the integral shift
       k_theta: 0.0
+    progress:               # the reference's time (progress.py); off: on the clock
+      enable: false
+      free: 0.3             # share of gain.eps below which lagging does not slow it
+      r_min: 0.0            # rate when eps behind
+      headroom: 0.9         # share of v_max, omega_max the reference may ask for
+      r_max: 1.2            # to catch up
+      catch_up: 0.5         # 1/s of rate per second behind
+      rate: 2.0             # 1/s^2: largest change of the rate
+      warn_lag: 2.0         # s behind schedule before /diagnostics says WARN
     compensation:           # the robot's command path as the controller models it
       delay: 0.0            # s between cmd_vel and the wheels
       lag: 0.0              # servo velocity time constant (s)

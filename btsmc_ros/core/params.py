@@ -166,6 +166,21 @@ SPECS = {p.name: p for p in [
        'in flight', 0.0, 10.0),
     _p('compensation.lag', 'float', "velocity time constant of the robot's servos (s), "
        'for the same model; 0 = none', 0.0, 10.0),
+    # Progress control (progress.py): the reference's time slowed when the robot cannot keep up.
+    _p('progress.enable', 'bool', 'advance the reference at a rate set by the limits and the '
+       'tracking error (stay on the curve, late), instead of on the clock (on time, cutting '
+       'across when the robot cannot keep up)'),
+    _p('progress.free', 'float', 'share of gain.eps of along-track lag below which the '
+       'reference is not slowed', 0.0, 0.99),
+    _p('progress.r_min', 'float', 'rate the barrier slows the reference to with the robot eps '
+       'behind', 0.0, 1.0),
+    _p('progress.headroom', 'float', 'share of v_max and omega_max the reference may ask for',
+       0.05, 1.0),
+    _p('progress.r_max', 'float', 'largest rate of the reference time, to catch up', 1.0, 10.0),
+    _p('progress.catch_up', 'float', 'rate added per second behind schedule (1/s)', 0.0, 100.0),
+    _p('progress.rate', 'float', 'largest change of the rate per second (1/s)', POS, 1e3),
+    _p('progress.warn_lag', 'float', 'WARN while further behind schedule than this (s)', 0.0,
+       1e6),
     # Controller choice (baselines) and Kanayama gains.
     _p('controller.type', 'str', 'tracking law: the barrier SMC, Kanayama (1990), or '
        "Kanayama with the observer's feed-forward",
@@ -398,7 +413,7 @@ TRAJECTORY = group('reference.', exclude=(
     'reference.path_duration', 'reference.path_resolution'))
 CONTROL_TUNING = OBSERVER_TUNING + group(
     'gain.', 'switching.', 'control.', 'compensation.', 'theta_d_rate.', 'limits.',
-    'controller.', 'kanayama.')
+    'controller.', 'kanayama.', 'progress.')
 
 
 def validate(name, value):

@@ -45,6 +45,8 @@ class SimResult:
     params: dict = field(default_factory=dict)
     limited: np.ndarray = None  # (N,) bool, the command was limited
     health: np.ndarray = None   # (N,) level 0 OK, 1 WARN, 2 ERROR
+    ref_time: np.ndarray = None  # (N,) the reference's own time (progress control; else t)
+    ref_rate: np.ndarray = None  # (N,) its rate (1 on the clock)
 
     @property
     def errors(self):
@@ -59,6 +61,25 @@ class SimResult:
         th = wrap_angle(self.q[:, 2] - self.path_heading)
         return np.column_stack([self.q[:, 0] - self.ref[:, 0], self.q[:, 1] - self.ref[:, 1],
                                 th])
+
+    def contour_error(self, resolution=0.002):
+        """
+        Return the distance of the true pose from the reference's curve (N,), m.
+
+        The curve is the reference sampled every ``resolution`` s of its own time over the
+        run (and as far as the reference's time got); what matters when the trajectory is
+        followed late, on purpose (progress control).
+        """
+        ref = factory.make_reference(self.params)
+        end = max(float(self.t[-1]), float(np.max(self.ref_time))) if self.t.size else 0.0
+        times = np.arange(0.0, end + resolution, resolution)
+        curve = np.array([ref.sample(s).pos for s in times])
+        out = np.empty(self.t.size)
+        for i in range(0, self.t.size, 256):
+            p = self.q[i:i + 256, :2]
+            d = np.hypot(p[:, None, 0] - curve[None, :, 0], p[:, None, 1] - curve[None, :, 1])
+            out[i:i + 256] = d.min(axis=1)
+        return out
 
     @property
     def position_error(self):
@@ -106,6 +127,7 @@ def simulate(params, progress=None):
     theta_d, heading, v_arr, w_arr = (np.zeros(n) for _ in range(4))
     limited = np.zeros(n, dtype=bool)
     health = np.zeros(n, dtype=np.int8)
+    ref_time, ref_rate = np.zeros(n), np.ones(n)
     q = robot.q.copy()
     diverged = False
     k = 0
@@ -148,6 +170,10 @@ def simulate(params, progress=None):
             cols['K'][k], cols['phase'][k], theta_d[k] = out.K, out.phase, out.theta_d
             limited[k] = out.clipped
         health[k] = loop.health.level
+        if loop.progress is not None:
+            ref_time[k], ref_rate[k] = loop.progress.s, loop.progress.r
+        else:
+            ref_time[k] = t - (loop.origin or 0.0)
         # At a path's goal the loop holds the robot at rest: that is an ending, not a fault.
         if (stepped is not None and not st.ok and st.status != 'goal reached') or np.any(
                 np.abs(q[:2] - r.pos) > DIVERGED_ERROR):
@@ -161,4 +187,5 @@ def simulate(params, progress=None):
     return SimResult(ts[:m], cols['q'][:m], cols['q_meas'][:m], refp[:m], theta_d[:m],
                      heading[:m], f_all[:m], cols['f_hat'][:m], v_arr[:m], w_arr[:m],
                      cols['K'][:m], cols['phase'][:m], diverged, ctl.gain_caps,
-                     ctl.barrier_exits, ctl.clips, dict(p), limited[:m], health[:m])
+                     ctl.barrier_exits, ctl.clips, dict(p), limited[:m], health[:m],
+                     ref_time[:m], ref_rate[:m])

@@ -36,6 +36,7 @@ from .model import wrap
 from .observer import NullObserver
 from .odometry_watch import OdometryWatch
 from .pose_jump import Anchor, moved
+from .progress import Progress
 from .references import ReferenceSample
 
 TURNING = 'turning to the goal heading'
@@ -100,6 +101,10 @@ class TrackingLoop:
         self.f_last = np.zeros(3)  # the f_hat of that step
         self.jump_stopped = None   # why, while stopped after a pose jump
         self.last_step = None
+        self.progress = Progress(
+            p['gain.eps'], p['progress.free'], p['progress.headroom'], p['progress.r_max'],
+            p['progress.catch_up'], p['progress.rate'], p['progress.r_min']) \
+            if p['progress.enable'] and p['reference.type'] != 'path' else None
         self.health = Health(p['gain.eps'], p['diagnostics.band_time'],
                              p['diagnostics.limited_share'], p['diagnostics.error_limit'])
         self.counts = dict.fromkeys(COUNTERS, 0)
@@ -132,6 +137,8 @@ class TrackingLoop:
             self.origin = None
             self.anchor.reset()
             self.q_prev = None
+            if self.progress is not None:
+                self.progress.reset()
         self.events.append((OK, f'{why}: resuming from a clean state (gains, observer reset)'))
 
     def resume(self, why):
@@ -299,8 +306,7 @@ class TrackingLoop:
             q_ctl = self.obs.estimate(p['control.blend'], p['control.heading_blend'])
         q_pred = self.model.predict(q_ctl, f_hat)
         if ref is None:
-            r = self.ref.sample(t - self.origin + horizon)
-            now = r if horizon == 0.0 else self.ref.sample(t - self.origin)
+            r, now = self._reference(t, q, tau, horizon)
         else:
             r, now = shifted(ref, horizon), ref
         sent = (self.ctl.v_prev, self.ctl.omega_prev)  # the law's own is sent only if used
@@ -324,6 +330,39 @@ class TrackingLoop:
         self.counts['steps'] += 1
         self.health.update(t, out.s, out.clipped, out.K, self.gain_cap)
         return Step(out.v, out.omega, 'ok', out, f_hat, r, now)
+
+    def elapsed(self, t):
+        """Return the trajectory's own time at clock time t (s): progress's, or the clock's."""
+        if self.progress is not None:
+            return self.progress.s
+        return t - self.origin
+
+    def _reference(self, t, q, tau, horizon):
+        """
+        Return (the reference the law tracks, horizon ahead; the reference now).
+
+        On the clock, the trajectory at t - origin; with progress control, at its own time
+        s, advanced at the rate progress.py sets, the velocity and acceleration scaled by
+        that rate (the reference the robot is asked to follow is the slowed one).
+        """
+        if self.progress is None:
+            r = self.ref.sample(t - self.origin + horizon)
+            return r, (r if horizon == 0.0 else self.ref.sample(t - self.origin))
+        pg = self.progress
+        here = self.ref.sample(pg.s)
+        # How far the robot is behind the point along the path: what slowing down helps.
+        # (Sideways it does not: a unicycle pushed off the path holds it by moving on.)
+        sp = here.speed
+        behind = 0.0 if sp < 1e-9 else -((q[0] - here.pos[0]) * here.vel[0]
+                                         + (q[1] - here.pos[1]) * here.vel[1]) / sp
+        pg.advance(t - self.origin, max(behind, 0.0), here, self.ctl.limits)
+        k = pg.r
+
+        def scaled(s):
+            x = self.ref.sample(s)
+            return ReferenceSample(x.t, x.pos, k * x.vel, k * k * x.acc)
+        now = scaled(pg.s)
+        return (now if horizon == 0.0 else scaled(pg.s + k * horizon)), now
 
     def refuse_ns(self, t_ns, why):
         """Answer the sample stamped t_ns with zero for a reason of the caller's; a Step."""
@@ -372,7 +411,7 @@ class TrackingLoop:
                 'reference.goal_heading_tolerance']):
             self.goal_reached = False
             self.ctl.reset()  # from rest, with fresh gains
-        if not self.goal_reached and t - self.origin >= self.ref.duration and dist <= tol:
+        if not self.goal_reached and self.elapsed(t) >= self.ref.duration and dist <= tol:
             if heading is None or self._turned(err, omega_sent, tau):
                 self.goal_reached = True
             else:
@@ -406,6 +445,8 @@ class TrackingLoop:
         v, omega = self._turn(err, tau, sent)
         self.model.send((v, omega))
         self.origin = t  # the path's time stands still while turning
+        if self.progress is not None:
+            self.progress.reset()
         return Step(v, omega, ALIGNING, None, f_hat, self.ref.sample(0.0))
 
     def _turn(self, err, tau, sent):
@@ -434,6 +475,8 @@ class TrackingLoop:
             self.obs.reset()
         self.ref = reference
         self.origin = t
+        if self.progress is not None:
+            self.progress.reset()
         self.goal_reached = False
         self.align = getattr(reference, 'start_heading', None)
         self.aligning = False
@@ -472,11 +515,15 @@ class TrackingLoop:
                     velocity_clips=str(ctl.clips), position_error_m=f'{h.position_error:.4f}',
                     limited_share_1s=f'{h.share:.2f}', tracking=h.message)
         if hasattr(self.ref, 'progress') and q is not None:
-            t = 0.0 if self.origin is None or self.last_t is None else self.last_t - self.origin
+            t = 0.0 if self.origin is None or self.last_t is None else self.elapsed(self.last_t)
             along, to_go = self.ref.progress(t)
             vals.update(path_along_m=f'{along:.3f}', path_to_go_m=f'{to_go:.3f}',
                         path_cross_track_m=f'{self.ref.cross_track(q):.4f}',
                         goal_reached=str(self.goal_reached))
+        if self.progress is not None:
+            pg = self.progress
+            vals.update(progress_rate=f'{pg.r:.3f}', progress_lag_s=f'{pg.lag:.2f}',
+                        progress_slowed_by=pg.why or 'nothing')
         if out is not None:
             for i, ch in enumerate(('x', 'y', 'theta')):
                 vals[f'phase_{ch}'] = PHASE_NAMES[int(out.phase[i])]
@@ -494,4 +541,13 @@ class TrackingLoop:
             return OK, 'waiting for a path on plan'
         if self.goal_reached:
             return OK, 'goal reached'
-        return self.health.level, self.health.message
+        level, message = self.health.level, self.health.message
+        pg = self.progress
+        if pg is not None and pg.lag > self.p['progress.warn_lag'] and (
+                pg.why or pg.r < 1.0):
+            why = {'limits': 'the trajectory asks for more than the limits',
+                   'error': 'the error is near eps (a disturbance beyond the limits?)'}.get(
+                       pg.why, 'catching up')
+            lag = f'{pg.lag:.1f} s behind schedule at rate {pg.r:.2f}: {why}'
+            return max(level, WARN), lag if level == OK else f'{message}; {lag}'
+        return level, message

@@ -1,0 +1,79 @@
+"""Progress control: the reference slowed to what the robot can follow, and caught up."""
+
+from btsmc_ros import zoo
+from btsmc_ros.core.health import WARN
+from btsmc_ros.core.limits import Limits
+from btsmc_ros.core.progress import Progress
+from btsmc_ros.core.references import ReferenceSample
+import numpy as np
+import pytest
+
+LIM = Limits(v_max=0.25, omega_max=1.5)
+
+
+def _line(speed):
+    return ReferenceSample(0.0, np.zeros(2), np.array([speed, 0.0]), np.zeros(2))
+
+
+def test_feasible_rate_and_barrier():
+    pg = Progress(eps=0.05, free=0.3, headroom=0.9)
+    assert pg.feasible(_line(0.35), LIM) == pytest.approx(0.9 * 0.25 / 0.35)
+    assert pg.feasible(_line(0.1), LIM) > 1.0
+    turn = ReferenceSample(0.0, np.zeros(2), np.array([0.1, 0.0]), np.array([0.0, 0.2]))
+    assert pg.feasible(turn, LIM) == pytest.approx(0.9 * 1.5 / 2.0)  # 2 rad/s asked
+    assert pg.tracking(0.01) == 1.0 and pg.tracking(0.05) == 0.0
+    assert pg.tracking(0.0325) == pytest.approx(0.5)
+
+
+def test_slowed_then_caught_up_at_a_bounded_rate():
+    pg = Progress(eps=0.05, free=0.3, r_max=1.2, catch_up=0.5, rate=2.0)
+    rates, t = [], 0.0
+    for k in range(1500):
+        t = 0.02 * k
+        behind = 0.05 if 2.0 <= t < 4.0 else 0.0  # eps behind for 2 s: the reference waits
+        pg.advance(t, behind, _line(0.2), LIM)
+        rates.append(pg.r)
+    assert min(rates) == 0.0 and max(rates) <= 1.2
+    assert max(abs(np.diff(rates))) <= 2.0 * 0.02 + 1e-12
+    assert abs(pg.lag) < 0.01  # back on schedule 26 s later
+    assert pg.s == pytest.approx(t - pg.lag)
+
+
+def _zoo(effect, ref, dist, ctl, seed=0):
+    return zoo.run_one({'name': 't', 'effect': effect, 'rate_hz': 50.0, 'reference': ref,
+                        'disturbance': dist, 'controller': ctl, 'seed': seed})
+
+
+@pytest.mark.parametrize('ref', ['circle', 'lemniscate'])
+def test_too_fast_a_trajectory_is_followed_on_the_curve(ref):
+    ours = _zoo('all_fast', ref, 'push', 'real_robot')
+    base = _zoo('all_fast', ref, 'push', 'kanayama_i')
+    # docs/robustness.md "Faster than the robot": every law on the clock cuts across.
+    assert ours['contour_error_m'] <= 0.05 < 0.2 <= base['contour_error_m']
+    # Still under way: at least 60 % of what v_max allows (0.25 m/s; nominal 1.75x).
+    nominal = {'circle': 0.35, 'lemniscate': None}[ref]
+    if nominal:
+        assert ours['mean_rate'] * nominal >= 0.6 * 0.25
+
+
+def test_feasible_rows_keep_their_time_indexed_error():
+    on = _zoo('all', 'circle', 'push', 'real_robot')
+    off = _zoo('all', 'circle', 'push', 'no_progress')
+    assert on['max_error_m'] <= 1.1 * off['max_error_m']
+    assert abs(on['lag_s']) < 0.01
+
+
+def test_lagging_is_reported():
+    from btsmc_ros.core.params import load_preset
+    from btsmc_ros.core.tracking import TrackingLoop
+    p = zoo.run_params({'effect': 'all_fast', 'rate_hz': 50.0, 'reference': 'circle',
+                        'disturbance': 'none', 'controller': 'real_robot'})
+    loop = TrackingLoop(load_preset('recommended', p))
+    q = np.zeros(3)
+    for k in range(500):  # an ideal unicycle, 10 s
+        st = loop.step(0.02 * k, q)
+        q = q + 0.02 * np.array([st.v * np.cos(q[2]), st.v * np.sin(q[2]), st.omega])
+    level, message = loop.status()
+    assert level >= WARN and 'behind schedule' in message and 'limits' in message
+    vals = loop.diagnostic_values()
+    assert float(vals['progress_rate']) < 0.7 and vals['progress_slowed_by'] == 'limits'
