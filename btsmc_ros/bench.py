@@ -157,7 +157,8 @@ def zoo_main(a, ap):
         val = getattr(a, name)
         if val:
             sel[name] = _parse_list(val)
-            for group, rows in (('stress', zoo.STRESS), ('faults', zoo.FAULTS)):
+            for group, rows in (('stress', zoo.STRESS), ('faults', zoo.FAULTS),
+                                ('fast', zoo.FAST)):
                 if name == 'effects' and group in sel[name]:
                     sel[name] = tuple(x for x in sel[name] if x != group) + tuple(rows)
             bad = [x for x in sel[name] if x not in allowed]
@@ -181,6 +182,7 @@ def zoo_main(a, ap):
     print(zoo.markdown_quality(records))
     print('\n### Real-robot preset against the strongest baseline, "all" and stress rows\n')
     print('\n'.join(zoo.targets(records, effects=('all', *zoo.STRESS))))
+    print(zoo.markdown_progress(records))
     faults = zoo.fault_targets(records)
     if faults:
         print('\n### Under odometry faults: against the fault-free run and the baselines\n')
@@ -217,7 +219,7 @@ def main(argv=None):
                     'from the ideal unicycle to a realistic differential drive')
     ap.add_argument('--effects', default=None,
                     help='zoo: rows, comma separated; "stress" adds the harsher all_* rows, '
-                    '"faults" the lossy-odometry rows')
+                    '"faults" the lossy-odometry rows, "fast" the rows faster than the robot')
     ap.add_argument('--references', default=None, help='zoo: references, comma separated')
     ap.add_argument('--seeds', type=int, default=1,
                     help='zoo: odometry-noise seeds per cell (worst and median reported)')

@@ -294,7 +294,7 @@ def plot(tr, out, title, onset, eps):
         a.set_ylim(-lim, lim)
         peak = float(np.nanmax(np.abs(x))) if x.size else 0.0
         if peak > lim:
-            a.text(0.01, 0.04, f'peak |{key}| {peak:.3g} {unit} (start-up) off the scale',
+            a.text(0.01, 0.04, f'peak |{key}| {peak:.3g} {unit} (transients) off the scale',
                    transform=a.transAxes, fontsize=7)
         a.set_ylabel(f'{key} ({unit})')
         a.axvline(onset, color='C3', ls=':', label='disturbance onset')
@@ -306,11 +306,16 @@ def plot(tr, out, title, onset, eps):
 
 
 def _robust_limit(t, x, floor, settle=2.0):
-    """Return a y limit for x(t): 1.2 times its largest |x| after the first settle s."""
+    """
+    Return a y limit for x(t) that a few samples of transient do not set.
+
+    1.5 times the 99th percentile of |x| after the first settle s (the start-up spike and
+    a step at the disturbance onset are a handful of samples), and at least floor.
+    """
     x = np.asarray(x, dtype=float)
     later = x[t >= min(settle, t[-1])] if t.size else x
-    later = later[np.isfinite(later)]
-    return max(floor, 1.2 * float(np.max(np.abs(later)))) if later.size else floor
+    later = np.abs(later[np.isfinite(later)])
+    return max(floor, 1.5 * float(np.percentile(later, 99))) if later.size else floor
 
 
 def _save(fig, path):

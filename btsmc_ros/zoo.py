@@ -273,11 +273,10 @@ def run_one(run):
     tw = t[win]
     span = max(tw[-1] - tw[0], 1e-9)
     if p['progress.enable'] or run['effect'] in FAST:
-        c = res.contour_error()[win]
-        rate = res.ref_rate[win]
-        rec.update(contour_error_m=float(c.max()),
-                   lag_s=float(t[-1] - res.ref_time[-1]),
-                   mean_rate=float(rate.mean()))
+        rec.update(lag_s=float(t[-1] - res.ref_time[-1]),
+                   mean_rate=float(res.ref_rate[win].mean()))
+    if run['effect'] in FAST:  # the distance from the curve: what those rows are judged by
+        rec['contour_error_m'] = float(res.contour_error(win).max())
     rec.update(max_error_m=float(e.max()), rms_error_m=float(np.sqrt(np.mean(e * e))),
                tv_v=float(np.abs(np.diff(res.v[win])).sum() / span),
                tv_omega=float(np.abs(np.diff(res.omega[win])).sum() / span),
@@ -439,3 +438,34 @@ def fault_targets(records):
             parts.append(f'{ratio:.2f}x {name} {1000 * best["worst_m"]:.1f} mm (<= 1)')
         lines.append(f'{row}: ' + ', '.join(parts) + f': {"met" if ok else "MISSED"}')
     return lines
+
+
+def markdown_progress(records):
+    """
+    Render the rows faster than the robot: contour and time-indexed error, lag, per law.
+
+    Cells: worst over the seeds of the max distance from the reference's curve over the
+    last 10 s, mm / the max time-indexed error, mm / the lag behind schedule at the end, s.
+    """
+    rows = [r for r in records if r['effect'] in FAST and not r['diverged']]
+    if not rows:
+        return ''
+    cols = [c for c in ALL_CONTROLLERS if any(r['controller'] == c for r in rows)]
+    out = ['\n### Faster than the robot: contour error mm / time-indexed error mm / lag s, '
+           'worst of the seeds\n',
+           '| effect | reference | disturbance | ' + ' | '.join(cols) + ' |',
+           '|' + '---|' * (3 + len(cols))]
+    keys = sorted({(r['effect'], r['reference'], r['disturbance']) for r in rows})
+    for e, ref, d in keys:
+        cells = []
+        for c in cols:
+            rs = [r for r in rows if (r['effect'], r['reference'], r['disturbance'],
+                                      r['controller']) == (e, ref, d, c)]
+            if not rs:
+                cells.append('-')
+                continue
+            cells.append(f"{1000 * max(r['contour_error_m'] for r in rs):.1f} / "
+                         f"{1000 * max(r['max_error_m'] for r in rs):.0f} / "
+                         f"{max(r['lag_s'] for r in rs):.1f}")
+        out.append(f'| {e} | {ref} | {d} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(out)

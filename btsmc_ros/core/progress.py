@@ -13,8 +13,10 @@ clock (docs/method.md, section 6.5):
 - r_feasible: the largest rate at which the reference's speed and turn rate stay within
   ``headroom`` of the limits (|v_d| r <= headroom v_max, |omega_d| r <= headroom omega_max);
 - r_track, a barrier on progress: 1 while the robot is less than ``free`` eps behind the
-  point along the path, falling to ``r_min`` (0) as it falls eps behind: the reference
-  waits for the robot. Only the along-track lag counts: slowing down does not help a robot
+  point along the path, falling to ``r_min`` (0.3) as it falls eps behind: the reference
+  waits for the robot, but never stands still (at 0 a robot under a sideways push that
+  could not reach the waiting point stayed 16 s behind it, 81 mm off the curve, on one seed
+  of the zoo's 150 ms servo row). Only the along-track lag counts: slowing down does not help a robot
   pushed sideways, and makes it worse (a unicycle holds its path against a sideways push
   by moving along it; slowed, the push turns it round: measured, 2 mm became 66 mm on the
   zoo's 150 ms servo under the push with the whole error in the barrier);
@@ -54,7 +56,7 @@ class Progress:
     """
 
     def __init__(self, eps, free=0.3, headroom=0.9, r_max=1.2, catch_up=0.5, rate=2.0,
-                 r_min=0.0):
+                 r_min=0.3):
         self.eps, self.free, self.headroom = float(eps), float(free), float(headroom)
         self.r_min = float(r_min)
         self.r_max, self.catch_up, self.rate = float(r_max), float(catch_up), float(rate)

@@ -62,21 +62,27 @@ class SimResult:
         return np.column_stack([self.q[:, 0] - self.ref[:, 0], self.q[:, 1] - self.ref[:, 1],
                                 th])
 
-    def contour_error(self, resolution=0.002):
+    def contour_error(self, mask=None, resolution=0.002, margin=5.0):
         """
-        Return the distance of the true pose from the reference's curve (N,), m.
+        Return the distance of the true pose from the reference's curve, m.
 
-        The curve is the reference sampled every ``resolution`` s of its own time over the
-        run (and as far as the reference's time got); what matters when the trajectory is
-        followed late, on purpose (progress control).
+        For the samples in ``mask`` (bool (N,); None: all). The curve is the reference
+        sampled every ``resolution`` s of its own time, from ``margin`` s before the
+        reference time of the first of them to as far after the last: what matters when
+        the trajectory is followed late, on purpose (progress control).
         """
+        mask = np.ones(self.t.size, dtype=bool) if mask is None else np.asarray(mask)
+        q = self.q[mask, :2]
+        if not q.shape[0]:
+            return np.zeros(0)
         ref = factory.make_reference(self.params)
-        end = max(float(self.t[-1]), float(np.max(self.ref_time))) if self.t.size else 0.0
-        times = np.arange(0.0, end + resolution, resolution)
-        curve = np.array([ref.sample(s).pos for s in times])
-        out = np.empty(self.t.size)
-        for i in range(0, self.t.size, 256):
-            p = self.q[i:i + 256, :2]
+        s = self.ref_time[mask]
+        times = np.arange(max(0.0, float(s.min()) - margin), float(s.max()) + margin,
+                          resolution)
+        curve = np.array([ref.sample(x).pos for x in times])
+        out = np.empty(q.shape[0])
+        for i in range(0, q.shape[0], 256):
+            p = q[i:i + 256]
             d = np.hypot(p[:, None, 0] - curve[None, :, 0], p[:, None, 1] - curve[None, :, 1])
             out[i:i + 256] = d.min(axis=1)
         return out
