@@ -13,13 +13,10 @@ clock (docs/method.md, section 6.5):
 - r_feasible: the largest rate at which the reference's speed and turn rate stay within
   ``headroom`` of the limits (|v_d| r <= headroom v_max, |omega_d| r <= headroom omega_max);
 - r_track, a barrier on progress: 1 while the robot is less than ``free`` eps behind the
-  point along the path, falling to ``r_min`` (0.3) as it falls eps behind: the reference
-  waits for the robot, but never stands still (at 0 a robot under a sideways push that
-  could not reach the waiting point stayed 16 s behind it, 81 mm off the curve, on one seed
-  of the zoo's 150 ms servo row). Only the along-track lag counts: slowing down does not help a robot
-  pushed sideways, and makes it worse (a unicycle holds its path against a sideways push
-  by moving along it; slowed, the push turns it round: measured, 2 mm became 66 mm on the
-  zoo's 150 ms servo under the push with the whole error in the barrier);
+  point along the path, falling to ``r_min`` as it falls eps behind: the reference waits
+  for the robot, but never stands still (a robot that cannot reach a standing point would
+  wait for ever). Only the along-track lag counts: a unicycle pushed sideways holds its
+  path by moving along it, so slowing down would make that worse (docs/method.md 6.5);
 - r_catch = 1 + catch_up * lag, within [0, r_max]: behind the nominal schedule (lag = t - s
   > 0) and with room, the reference runs faster to catch up (the barrier scales it down as
   the error grows); ahead of it (r is rate-limited, so catching up overshoots a little),
