@@ -8,6 +8,7 @@ for it: the new reference starts where the robot is, at its speed.
 """
 
 from nav_msgs.msg import Path
+from rclpy.event_handler import SubscriptionEventCallbacks
 from std_msgs.msg import Bool
 
 from .common import CONTROL_QOS, LATCHED_QOS
@@ -41,8 +42,16 @@ class PlanInput:
         if goal_topic:
             self.goal_pub = node.create_publisher(Bool, 'goal_reached', LATCHED_QOS)
             self.goal_pub.publish(Bool(data=False))
-        node.create_subscription(Path, 'plan', self._on_plan, LATCHED_QOS)
-        node.create_subscription(Path, 'plan', self._on_plan, CONTROL_QOS)
+        # Two readers, so that a transient-local and a volatile planner both match; each
+        # publisher is incompatible with one of them by design: no warning for that.
+        quiet = SubscriptionEventCallbacks(incompatible_qos=self._incompatible)
+        node.create_subscription(Path, 'plan', self._on_plan, LATCHED_QOS,
+                                 event_callbacks=quiet)
+        node.create_subscription(Path, 'plan', self._on_plan, CONTROL_QOS,
+                                 event_callbacks=quiet)
+
+    def _incompatible(self, event):
+        self.node.get_logger().debug(f'plan: a publisher matches the other reader ({event})')
 
     def _on_plan(self, msg):
         key = plan_key(msg)
