@@ -16,24 +16,26 @@ def _line(speed):
 
 
 def test_feasible_rate_and_barrier():
-    pg = Progress(eps=0.05, free=0.3, headroom=0.9)
+    pg = Progress(eps=0.05, free=0.3, headroom=0.9, r_min=0.0)
     assert pg.feasible(_line(0.35), LIM) == pytest.approx(0.9 * 0.25 / 0.35)
     assert pg.feasible(_line(0.1), LIM) > 1.0
     turn = ReferenceSample(0.0, np.zeros(2), np.array([0.1, 0.0]), np.array([0.0, 0.2]))
     assert pg.feasible(turn, LIM) == pytest.approx(0.9 * 1.5 / 2.0)  # 2 rad/s asked
     assert pg.tracking(0.01) == 1.0 and pg.tracking(0.05) == 0.0
     assert pg.tracking(0.0325) == pytest.approx(0.5)
+    floor = Progress(eps=0.05, free=0.3, r_min=0.3)
+    assert floor.tracking(0.05) == pytest.approx(0.3) and floor.tracking(1.0) == 0.3
 
 
 def test_slowed_then_caught_up_at_a_bounded_rate():
-    pg = Progress(eps=0.05, free=0.3, r_max=1.2, catch_up=0.5, rate=2.0)
+    pg = Progress(eps=0.05, free=0.3, r_max=1.2, catch_up=0.5, rate=2.0, r_min=0.3)
     rates, t = [], 0.0
     for k in range(1500):
         t = 0.02 * k
-        behind = 0.05 if 2.0 <= t < 4.0 else 0.0  # eps behind for 2 s: the reference waits
+        behind = 0.05 if 2.0 <= t < 4.0 else 0.0  # eps behind for 2 s: the reference slows
         pg.advance(t, behind, _line(0.2), LIM)
         rates.append(pg.r)
-    assert min(rates) == 0.0 and max(rates) <= 1.2
+    assert 0.3 <= min(rates) < 0.35 and max(rates) <= 1.2  # near the floor, never 0
     assert max(abs(np.diff(rates))) <= 2.0 * 0.02 + 1e-12
     assert abs(pg.lag) < 0.01  # back on schedule 26 s later
     assert pg.s == pytest.approx(t - pg.lag)
