@@ -158,7 +158,7 @@ def zoo_main(a, ap):
         if val:
             sel[name] = _parse_list(val)
             for group, rows in (('stress', zoo.STRESS), ('faults', zoo.FAULTS),
-                                ('fast', zoo.FAST)):
+                                ('fast', zoo.FAST), ('plant', zoo.PLANT)):
                 if name == 'effects' and group in sel[name]:
                     sel[name] = tuple(x for x in sel[name] if x != group) + tuple(rows)
             bad = [x for x in sel[name] if x not in allowed]
@@ -181,7 +181,7 @@ def zoo_main(a, ap):
     print(zoo.markdown(records))
     print(zoo.markdown_quality(records))
     print('\n### Real-robot preset against the strongest baseline, "all" and stress rows\n')
-    print('\n'.join(zoo.targets(records, effects=('all', *zoo.STRESS))))
+    print('\n'.join(zoo.targets(records, effects=('all', *zoo.STRESS, *zoo.PLANT))))
     print(zoo.markdown_progress(records))
     faults = zoo.fault_targets(records)
     if faults:
@@ -219,7 +219,8 @@ def main(argv=None):
                     'from the ideal unicycle to a realistic differential drive')
     ap.add_argument('--effects', default=None,
                     help='zoo: rows, comma separated; "stress" adds the harsher all_* rows, '
-                    '"faults" the lossy-odometry rows, "fast" the rows faster than the robot')
+                    '"faults" the lossy-odometry rows, "fast" the rows faster than the robot, '
+                    '"plant" PI servos, friction, gripping tyres')
     ap.add_argument('--references', default=None, help='zoo: references, comma separated')
     ap.add_argument('--seeds', type=int, default=1,
                     help='zoo: odometry-noise seeds per cell (worst and median reported)')

@@ -68,6 +68,26 @@ EFFECT_TEXT.update({
     'all_torque2': "'all' with a 2 N m wheel torque limit",
     'all_calib5': "'all' with radii +5 % / -3 %, track +5 %",
 })
+# Plant rows: the 'all' robot with what a real drive train adds and the base plant leaves
+# out (btsmc-bench --zoo --effects plant): PI wheel servos, rolling resistance, tyres that
+# grip below mu m g (0.7 x 22.6 kg x 9.81: 155 N, so the 40 N push no longer slides them).
+GRIP = {'robot.lateral_static': 155.0}
+FRICTION = {'robot.coulomb': 0.25}
+PLANT = {
+    'all_pi': {**ALL, 'robot.servo_integral': 0.1},
+    'all_pi_servo150': {**ALL, 'robot.servo_time_constant': 0.15,
+                        'robot.servo_integral': 0.3},
+    'all_friction': {**ALL, **FRICTION},
+    'all_grip': {**ALL, **GRIP},
+    'all_plant': {**ALL, 'robot.servo_integral': 0.1, **FRICTION, **GRIP},
+}
+EFFECT_TEXT.update({
+    'all_pi': "'all' with PI wheel servos (integral time 0.1 s)",
+    'all_pi_servo150': "'all' with 150 ms PI wheel servos (integral time 0.3 s)",
+    'all_friction': "'all' with 0.25 N m of rolling resistance per wheel",
+    'all_grip': "'all' with tyres that hold 155 N sideways before sliding",
+    'all_plant': "'all' with PI servos, rolling resistance and gripping tyres",
+})
 # Fault rows: the 'all' robot, its odometry through a lossy link (core/faults.py) during
 # the measured last 10 s, to compare with the 'all' row over the same window
 # (btsmc-bench --zoo --effects faults).
@@ -109,7 +129,7 @@ EFFECT_TEXT.update({
     'all_fast': "'all' with v_max 0.25 m/s under references 1.75x as fast (circle 0.35 m/s)",
     'all_fast_torque2': "'all_fast' with a 2 N m wheel torque limit (the push beyond it)",
 })
-ALL_EFFECTS = {**EFFECTS, **STRESS, **FAULTS, **FAST}
+ALL_EFFECTS = {**EFFECTS, **STRESS, **PLANT, **FAULTS, **FAST}
 REFERENCES = {
     'circle': {'reference.type': 'circle', 'reference.center': [0.0, 1.0],
                'reference.radius': 1.0, 'reference.phase': -math.pi / 2,

@@ -165,3 +165,27 @@ def test_zoo_seeds_change_the_noise_and_are_aggregated():
     a = zoo.aggregate(recs)[('all', 50.0, 'circle', 'none', 'kanayama_i')]
     assert a['seeds'] == 3 and a['worst_m'] == max(errs)
     assert a['median_m'] == pytest.approx(sorted(errs)[1])
+
+
+def _pushed_robot(push=(-40.0, 40.0, 0.0), **kw):
+    """Drive a diff drive at 0.2 m/s for 10 s, pushed 40 N back and 40 N sideways."""
+    from btsmc_ros.core.disturbances import NoDisturbance
+    from btsmc_ros.core.robots import DiffDriveRobot
+    robot = DiffDriveRobot([0.0, 0.0, 0.0], NoDisturbance(), servo_time_constant=0.15,
+                           lateral_damping=1000.0, push=push, **kw)
+    for k in range(500):  # 10 s
+        robot.step(0.02 * k, (0.2, 0.0), 0.02)
+    return robot
+
+
+def test_plant_pi_servo_and_gripping_tyres():
+    p_only = _pushed_robot()
+    # A P servo loses F T / m of speed: 40 N x 0.15 s / 22.6 kg.
+    assert p_only.v == pytest.approx(0.2 - 40.0 * 0.15 / 22.6, abs=2e-3)
+    assert p_only.v_lat == pytest.approx(40.0 / 1000.0, abs=1e-3)  # slides sideways
+    pi = _pushed_robot(servo_integral=0.3, lateral_static=155.0)
+    assert pi.v == pytest.approx(0.2, abs=2e-3)  # the integral wins the speed back
+    assert pi.v_lat == 0.0  # 40 N is below what the tyres hold
+    rolling = _pushed_robot(push=(0.0, 0.0, 0.0), coulomb=0.25)
+    # Rolling resistance is one more load on a P servo: 2 x 0.25 N m / 0.1 m = 5 N.
+    assert rolling.v == pytest.approx(0.2 - 5.0 * 0.15 / 22.6, abs=2e-3)

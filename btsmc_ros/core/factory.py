@@ -77,6 +77,8 @@ def make_robot(p):
         servo_time_constant=p['robot.servo_time_constant'], torque_max=p['robot.torque_max'],
         lateral_damping=p['robot.lateral_damping'], push=p['push.force'],
         push_start=p['push.start'], push_end=p['push.end'] or math.inf,
+        servo_integral=p['robot.servo_integral'], coulomb=p['robot.coulomb'],
+        lateral_static=p['robot.lateral_static'],
         max_step=p['sim.max_step'], delay=p['robot.delay'])
 
 

@@ -266,6 +266,12 @@ SPECS = {p.name: p for p in [
     _p('robot.servo_time_constant', 'float', 'wheel velocity servo time constant (s); '
        '0 = ideal', 0.0, 10.0),
     _p('robot.torque_max', 'float', 'wheel torque limit (N m); 0 = none', 0.0, 1e5),
+    _p('robot.servo_integral', 'float', 'integral time of a PI wheel servo (s); 0 = '
+       'proportional only', 0.0, 100.0, default=0.0),
+    _p('robot.coulomb', 'float', 'rolling resistance per wheel (N m); 0 = none', 0.0, 1e4,
+       default=0.0),
+    _p('robot.lateral_static', 'float', 'sideways force the tyres hold without sliding (N); '
+       '0 = they slide under any', 0.0, 1e6, default=0.0),
     _p('robot.lateral_damping', 'float', 'sideways tyre force per sliding speed (N s/m); '
        '0 = no sliding', 0.0, 1e7),
     _p('push.force', 'float[3]', 'world-frame push on the diff drive [Fx (N), Fy (N), '

@@ -127,6 +127,15 @@ class DiffDriveRobot:
         Largest integration sub-step (s).
     delay : int
         Transport delay of the command (control samples).
+    servo_integral : float
+        Integral time of a PI wheel servo (s): torque = kv (e + int e / Ti), the integral
+        held at the torque limit; 0 = proportional only.
+    coulomb : float
+        Rolling resistance per wheel (N m), against the wheel's turning (smoothed over
+        1 cm/s); 0 = none.
+    lateral_static : float
+        Sideways force the tyres hold without sliding (N, a static friction mu m g); 0 =
+        they slide under any sideways force.
 
     """
 
@@ -134,7 +143,7 @@ class DiffDriveRobot:
                  radius_error=(0.0, 0.0), track_error=0.0, mass=22.6, inertia=0.8,
                  servo_time_constant=0.0, torque_max=0.0, lateral_damping=0.0,
                  push=(0.0, 0.0, 0.0), push_start=0.0, push_end=math.inf, max_step=1e-3,
-                 delay=0):
+                 delay=0, servo_integral=0.0, coulomb=0.0, lateral_static=0.0):
         if not (wheel_radius > 0.0 and track > 0.0 and mass > 0.0 and inertia > 0.0
                 and max_step > 0.0):
             raise ValueError('wheel_radius, track, mass, inertia and max_step must be > 0')
@@ -152,6 +161,10 @@ class DiffDriveRobot:
         self.push = np.asarray(push, dtype=float).reshape(3)
         self.push_start, self.push_end = float(push_start), float(push_end)
         self.max_step = float(max_step)
+        self.Ti = float(servo_integral)
+        self.coulomb = float(coulomb)
+        self.lateral_static = float(lateral_static)
+        self.integral = [0.0, 0.0]  # PI servo integrals, right and left (rad)
         self.delay = CommandDelay(delay)
         self.q = np.array(q0, dtype=float)
         self.v = self.omega = self.v_lat = 0.0
@@ -192,11 +205,26 @@ class DiffDriveRobot:
                 f_lat = -push[0] * s + push[1] * c
                 moment = push[2]
             if kv > 0.0:
-                tq_r = kv * (w_r_cmd - (v + 0.5 * bt * w) / r_r)
-                tq_l = kv * (w_l_cmd - (v - 0.5 * bt * w) / r_l)
+                w_r = (v + 0.5 * bt * w) / r_r
+                w_l = (v - 0.5 * bt * w) / r_l
+                e_r, e_l = w_r_cmd - w_r, w_l_cmd - w_l
+                tq_r, tq_l = kv * e_r, kv * e_l
+                if self.Ti > 0.0:
+                    tq_r += kv * self.integral[0] / self.Ti
+                    tq_l += kv * self.integral[1] / self.Ti
                 if self.torque_max > 0.0:
-                    tq_r = min(max(tq_r, -self.torque_max), self.torque_max)
-                    tq_l = min(max(tq_l, -self.torque_max), self.torque_max)
+                    lim = self.torque_max
+                    sat_r, sat_l = abs(tq_r) > lim, abs(tq_l) > lim
+                    tq_r = min(max(tq_r, -lim), lim)
+                    tq_l = min(max(tq_l, -lim), lim)
+                else:
+                    sat_r = sat_l = False
+                if self.Ti > 0.0:  # integrate unless saturated (anti-windup)
+                    self.integral[0] += 0.0 if sat_r else h * e_r
+                    self.integral[1] += 0.0 if sat_l else h * e_l
+                if self.coulomb > 0.0:
+                    tq_r -= self.coulomb * math.tanh(w_r * r_r / 0.01)
+                    tq_l -= self.coulomb * math.tanh(w_l * r_l / 0.01)
                 f_r, f_l = tq_r / r_r, tq_l / r_l
                 v += h * (f_r + f_l + f_long) / m
                 w += h * ((f_r - f_l) * 0.5 * bt + moment) / inertia
@@ -205,8 +233,13 @@ class DiffDriveRobot:
                 v = 0.5 * (r_r * w_r_cmd + r_l * w_l_cmd)
                 w = (r_r * w_r_cmd - r_l * w_l_cmd) / bt
             if self.c_lat > 0.0:
-                # Sideways: push and centripetal load against the viscous tyre force.
-                v_inf = (f_lat - m * v * w) / self.c_lat
+                # Sideways: push and centripetal load against the tyre force; below the
+                # static friction the tyres hold (no slide), above it the excess slides
+                # against the viscous force.
+                load = f_lat - m * v * w
+                if self.lateral_static > 0.0:
+                    load = math.copysign(max(abs(load) - self.lateral_static, 0.0), load)
+                v_inf = load / self.c_lat
                 v_lat = v_inf + (v_lat - v_inf) * lat_decay
             f = fs[i]
             x += h * (v * c - v_lat * s + f[0])

@@ -51,6 +51,7 @@ class SimRobot(BtsmcNode):
               'robot.model', 'robot.delay', 'robot.wheel_radius', 'robot.track',
               'robot.radius_error', 'robot.track_error', 'robot.mass', 'robot.inertia',
               'robot.servo_time_constant', 'robot.torque_max', 'robot.lateral_damping',
+              'robot.servo_integral', 'robot.coulomb', 'robot.lateral_static',
               'push.force', 'push.start', 'push.end') + FAULTS
 
     def __init__(self, **kwargs):
