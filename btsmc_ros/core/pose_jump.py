@@ -108,13 +108,15 @@ class Anchor:
         """
         Return (position jump m, heading jump rad) of q against the expected pose.
 
-        Both in the loop's frame; (0, 0) when within ``distance`` + ``extra_distance`` and
-        ``angle`` + ``extra_angle``.
+        Both in the loop's frame; (0, 0) unless the position is further than ``distance`` +
+        ``extra_distance`` off. A heading change alone is not taken for a reset (a turn the
+        command model did not foresee looks the same); with a position jump, the heading's
+        beyond ``angle`` + ``extra_angle`` is reported with it.
         """
         d = math.hypot(q[0] - expected[0], q[1] - expected[1])
         a = abs(wrap(q[2] - expected[2]))
-        if d > self.distance + extra_distance or a > self.angle + extra_angle:
-            return d, a
+        if d > self.distance + extra_distance:
+            return d, (a if a > self.angle + extra_angle else 0.0)
         return 0.0, 0.0
 
     def take_up(self, q_odom, expected):

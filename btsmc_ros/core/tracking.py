@@ -379,7 +379,12 @@ class TrackingLoop:
         """
         self.counts['pose_jumps'] += 1
         size = f'odometry jumped {jump[0]:.3f} m, {jump[1]:.3f} rad'
-        if self.p['odom_jump.action'] == 'reanchor' and not external:
+        if self.anchor.refining:
+            # A second jump while the first is still being taken up: not a reset any more
+            # but odometry (or a model) gone wrong; re-anchoring again could run away.
+            size += ' again, right after a re-anchor'
+            external = False
+        elif self.p['odom_jump.action'] == 'reanchor' and not external:
             self.anchor.take_up(q_odom, expected)
             self.events.append((WARN, f'{size} (an odometry reset?): trajectory '
                                 're-anchored, the same physical path'))
