@@ -386,6 +386,18 @@ def markdown_quality(records, effect='all'):
     return '\n'.join(out)
 
 
+def _baselines(by, cell):
+    """Return the BASELINES' summaries (aggregate) for the (effect, rate, ref, disturbance)."""
+    found = {b: by.get((*cell, b)) for b in BASELINES}
+    return {b: a for b, a in found.items() if a is not None}
+
+
+def _strongest(base):
+    """Return (name, summary) of the baseline with the least worst error (None: all diverged)."""
+    ok = [(b, a) for b, a in base.items() if not a['diverged']]
+    return min(ok, key=lambda x: x[1]['worst_m']) if ok else None
+
+
 def targets(records, effects=('all',)):
     """
     Check the real-robot preset against the strongest baseline; return lines of text.
@@ -399,17 +411,16 @@ def targets(records, effects=('all',)):
     for (e, rate, ref, d, c), r in sorted(by.items()):
         if c != 'real_robot' or e not in effects:
             continue
-        base = {b: by.get((e, rate, ref, d, b)) for b in BASELINES}
-        base = {b: a for b, a in base.items() if a is not None}
+        base = _baselines(by, (e, rate, ref, d))
         row = f'- {e}/{int(rate)} Hz/{ref}/{d}'
         if not base:
             continue
-        if r['diverged'] or all(a['diverged'] for a in base.values()):
+        strongest = _strongest(base)
+        if r['diverged'] or strongest is None:
             lines.append(f'{row}: diverged (real_robot {r["diverged"]}, baselines '
                          f'{ {b: a["diverged"] for b, a in base.items()} })')
             continue
-        name, best = min(((b, a) for b, a in base.items() if not a['diverged']),
-                         key=lambda x: x[1]['worst_m'])
+        name, best = strongest
         ratio = r['worst_m'] / best['worst_m']
         bound = 1.0 if d == 'none' else 0.5
         ok = ratio <= bound
@@ -440,8 +451,7 @@ def fault_targets(records):
         if c != 'real_robot' or e not in FAULTS:
             continue
         free = by.get(('all', rate, ref, d, c))
-        base = [(b, by.get((e, rate, ref, d, b))) for b in BASELINES]
-        base = [(b, a) for b, a in base if a is not None and not a['diverged']]
+        strongest = _strongest(_baselines(by, (e, rate, ref, d)))
         row = f'- {e}/{int(rate)} Hz/{ref}/{d}'
         if r['diverged']:
             lines.append(f'{row}: diverged: MISSED')
@@ -451,8 +461,8 @@ def fault_targets(records):
             ratio = r['worst_m'] / free['worst_m']
             ok &= ratio <= 2.0
             parts.append(f'{ratio:.2f}x fault-free (<= 2)')
-        if base:
-            name, best = min(base, key=lambda x: x[1]['worst_m'])
+        if strongest is not None:
+            name, best = strongest
             ratio = r['worst_m'] / best['worst_m']
             ok &= ratio <= 1.0
             parts.append(f'{ratio:.2f}x {name} {1000 * best["worst_m"]:.1f} mm (<= 1)')

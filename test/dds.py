@@ -75,6 +75,20 @@ class Procs:
         return (self.logdir / f'{name}.log').read_text()
 
 
+def write_params_file(path, flat):
+    """Write the flat {dotted name: value} as a ROS 2 params file for every node; return path."""
+    import yaml
+    tree = {}
+    for k, v in flat.items():
+        node = tree
+        *head, last = k.split('.')
+        for h in head:
+            node = node.setdefault(h, {})
+        node[last] = v
+    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': tree}}))
+    return path
+
+
 def read_bag(path):
     """Return {topic: [(log_time_ns, raw bytes, message)]} read with rosbags."""
     from rosbags.highlevel import AnyReader

@@ -9,10 +9,9 @@ from btsmc_ros.core.observer import LearningObserver
 from btsmc_ros.core.params import load_preset
 from btsmc_ros.core.pose_jump import compose, inverse
 from btsmc_ros.core.tracking import LATE, TrackingLoop
-from dds import read_bag, ROOT, VENV
+from dds import read_bag, ROOT, VENV, write_params_file
 import numpy as np
 import pytest
-import yaml
 
 MS = 1_000_000
 
@@ -146,15 +145,7 @@ def test_sim_robot_faults_over_dds(procs, tmp_path):
                   'faults.jitter': 0.04, 'faults.jitter_window': [7.0, 10.0],
                   'faults.duplicate': 1.0, 'faults.duplicate_window': [10.0, 12.0],
                   'faults.reset_at': 13.0})
-    tree = {}
-    for k, v in robot.items():
-        node = tree
-        *head, last = k.split('.')
-        for h in head:
-            node = node.setdefault(h, {})
-        node[last] = v
-    cfg = tmp_path / 'robot.yaml'
-    cfg.write_text(yaml.safe_dump({'/**': {'ros__parameters': tree}}))
+    cfg = write_params_file(tmp_path / 'robot.yaml', robot)
     bag = tmp_path / 'bag'
     b = VENV / 'bin'
     rec = procs.start('recorder', b / 'recorder', '--ros-args', '-p', f'bag.path:={bag}',

@@ -3,10 +3,9 @@
 import math
 
 from btsmc_ros import zoo
-from dds import read_bag, ROOT, VENV
+from dds import read_bag, ROOT, VENV, write_params_file
 import numpy as np
 import pytest
-import yaml
 
 pytestmark = pytest.mark.dds
 ROW = {'effect': 'all', 'rate_hz': 50.0, 'reference': 'circle', 'disturbance': 'push'}
@@ -30,15 +29,7 @@ def test_real_robot_preset_holds_the_zoo_bound_over_dds(procs, tmp_path):
              or k.startswith('disturbance.')}
     robot.update({'sim.exit_at_end': True, 'clock.mode': 'lockstep', 'cmd_vel_stamped': True,
                   'lockstep.min_odom_subscribers': 2, 'lockstep.min_clock_subscribers': 1})
-    tree = {}
-    for k, v in robot.items():
-        node = tree
-        *head, last = k.split('.')
-        for h in head:
-            node = node.setdefault(h, {})
-        node[last] = v
-    cfg = tmp_path / 'robot.yaml'
-    cfg.write_text(yaml.safe_dump({'/**': {'ros__parameters': tree}}))
+    cfg = write_params_file(tmp_path / 'robot.yaml', robot)
     bag = tmp_path / 'bag'
     b = VENV / 'bin'
     remap = ['-r', 'odom:=/diff_drive_controller/odom', '-r',

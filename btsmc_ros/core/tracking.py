@@ -4,14 +4,14 @@ The tracking loop: one odometry sample in, one command out. No ROS.
 Everything the controller node and the offline simulation do per sample lives here, so
 both behave alike and the safety behaviour is tested without DDS:
 
-- validity: a non-finite pose stops the robot; a stamp that does not advance is refused
-  (stop); one a little older than the newest (late, reordered) is dropped and the last
-  command stands (no stop: a lossy link would make the robot stutter); far back (more
-  than ``odom_timeout``) is a time jump and a gap forward is a gap: both give a clean
-  start (gains, observer, command model reset);
+- validity, as odometry_watch.py decides it: a non-finite pose stops the robot; a stamp
+  that does not advance is refused (stop); one older than the newest (late, reordered) is
+  dropped and the last command stands; far back (more than ``odom_timeout``) is a time
+  jump, a clean start (gains, observer, command model reset); odometry back after a
+  time-out resumes from rest, keeping what was learned;
+- pose jumps (a reset of the odometry frame, pose_jump.py): re-anchored or a stop;
 - tau from the stamps (the first sample uses 1 / expected_rate); the observer restarts
-  over an interval longer than ``observer.max_tau`` (its discrete update is unstable
-  there);
+  its pose estimate over an interval longer than ``observer.max_tau``;
 - f_hat from the loop's own learning observer, driven by the velocity that acted over
   the interval (actuation.py), or from outside (an observer node);
 - the reference from outside, or from reference.* with time starting at the first
@@ -261,7 +261,7 @@ class TrackingLoop:
             return self._refuse(self.jump_stopped, None)
         acted = self.model.advance(t_ns)
         if self.anchor.refining:
-            pred = self.obs.predict_unbiased(acted, tau) if self.obs.samples > 1 else None
+            pred = self._filtered(acted, tau)
             if pred is not None:
                 self.anchor.refine(q_odom, pred)
         q = self.anchor.into(q_odom)
@@ -275,7 +275,7 @@ class TrackingLoop:
             if jump[0] or jump[1]:
                 # Anchored on the observer's prediction where there is one: a filtered
                 # pose, so that the odometry noise of two samples does not turn the frame.
-                filtered = self.obs.predict_unbiased(acted, tau) if self.obs.samples > 1 else None
+                filtered = self._filtered(acted, tau)
                 if filtered is not None:
                     expected = filtered
                 turned = self._jumped(jump, q_odom, expected, ref is not None)
@@ -364,6 +364,10 @@ class TrackingLoop:
         now = scaled(pg.s)
         return (now if horizon == 0.0 else scaled(pg.s + k * horizon)), now
 
+    def _filtered(self, acted, tau):
+        """Return the observer's bias-corrected prediction of this sample (None: none yet)."""
+        return self.obs.predict_unbiased(acted, tau) if self.obs.samples > 1 else None
+
     def refuse_ns(self, t_ns, why):
         """Answer the sample stamped t_ns with zero for a reason of the caller's; a Step."""
         self.watch.last_ns = t_ns
@@ -379,20 +383,21 @@ class TrackingLoop:
         """
         self.counts['pose_jumps'] += 1
         size = f'odometry jumped {jump[0]:.3f} m, {jump[1]:.3f} rad'
-        if self.anchor.refining:
-            # A second jump while the first is still being taken up: not a reset any more
-            # but odometry (or a model) gone wrong; re-anchoring again could run away.
-            size += ' again, right after a re-anchor'
-            external = False
-        elif self.p['odom_jump.action'] == 'reanchor' and not external:
+        action = self.p['odom_jump.action']
+        # A second jump while the first is still being taken up is not a reset but
+        # odometry (or a model) gone wrong: re-anchoring again could run away.
+        again = self.anchor.refining
+        if action == 'reanchor' and not external and not again:
             self.anchor.take_up(q_odom, expected)
             self.events.append((WARN, f'{size} (an odometry reset?): trajectory '
                                 're-anchored, the same physical path'))
             return None
+        if again:
+            size += ' again, right after a re-anchor'
         self.jump_stopped = f'{size}: stopped until ~/reset'
-        self.events.append((ERROR, f'{self.jump_stopped} (odom_jump.action '
-                            f'{self.p["odom_jump.action"]}'
-                            f'{", reference from a topic" if external else ""})'))
+        context = f'odom_jump.action {action}' + (
+            ', reference from a topic' if external and not again else '')
+        self.events.append((ERROR, f'{self.jump_stopped} ({context})'))
         return self._refuse(self.jump_stopped, None)
 
     def _at_goal(self, t, q, tau, omega_sent):
