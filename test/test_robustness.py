@@ -141,17 +141,21 @@ def test_time_jump_back_and_odometry_return_restart_cleanly(live_controller):
     after = got['state'][n_before:]
     assert len(after) >= 45, 'the controller stopped answering after the jump'
     assert after[0].data[6] == 10.0  # K_a(0): the gains restarted
-    # A 1 s gap that arrives with the clock (no time-out could fire): stepped as it is,
-    # and said.
-    t = 50 * step + 10**9
-    send(t, _odom(t, -1.0, 1.0, 0.0))
-    client.spin(0.3)
-    assert 'before the time-out fired' in procs.log('controller')
-    # Silence on a running clock: the time-out stops the robot; odometry coming back
-    # resumes from rest.
+    # A 1 s gap whose odometry arrives before the clock moves on (no time-out can fire):
+    # stepped as it is, and said.
     from builtin_interfaces.msg import Time
     from rosgraph_msgs.msg import Clock
     clock = client.node.create_publisher(Clock, '/clock', 10)
+    t = 50 * step + 10**9
+    odom_pub = client.node.create_publisher(type(_odom(t, 0.0, 0.0, 0.0)), 'odom', 100)
+    assert wait_for(lambda: (client.spin(0.05), odom_pub.get_subscription_count() > 0)[1], 10)
+    odom_pub.publish(_odom(t, -1.0, 1.0, 0.0))
+    client.spin(0.3)
+    clock.publish(Clock(clock=Time(sec=int(t // 10**9), nanosec=int(t % 10**9))))
+    client.spin(0.1)
+    assert 'before the time-out fired' in procs.log('controller')
+    # Silence on a running clock: the time-out stops the robot; odometry coming back
+    # resumes from rest.
     for k in range(1, 21):
         tk = t + k * 50_000_000
         clock.publish(Clock(clock=Time(sec=int(tk // 10**9), nanosec=int(tk % 10**9))))
