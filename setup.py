@@ -8,9 +8,9 @@ from setuptools import find_packages, setup
 
 PACKAGE = 'btsmc_ros'
 NODES = ['sim_robot', 'reference', 'observer', 'controller', 'recorder', 'replay', 'node_set',
-         'viewer']
+         'viewer', 'identify']
 TOOLS = {'btsmc-bench': 'btsmc_ros.bench:main', 'btsmc-report': 'btsmc_ros.report:main',
-         'btsmc-bag': 'btsmc_ros.bags.tool:main'}
+         'btsmc-bag': 'btsmc_ros.bags.tool:main', 'btsmc-identify': 'btsmc_ros.identify:main'}
 
 entry_points = [f'{n} = {PACKAGE}.nodes.{n}:main' for n in NODES
                 if os.path.exists(os.path.join(PACKAGE, 'nodes', f'{n}.py'))]

@@ -168,8 +168,7 @@ def reestimate(s, variants, onset):
     with the recorded one and, when the bag has it, with the true disturbance over
     [onset + 1, end].
     """
-    from .core.actuation import CommandModel
-    from .core.factory import make_observer
+    from .core.factory import make_command_model, make_observer
     t_ns, q, u = commands_per_sample(s)
     t = (t_ns - t_ns[0]) * 1e-9
     rec = _at(t_ns, s['disturbance_estimate_t'], s['disturbance_estimate']) \
@@ -181,7 +180,7 @@ def reestimate(s, variants, onset):
         # As the controller does: the observer driven by the velocity that acted over each
         # interval, through the same command model (delay and lag), not the command sent.
         obs = make_observer(p)
-        model = CommandModel(p['compensation.delay'], p['compensation.lag'])
+        model = make_command_model(p)
         f_hat = np.zeros((t_ns.size, 3))
         for k in range(t_ns.size):
             tau = 0.0 if k == 0 else (t_ns[k] - t_ns[k - 1]) * 1e-9

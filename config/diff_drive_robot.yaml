@@ -62,7 +62,8 @@
       enable: true               # too fast a trajectory is followed late, on the curve
     compensation:                # the robot's command path, as far as you know it
       delay: 0.02                # s from cmd_vel to the wheels (one 50 Hz sample)
-      lag: 0.05                  # s, wheel servo velocity time constant
+      lag: 0.05                  # s, wheel servo time constant of v
+      lag_omega: 0.05            # s, of omega (btsmc-identify measures both)
     limits:                      # the robot's, not the paper's
       v_max: 0.5
       omega_max: 1.5

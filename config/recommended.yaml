@@ -48,7 +48,8 @@
       warn_lag: 2.0         # s behind schedule before /diagnostics says WARN
     compensation:           # the robot's command path as the controller models it
       delay: 0.0            # s between cmd_vel and the wheels
-      lag: 0.0              # servo velocity time constant (s)
+      lag: 0.0              # time constant of v through the servos (s)
+      lag_omega: -1.0       # of omega (s); negative: the same as lag
     theta_d_rate:
       method: filter        # filter | levant | analytic | none
       time_constant: 0.02

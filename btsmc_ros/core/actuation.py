@@ -3,7 +3,8 @@ The controller's model of the robot's command path: what a sent command does, an
 
 A real robot applies a command late (a transport delay of ``delay`` seconds between
 sending at time t and acting from t + delay) and follows it through its wheel servos
-(modelled as a first-order lag of time constant ``lag``, in s, on v and omega). The
+(modelled as a first-order lag of time constant ``lag`` on v and ``lag_omega`` on omega,
+in s: the same servos turn a light robot faster than they speed it up). The
 tracking loop uses this model twice:
 
 - the learning observer is driven by the velocity that acted over each interval
@@ -38,18 +39,21 @@ class CommandModel:
     delay : float
         Transport delay from sending a command to its acting (s), >= 0.
     lag : float
-        Velocity time constant of the robot's servos (s); 0 = none.
+        Time constant of v through the robot's servos (s); 0 = none.
+    lag_omega : float or None
+        Time constant of omega (s); None = the same as ``lag``.
 
     """
 
-    def __init__(self, delay=0.0, lag=0.0):
+    def __init__(self, delay=0.0, lag=0.0, lag_omega=None):
+        lag_omega = lag if lag_omega is None else lag_omega
         if not delay >= 0.0:
             raise ValueError(f'delay must be >= 0 s, got {delay}')
-        if not lag >= 0.0:
-            raise ValueError(f'lag must be >= 0 s, got {lag}')
+        if not (lag >= 0.0 and lag_omega >= 0.0):
+            raise ValueError(f'lags must be >= 0 s, got {lag}, {lag_omega}')
         self.delay = float(delay)
         self.delay_ns = int(round(self.delay * 1e9))
-        self.lag = float(lag)
+        self.lag = np.array([float(lag), float(lag_omega)])
         self.reset()
 
     def reset(self):
@@ -61,11 +65,13 @@ class CommandModel:
 
     def _evolve(self, u_act, cmd, tau):
         """Return (velocity at the end, mean velocity) over tau with cmd held."""
-        if self.lag <= 0.0 or tau <= 0.0:
+        if tau <= 0.0 or not self.lag.any():
             return cmd.copy(), cmd.copy()
-        a = math.exp(-tau / self.lag)
+        lagged = self.lag > 0.0
+        lag = np.where(lagged, self.lag, 1.0)
+        a = np.where(lagged, np.exp(-tau / lag), 0.0)
         end = cmd + (u_act - cmd) * a
-        mean = cmd + (u_act - cmd) * (self.lag / tau) * (1.0 - a)
+        mean = cmd + (u_act - cmd) * np.where(lagged, (lag / tau) * (1.0 - a), 0.0)
         return end, mean
 
     def _segments(self, t0_ns, t1_ns, queue):

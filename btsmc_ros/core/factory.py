@@ -28,6 +28,14 @@ def make_observer(p):
                             p['observer.frame'])
 
 
+def make_command_model(p):
+    """Build the controller's model of the robot's command path (compensation.*)."""
+    from .actuation import CommandModel
+    lag_omega = p['compensation.lag_omega']
+    return CommandModel(p['compensation.delay'], p['compensation.lag'],
+                        None if lag_omega < 0.0 else lag_omega)
+
+
 def make_limits(p):
     """Build the velocity and acceleration limits from limits.*."""
     return Limits(p['limits.v_max'], p['limits.omega_max'], p['limits.a_max'],

@@ -164,8 +164,10 @@ SPECS = {p.name: p for p in [
     _p('compensation.delay', 'float', 'transport delay of cmd_vel to the wheels (s): '
        'the observer uses the command that acted, the pose is predicted over the commands '
        'in flight', 0.0, 10.0),
-    _p('compensation.lag', 'float', "velocity time constant of the robot's servos (s), "
+    _p('compensation.lag', 'float', "time constant of v through the robot's servos (s), "
        'for the same model; 0 = none', 0.0, 10.0),
+    _p('compensation.lag_omega', 'float', 'time constant of omega (s); negative = the same as '
+       'compensation.lag', -1.0, 10.0),
     # Progress control (progress.py): the reference's time slowed when the robot cannot keep up.
     _p('progress.enable', 'bool', 'advance the reference at a rate set by the limits and the '
        'tracking error (stay on the curve, late), instead of on the clock (on time, cutting '
@@ -357,6 +359,12 @@ SPECS = {p.name: p for p in [
        'subscribers are there, before the first step', 0.0, 60.0, default=1.0),
     _p('lockstep.start_timeout', 'float', 'wall seconds to wait for subscribers before '
        'starting anyway', 0.0, 3600.0, default=30.0),
+    _p('identify.duration', 'float', 'length of the identify excitation (s): steps in v, then '
+       'in omega, at most 40 s', 13.4, 40.0, default=30.0),
+    _p('identify.amplitude', 'float', 'share of limits.v_max and limits.omega_max the '
+       'excitation steps to', 0.05, 1.0, default=1.0),
+    _p('identify.output', 'str', 'params file the identify node writes',
+       default='identified_robot.yaml'),
     _p('sim.exit_at_end', 'bool', 'sim_robot exits after sim.duration (0 = run forever)',
        default=False),
     _p('bag.path', 'str', 'output folder of the rosbag2 (MCAP); empty: rosbag2_<date>',

@@ -195,3 +195,36 @@ def simulate(params, progress=None):
                      cols['K'][:m], cols['phase'][:m], diverged, ctl.gain_caps,
                      ctl.barrier_exits, ctl.clips, dict(p), limited[:m], health[:m],
                      ref_time[:m], ref_rate[:m])
+
+
+def simulate_excitation(params, excitation):
+    """
+    Drive the simulated robot open loop with an excitation (excitation.py); no controller.
+
+    The robot, its delay, the odometry rate and noise come from ``params`` as in
+    simulate(); each sample's command is the excitation's through the limits, sent at
+    that sample's stamp (as the identify node sends it). Runs for the excitation and one
+    second at rest after it. Returns an identification.Recording.
+    """
+    from .identification import Recording
+    p = dict(params)
+    tau = 1.0 / p['sim.rate']
+    n = int(round((excitation.duration + 1.0) / tau)) + 1
+    robot = factory.make_robot(p)
+    limits = factory.make_limits(p)
+    noise_std = np.asarray(p['sim.odom_noise_std'], dtype=float)
+    rng = np.random.default_rng(p['sim.seed'])
+    t_ns = np.round(np.arange(n) * tau * 1e9).astype(np.int64)
+    q_meas, u_all = np.zeros((n, 3)), np.zeros((n, 2))
+    u = (0.0, 0.0)
+    for k in range(n):
+        t = k * tau
+        qm = robot.q + rng.normal(0.0, noise_std)
+        qm[2] = wrap_angle(qm[2])
+        q_meas[k] = qm
+        v, w = excitation.command(t)
+        v, w, _ = limits.apply(v, w, u[0], u[1], tau)
+        u = (v, w)
+        u_all[k] = u
+        robot.step(t, u, tau)
+    return Recording(t_odom=t_ns, q=q_meas, t_cmd=t_ns.copy(), u=u_all)

@@ -29,7 +29,6 @@ import math
 import numpy as np
 
 from . import factory
-from .actuation import CommandModel
 from .barrier_gain import PHASE_NAMES
 from .health import ERROR, Health, OK, WARN
 from .model import wrap
@@ -94,7 +93,7 @@ class TrackingLoop:
         self.ctl = factory.make_controller(p)
         self.obs = factory.make_observer(p) if observer else NullObserver()
         self.ref = factory.make_reference(p)
-        self.model = CommandModel(p['compensation.delay'], p['compensation.lag'])
+        self.model = factory.make_command_model(p)
         self.watch = OdometryWatch(p['frame_id'], p['odom_timeout'])
         self.anchor = Anchor(p['odom_jump.distance'], p['odom_jump.angle'])
         self.q_prev = None         # the last pose stepped, in the loop's frame

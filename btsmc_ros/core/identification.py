@@ -1,0 +1,424 @@
+"""
+Identify a robot's command path from the commands it was sent and its odometry.
+
+What the controller models of a robot (actuation.py: ``compensation.*``) and the rate its
+per-sample observer gains are tuned for (``expected_rate``), fitted per channel c in
+{v, omega} to
+
+    y_c(t) = K_c x_c(t),    tau_c dx_c/dt = u_c(t - d_c) - x_c(t)
+
+with u_c the command (held until the next), d_c the delay from the stamp of the odometry
+sample a command answers to the command's acting (the controller's convention: it
+includes computing and the odometry's own latency), tau_c the servos' lag and K_c the
+gain (wheel calibration: 1 when the odometry and the wheels agree; encoder odometry
+cannot see a radius error, it needs a gyro or an external reference).
+
+The measured y is the distance along the heading and the heading change over windows of
+about 0.1 s of odometry, from differences of the pose, not from the odometry's twist:
+diff_drive_controller averages its twist over ``velocity_rolling_window_size`` samples,
+which looks like delay. The model is integrated exactly over the recorded command times
+and compared over the same windows (an output-error fit): K by least squares at each
+(d, tau) of a grid, coarse then fine; the ranges are where the squared error stays within
+one standard error of its least (a profile of the error, overlapping windows counted
+once).
+
+Used by ``btsmc-identify`` (a bag), the ``identify`` node (its own excitation,
+excitation.py) and the zoo's check against the simulated robots' known values.
+"""
+
+from dataclasses import asdict, dataclass, field
+import math
+
+import numpy as np
+
+WINDOW_S = 0.1          # s of odometry per compared window
+ACCEL_WINDOW_S = 0.2    # s: speeds for the reached accelerations (noise / window^2)
+DELAY_GRID = (0.0, 0.5, 0.01)   # s: first, last, step of the coarse grid
+LAG_GRID = (0.0, 1.0, 0.01)
+FINE_STEP = 0.001       # s, over two coarse steps either side of the coarse best
+MIN_DURATION = 5.0      # s of recording
+MIN_STEPS = 4           # excursions of a command beyond half its largest value
+MIN_R2 = 0.9
+CHANNELS = ('v', 'omega')
+
+
+@dataclass
+class Recording:
+    """
+    Commands and odometry on one time base (the odometry's stamps).
+
+    Attributes
+    ----------
+    t_odom : ndarray of int, shape (M,)
+        Odometry stamps (ns).
+    q : ndarray, shape (M, 3)
+        Poses [x (m), y (m), theta (rad)].
+    t_cmd : ndarray of int, shape (N,)
+        Times the commands were sent (ns, the stamp of the odometry each answers).
+    u : ndarray, shape (N, 2)
+        Commands [v (m/s), omega (rad/s)], each held until the next.
+
+    """
+
+    t_odom: np.ndarray
+    q: np.ndarray
+    t_cmd: np.ndarray
+    u: np.ndarray
+
+
+@dataclass
+class ChannelFit:
+    """The fit of one channel (v or omega): delay and lag in s, gain, quality."""
+
+    name: str
+    delay: float
+    lag: float
+    gain: float
+    r2: float
+    delay_range: tuple
+    lag_range: tuple
+    command_std: float
+    steps: int
+    at_edge: bool
+
+
+@dataclass
+class Identification:
+    """What was found; ``warnings`` says what the recording could not tell."""
+
+    rate_hz: float
+    jitter_s: float
+    lost_share: float
+    duration_s: float
+    noise: tuple          # (m, m, rad): standard deviation of the pose noise
+    v: ChannelFit
+    omega: ChannelFit
+    reached: dict         # v (m/s), omega (rad/s), a (m/s^2), alpha (rad/s^2)
+    warnings: list = field(default_factory=list)
+
+    @property
+    def delay(self):
+        """Return the transport delay in s, from both channels' fits by their certainty."""
+        w = [1.0 / max(c.delay_range[1] - c.delay_range[0], FINE_STEP) ** 2
+             for c in (self.v, self.omega)]
+        return max(0.0, (w[0] * self.v.delay + w[1] * self.omega.delay) / (w[0] + w[1]))
+
+    def as_dict(self):
+        """Return a JSON-ready dict."""
+        d = asdict(self)
+        d['delay'] = self.delay
+        return d
+
+
+def _sorted_unique(t, x):
+    order = np.argsort(t, kind='stable')
+    t, x = np.asarray(t)[order], np.asarray(x)[order]
+    keep = np.concatenate([[True], np.diff(t) > 0])
+    return t[keep], x[keep]
+
+
+def timing(t_ns):
+    """Return (rate Hz, jitter s, lost share) of odometry stamps (sorted, unique)."""
+    dt = np.diff(t_ns) * 1e-9
+    period = float(np.median(dt))
+    lost = np.clip(np.round(dt / period) - 1.0, 0.0, None).sum()
+    regular = dt[dt < 1.5 * period]
+    jitter = float(np.std(regular)) if regular.size else 0.0
+    return 1.0 / period, jitter, float(lost / (dt.size + lost))
+
+
+def pose_noise(q):
+    """
+    Return the standard deviation of white noise on each pose axis, shape (3,).
+
+    From second differences (6 sigma^2 for white noise; a smooth motion adds little at
+    odometry rates), as a median absolute deviation so that steps do not count.
+    """
+    qq = np.array(q, dtype=float)
+    qq[:, 2] = np.unwrap(qq[:, 2])
+    d2 = np.diff(qq, n=2, axis=0)
+    mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0)
+    return tuple(float(x) for x in 1.4826 * mad / math.sqrt(6.0))
+
+
+def increments(q):
+    """Per odometry interval: distance along the mid heading (m), heading change (rad)."""
+    dth = np.angle(np.exp(1j * np.diff(q[:, 2])))
+    mid = q[:-1, 2] + 0.5 * dth
+    dp = np.diff(q[:, :2], axis=0)
+    return dp[:, 0] * np.cos(mid) + dp[:, 1] * np.sin(mid), dth
+
+
+class _Response:
+    """The lagged command's integral C(t) = int x dt, exact for a held command."""
+
+    def __init__(self, events, u):
+        self.e = np.asarray(events, dtype=float)
+        self.u = np.asarray(u, dtype=float)
+        self.du = np.diff(self.e)
+
+    def at_events(self, tau):
+        """Return (x, C) at each event for the lag tau (s); steady at u_0 before."""
+        n = self.e.size
+        x, c = np.empty(n), np.empty(n)
+        x[0], c[0] = self.u[0], 0.0
+        a = np.exp(-self.du / tau)
+        g = tau * (1.0 - a)
+        for j in range(n - 1):
+            dx = x[j] - self.u[j]
+            x[j + 1] = self.u[j] + dx * a[j]
+            c[j + 1] = c[j] + self.u[j] * self.du[j] + dx * g[j]
+        return x, c
+
+    def index(self, t):
+        """Return (event index, time since it) for query times t (any shape)."""
+        j = np.searchsorted(self.e, t, side='right') - 1
+        jc = np.clip(j, 0, None)
+        return j, jc, t - self.e[jc]
+
+    def integral(self, tau, j, jc, dt, xc):
+        """C at the queries (j, jc, dt from index()) with (x, C) = xc from at_events()."""
+        x, c = xc
+        uj = self.u[jc]
+        before = j < 0  # steady at the first command before it was sent
+        decay = np.exp(-np.where(before, 0.0, dt) / tau)
+        out = c[jc] + uj * dt + (x[jc] - uj) * tau * (1.0 - decay)
+        return np.where(before, self.u[0] * dt, out)
+
+
+def _grid(lo, hi, step):
+    return np.round(np.arange(lo, hi + 0.5 * step, step), 9)
+
+
+def _fit_grid(resp, t_odom, meas, k, delays, lags):
+    """SSE and gain over the (delay, lag) grid: arrays of shape (len(delays), len(lags))."""
+    sse = np.empty((delays.size, lags.size))
+    gain = np.empty_like(sse)
+    q_t = t_odom[None, :] - delays[:, None]
+    j, jc, dt = resp.index(q_t)
+    s2 = float(meas @ meas)
+    for il, tau in enumerate(lags):
+        tau = max(tau, 1e-6)
+        cum = resp.integral(tau, j, jc, dt, resp.at_events(tau))
+        model = cum[:, k:] - cum[:, :-k]
+        mm = np.einsum('ij,ij->i', model, model)
+        ms = model @ meas
+        ok = mm > 0.0
+        g = np.where(ok, ms / np.where(ok, mm, 1.0), 0.0)
+        gain[:, il] = g
+        sse[:, il] = s2 - g * ms
+    return sse, gain
+
+
+def _range(grid, profile, threshold):
+    inside = grid[profile <= threshold]
+    return float(inside.min()), float(inside.max())
+
+
+def _steps(u):
+    """Excursions of a command beyond half its largest |value|."""
+    big = np.abs(u) > 0.5 * np.max(np.abs(u)) if np.any(u) else np.zeros(u.size, bool)
+    sign = np.where(big, np.sign(u), 0.0)
+    nz = sign[sign != 0.0]
+    return int(nz.size > 0) + int(np.count_nonzero(np.diff(nz))) if nz.size else 0
+
+
+def fit_channel(name, t_cmd, u, t_odom, y_inc, k):
+    """
+    Fit delay, lag and gain of one channel.
+
+    Parameters
+    ----------
+    name : str
+        'v' or 'omega'.
+    t_cmd : ndarray, shape (N,)
+        Command times (s, on the odometry's time base).
+    u : ndarray, shape (N,)
+        That channel's commands.
+    t_odom : ndarray, shape (M,)
+        Odometry stamps (s).
+    y_inc : ndarray, shape (M - 1,)
+        Measured increments over each odometry interval (m or rad).
+    k : int
+        Intervals per compared window.
+
+    """
+    resp = _Response(t_cmd, u)
+    cum_meas = np.concatenate([[0.0], np.cumsum(y_inc)])
+    meas = cum_meas[k:] - cum_meas[:-k]
+    delays, lags = _grid(*DELAY_GRID), _grid(*LAG_GRID)
+    sse, gain = _fit_grid(resp, t_odom, meas, k, delays, lags)
+    i, j = np.unravel_index(np.argmin(sse), sse.shape)
+    at_edge = i == delays.size - 1 or j == lags.size - 1
+    n = meas.size
+    span = DELAY_GRID[2] * 2.0
+    fd = _grid(max(delays[i] - span, 0.0), delays[i] + span, FINE_STEP)
+    fl = _grid(max(lags[j] - span, 0.0), lags[j] + span, FINE_STEP)
+    fsse, fgain = _fit_grid(resp, t_odom, meas, k, fd, fl)
+    a, b = np.unravel_index(np.argmin(fsse), fsse.shape)
+    threshold = fsse[a, b] * (1.0 + k / max(n - 3, 1))
+    d_rng = _range(np.concatenate([delays, fd]), np.concatenate(
+        [sse.min(axis=1), fsse.min(axis=1)]), threshold)
+    l_rng = _range(np.concatenate([lags, fl]), np.concatenate(
+        [sse.min(axis=0), fsse.min(axis=0)]), threshold)
+    var = float(np.sum((meas - meas.mean()) ** 2))
+    r2 = 1.0 - float(fsse[a, b]) / var if var > 0.0 else 0.0
+    return ChannelFit(name=name, delay=float(fd[a]), lag=float(fl[b]), gain=float(fgain[a, b]),
+                      r2=r2, delay_range=d_rng, lag_range=l_rng,
+                      command_std=float(np.std(u)), steps=_steps(u), at_edge=bool(at_edge))
+
+
+def _reached(t, inc, window):
+    """99th percentile of |speed| over windows, and of |change| between them."""
+    k = max(1, int(round(window / np.median(np.diff(t)))))
+    cum = np.concatenate([[0.0], np.cumsum(inc)])
+    speed = (cum[k:] - cum[:-k]) / (t[k:] - t[:-k])
+    acc = (speed[k:] - speed[:-k]) / (t[k:] - t[:-k])[:speed.size - k] if speed.size > k \
+        else np.zeros(1)
+    return float(np.percentile(np.abs(speed), 99)), float(np.percentile(np.abs(acc), 99))
+
+
+def identify(rec, sample_period=None):
+    """
+    Identify the command path from a Recording; return an Identification.
+
+    ``sample_period`` (s) sets the tolerance of the delay's range warning (one odometry
+    interval when None).
+    """
+    t_ns, q = _sorted_unique(rec.t_odom, rec.q)
+    tc_ns, u = _sorted_unique(rec.t_cmd, rec.u)
+    if t_ns.size < 20 or tc_ns.size < 2:
+        raise ValueError(f'too little data to identify: {t_ns.size} odometry samples, '
+                         f'{tc_ns.size} commands')
+    rate, jitter, lost = timing(t_ns)
+    t0 = t_ns[0]
+    t = (t_ns - t0) * 1e-9
+    tc = (tc_ns - t0) * 1e-9
+    k = max(1, int(round(WINDOW_S * rate)))
+    ds, dth = increments(q)
+    fits = [fit_channel(c, tc, u[:, i], t, inc, k) for i, (c, inc) in
+            enumerate(zip(CHANNELS, (ds, dth)))]
+    v_r, a_r = _reached(t, ds, ACCEL_WINDOW_S)
+    w_r, al_r = _reached(t, dth, ACCEL_WINDOW_S)
+    v_w, _ = _reached(t, ds, WINDOW_S)
+    w_w, _ = _reached(t, dth, WINDOW_S)
+    ident = Identification(
+        rate_hz=float(rate), jitter_s=jitter, lost_share=lost, duration_s=float(t[-1]),
+        noise=pose_noise(q), v=fits[0], omega=fits[1],
+        reached={'v': max(v_r, v_w), 'omega': max(w_r, w_w), 'a': a_r, 'alpha': al_r})
+    ident.warnings = _warnings(ident, sample_period or 1.0 / rate)
+    return ident
+
+
+def _warnings(ident, period):
+    out = []
+    if ident.duration_s < MIN_DURATION:
+        out.append(f'only {ident.duration_s:.1f} s of odometry: record {MIN_DURATION:g} s '
+                   'or more')
+    for c in (ident.v, ident.omega):
+        if c.steps < MIN_STEPS:
+            out.append(f'{c.name}: the commands changed too little ({c.steps} excursions, '
+                       f'need {MIN_STEPS}): the fit cannot tell delay from lag; record '
+                       'steps both ways (the identify node does)')
+        if c.at_edge:
+            out.append(f'{c.name}: the best fit is at the edge of the search (delay '
+                       f'{DELAY_GRID[1]:g} s, lag {LAG_GRID[1]:g} s): is this topic the '
+                       "robot's command?")
+        if c.r2 < MIN_R2:
+            out.append(f'{c.name}: the model explains only {100 * c.r2:.0f} % of the motion '
+                       '(a load, slip, or a servo that is not first order)')
+        if c.lag_range[1] - c.lag_range[0] > max(c.lag, 0.02):
+            out.append(f'{c.name}: the lag is uncertain ({c.lag_range[0]:.3f}-'
+                       f'{c.lag_range[1]:.3f} s): more steps, or less noise')
+    width = min(c.delay_range[1] - c.delay_range[0] for c in (ident.v, ident.omega))
+    if width > max(2.0 * period, 0.02):
+        out.append(f'the delay is uncertain (ranges {ident.v.delay_range[0]:.3f}-'
+                   f'{ident.v.delay_range[1]:.3f} s on v, {ident.omega.delay_range[0]:.3f}-'
+                   f'{ident.omega.delay_range[1]:.3f} s on omega): more steps, or less noise')
+    if ident.lost_share > 0.05:
+        out.append(f'{100 * ident.lost_share:.0f} % of the odometry samples are missing')
+    return out
+
+
+def controller_params(ident, base):
+    """
+    Return the controller's parameters for the identified robot (dotted names).
+
+    ``base`` is the parameter set the file will be layered on (the real-robot preset):
+    its observer gains, tuned per sample at its ``expected_rate``, are rescaled to the
+    measured rate (same gains per second); its speed limits are narrowed to what the
+    robot was seen to reach when that is less than 90 % of them (the fit says nothing
+    beyond). Returns (params, notes): notes say what was narrowed.
+    """
+    rate = round(ident.rate_hz, 1)
+    out = {'expected_rate': rate,
+           'compensation.delay': round(ident.delay, 4),
+           'compensation.lag': round(ident.v.lag, 4),
+           'compensation.lag_omega': round(ident.omega.lag, 4)}
+    scale = float(base['expected_rate']) / rate
+    for name in ('observer.K2', 'observer.K3'):
+        out[name] = [round(float(x) * scale, 6) for x in base[name]]
+    notes = []
+    for name, key in (('limits.v_max', 'v'), ('limits.omega_max', 'omega')):
+        seen = ident.reached[key]
+        if base[name] > 0.0 and seen < 0.9 * base[name]:
+            out[name] = round(seen, 3)
+            notes.append(f'{name} narrowed from {base[name]:g} to {seen:.3f}: the recording '
+                         'reached no more')
+    return out, notes
+
+
+def params_yaml(params, header_lines=()):
+    """Return a ROS 2 params file (text) for the flat dict, with comment lines on top."""
+    tree = {}
+    for name, value in params.items():
+        node = tree
+        parts = name.split('.')
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+
+    def emit(node, indent):
+        for key, value in node.items():
+            if isinstance(value, dict):
+                yield f'{indent}{key}:'
+                yield from emit(value, indent + '  ')
+            elif isinstance(value, (list, tuple)):
+                yield f'{indent}{key}: [{", ".join(repr(float(x)) for x in value)}]'
+            else:
+                yield f'{indent}{key}: {value!r}'
+    lines = [f'# {line}' for line in header_lines] + ['/**:', '  ros__parameters:']
+    return '\n'.join(lines + list(emit(tree, '    '))) + '\n'
+
+
+def summary(ident):
+    """Return a few lines a person reads: the figures and the warnings."""
+    lines = [f'odometry: {ident.rate_hz:.2f} Hz, jitter {1e3 * ident.jitter_s:.2f} ms, '
+             f'{100 * ident.lost_share:.1f} % lost, {ident.duration_s:.1f} s; pose noise '
+             f'{1e3 * ident.noise[0]:.2f} mm, {1e3 * ident.noise[1]:.2f} mm, '
+             f'{1e3 * ident.noise[2]:.2f} mrad']
+    for c in (ident.v, ident.omega):
+        lines.append(f'{c.name}: delay {1e3 * c.delay:.1f} ms ({1e3 * c.delay_range[0]:.0f}-'
+                     f'{1e3 * c.delay_range[1]:.0f}), lag {1e3 * c.lag:.1f} ms '
+                     f'({1e3 * c.lag_range[0]:.0f}-{1e3 * c.lag_range[1]:.0f}), gain '
+                     f'{c.gain:.3f}, fit R^2 {c.r2:.3f}, {c.steps} excursions')
+    r = ident.reached
+    lines.append(f"reached: {r['v']:.3f} m/s, {r['omega']:.3f} rad/s, {r['a']:.2f} m/s^2, "
+                 f"{r['alpha']:.2f} rad/s^2; delay for the controller {1e3 * ident.delay:.1f} ms")
+    lines += [f'WARNING: {w}' for w in ident.warnings]
+    return lines
+
+
+def params_file(ident, base, source):
+    """
+    Return (text, notes): the params file for the identified robot, with what was found.
+
+    Layer it after the preset it was fitted for: ``--params-file
+    config/diff_drive_robot.yaml --params-file FILE`` (the later file wins).
+    """
+    params, notes = controller_params(ident, base)
+    head = [f'Identified by btsmc_ros from {source}.',
+            'Use after the preset: --params-file config/diff_drive_robot.yaml '
+            '--params-file <this file>.']
+    head += summary(ident) + [f'NOTE: {n}' for n in notes]
+    return params_yaml(params, head), notes
