@@ -148,6 +148,58 @@ def _pool_map(fn, runs, jobs):
     return records
 
 
+def identify_main(a, sel):
+    """
+    btsmc-bench --zoo --identify: identification against the zoo robots' known values.
+
+    Identifies each robot (effect) at each rate and seed from the identify node's
+    excitation, then tracks with the preset as shipped (hand-set) and with the file
+    btsmc-identify writes (identified), on the feasible references with and without the
+    push; prints both tables, writes JSON.
+    """
+    from . import zoo
+    effects = [e for e in sel.get('effects', zoo.IDENTIFY_ROBOTS) if e in zoo.IDENTIFY_ROBOTS]
+    rates = _parse_list(a.rates, float) if a.rates != ','.join(str(int(r)) for r in RATES) \
+        else zoo.RATES
+    jobs = [{'effect': e, 'rate_hz': r, 'seed': s, 'name': f'{e}/{int(r)}Hz/seed{s}'}
+            for e in effects for r in rates for s in range(a.seeds)]
+    t0 = time.perf_counter()
+    found = _pool_map(zoo.identify_one, jobs, a.jobs)
+    by = {(f['effect'], f['rate_hz'], f['seed']): f.pop('identification') for f in found}
+    runs = zoo.plan(effects=effects, rates=rates,
+                    references=sel.get('references', zoo.IDENTIFY_REFERENCES),
+                    disturbances=sel.get('disturbances', ('none', 'push')),
+                    controllers=('real_robot', 'identified'), seeds=tuple(range(a.seeds)))
+    for r in runs:
+        if r['controller'] == 'identified':
+            r['identification'] = by[(r['effect'], r['rate_hz'], r['seed'])]
+    records = _pool_map(zoo.run_one, runs, a.jobs)
+    for r in records:
+        r.pop('identification', None)
+    sys.stderr.write(f'done in {time.perf_counter() - t0:.1f} s on {machine()}\n')
+    table, met = zoo.markdown_identification(found)
+    print(f'Identification on the robot zoo, {len(jobs)} excitations and {len(runs)} tracking '
+          f'runs, measured on {machine()}.\n')
+    print(table)
+    print(f'\nDelay within one sample and lags within 25 % on every first-order robot: '
+          f'{"met" if met else "MISSED (rows marked NO)"}\n')
+    track, counts = zoo.markdown_identified_tracking(records)
+    print('Max error over the last 10 s, worst of the seeds, identified / hand-set:\n')
+    print(track)
+    for kind, (worse, better, total) in counts.items():
+        print(f'\n{kind} cells: the identified file {worse} of {total} more than 10 % worse than '
+              f'the hand-set preset, {better} more than 10 % better')
+    if a.json:
+        doc = {'zoo': {'duration_s': zoo.DURATION, 'window_s': zoo.WINDOW,
+                       'excitation_s': zoo.IDENTIFY_DURATION, 'effects': zoo.EFFECT_TEXT,
+                       'machine': machine()},
+               'identification': [jsonable(f) for f in found],
+               'runs': [jsonable(r) for r in records]}
+        with open(a.json, 'w') as fh:
+            json.dump(doc, fh, indent=1)
+    return 0
+
+
 def zoo_main(a, ap):
     """btsmc-bench --zoo: run the robot zoo, print its tables, write JSON."""
     from . import zoo
@@ -164,6 +216,8 @@ def zoo_main(a, ap):
             bad = [x for x in sel[name] if x not in allowed]
             if bad:
                 ap.error(f'--{name}: {bad} not in {tuple(allowed)}')
+    if a.identify:
+        return identify_main(a, sel)
     # --controllers and --rates keep the paper table's defaults: those mean "all" here.
     ctl = rates = None
     if a.controllers != ','.join(CONTROLLERS):
@@ -225,6 +279,10 @@ def main(argv=None):
     ap.add_argument('--seeds', type=int, default=1,
                     help='zoo: odometry-noise seeds per cell (worst and median reported)')
     ap.add_argument('--disturbances', default=None, help='zoo: disturbances, comma separated')
+    ap.add_argument('--identify', action='store_true',
+                    help='zoo: identify each robot from the identify node\'s excitation, '
+                    'compare with its known delay and lags, and track with the file '
+                    'btsmc-identify writes against the hand-set preset')
     a = ap.parse_args(argv)
     if a.zoo:
         return zoo_main(a, ap)

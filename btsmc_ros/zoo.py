@@ -12,6 +12,7 @@ divergence.
 Used by ``btsmc-bench --zoo`` (docs/robustness.md) and by the tests.
 """
 
+import functools
 import itertools
 import math
 
@@ -191,7 +192,10 @@ ABLATIONS = {
         'switching.max_slope': 3.0, 'control.k_i': 0.0, 'control.k_p': 2.0,
         'progress.enable': False}),
 }
-ALL_CONTROLLERS = {**CONTROLLERS, **ABLATIONS}
+# The real-robot preset with the file btsmc-identify writes for the row's robot, at the
+# row's rate (btsmc-bench --zoo --identify).
+IDENTIFIED = {'identified': ('diff_drive_robot', {})}
+ALL_CONTROLLERS = {**CONTROLLERS, **ABLATIONS, **IDENTIFIED}
 BASELINES = ('kanayama', 'kanayama_i')  # the targets compare with the stronger per row
 RATES = (50.0, 100.0)
 ROBOT = {'robot.model': 'diff_drive', 'sim.duration': DURATION}
@@ -272,6 +276,11 @@ def run_params(run):
     if 'limits.v_max' not in over:
         p.update({'limits.v_max': 0.0, 'limits.omega_max': 0.0, 'limits.a_max': 0.0,
                   'limits.alpha_max': 0.0})
+    if run['controller'] in IDENTIFIED:
+        from .core.identification import controller_params
+        ident = run.get('identification') or identified(run['effect'], run['rate_hz'],
+                                                        int(run.get('seed', 0)))
+        p.update(controller_params(ident, p)[0])
     return load_preset('recommended', p)
 
 
@@ -499,3 +508,151 @@ def markdown_progress(records):
                          f"{max(r['lag_s'] for r in rs):.1f}")
         out.append(f'| {e} | {ref} | {d} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(out)
+
+
+# -- identification against the robots' known values -------------------------------------
+IDENTIFY_ROBOTS = tuple(EFFECTS) + tuple(STRESS) + tuple(PLANT)
+IDENTIFY_DURATION = 30.0  # s of excitation, as the identify node's default
+IDENTIFY_SEED = 100       # the excitations' noise seeds are not the tracking runs'
+IDENTIFY_REFERENCES = ('circle', 'lemniscate', 'path')  # the paper's curve is infeasible
+
+
+def excitation_params(effect, rate, seed):
+    """Return the parameters of a row's robot for its excitation (no push, no disturbance)."""
+    p = run_params({'effect': effect, 'rate_hz': rate, 'reference': 'circle',
+                    'disturbance': 'none', 'controller': 'real_robot',
+                    'seed': IDENTIFY_SEED + int(seed)})
+    # Rows without limits give the controller none; the excitation keeps to the preset's.
+    preset = load_preset('diff_drive_robot')
+    for k in ('limits.v_max', 'limits.omega_max', 'limits.a_max', 'limits.alpha_max'):
+        if p[k] <= 0.0:
+            p[k] = preset[k]
+    return p
+
+
+@functools.lru_cache(maxsize=None)
+def identified(effect, rate, seed=0):
+    """Return the Identification of a row's robot from the identify node's excitation."""
+    from .core.excitation import Excitation
+    from .core.identification import identify
+    from .core.simulation import simulate_excitation
+    p = excitation_params(effect, rate, seed)
+    ex = Excitation(IDENTIFY_DURATION, p['limits.v_max'], p['limits.omega_max'])
+    return identify(simulate_excitation(p, ex))
+
+
+def command_path_truth(p):
+    """
+    Return the known (delay s, v lag s, omega lag s) of a zoo robot; lags None for PI.
+
+    The delay is robot.delay samples. A P servo of body-speed time constant T sets the
+    wheel gain kv = m r^2 / (2 T); the same gain turns the body with a time constant of
+    4 I T / (m b_t^2) (b_t the true track). A PI servo is not first order: no lag to
+    compare with.
+    """
+    delay = p['robot.delay'] / p['sim.rate']
+    if p['robot.servo_integral'] > 0.0:
+        return delay, None, None
+    T = p['robot.servo_time_constant']
+    b_t = p['robot.track'] * (1.0 + p['robot.track_error'])
+    return delay, T, 4.0 * p['robot.inertia'] * T / (p['robot.mass'] * b_t * b_t)
+
+
+def identify_one(job):
+    """Identify one (effect, rate, seed) job; return its record with the known values."""
+    effect, rate, seed = job['effect'], job['rate_hz'], job['seed']
+    ident = identified(effect, rate, seed)
+    delay, lag_v, lag_w = command_path_truth(excitation_params(effect, rate, seed))
+    return {'effect': effect, 'rate_hz': rate, 'seed': seed, 'identification': ident,
+            'delay': ident.delay,
+            'lag_v': ident.v.lag, 'lag_omega': ident.omega.lag, 'gain_v': ident.v.gain,
+            'gain_omega': ident.omega.gain, 'r2': [ident.v.r2, ident.omega.r2],
+            'true_delay': delay, 'true_lag_v': lag_v, 'true_lag_omega': lag_w,
+            'warnings': list(ident.warnings)}
+
+
+LAG_FLOOR = 0.005  # s: a lag this small is "none" (the ideal servo's 0 within 5 ms)
+
+
+def _lag_ok(found, true):
+    return abs(found - true) <= max(0.25 * true, LAG_FLOOR)
+
+
+def markdown_identification(records):
+    """Render identified against known values (worst seed); return (markdown, all met)."""
+    rows = {}
+    for r in records:
+        rows.setdefault((r['effect'], r['rate_hz']), []).append(r)
+    out = ['| robot | Hz | delay: true / found (ms) | v lag: true / found (ms) | '
+           'omega lag: true / found (ms) | within one sample and 25 % |',
+           '|---|---|---|---|---|---|']
+    met = True
+    for (e, rate), rs in rows.items():
+        t = rs[0]
+        d_err = max(abs(r['delay'] - r['true_delay']) for r in rs)
+        d_ok = d_err <= 1.0 / rate
+        found_d = '-'.join(sorted({f'{1e3 * r["delay"]:.0f}' for r in rs}, key=float))
+
+        def lag_cell(key, true):
+            vals = sorted(1e3 * r[key] for r in rs)
+            text = f'{vals[0]:.0f}-{vals[-1]:.0f}' if vals[-1] - vals[0] >= 0.5 else \
+                f'{vals[0]:.0f}'
+            if true is None:
+                return f'PI, not first order / {text}', True
+            return f'{1e3 * true:.0f} / {text}', all(_lag_ok(r[key], true) for r in rs)
+        lv, lv_ok = lag_cell('lag_v', t['true_lag_v'])
+        lw, lw_ok = lag_cell('lag_omega', t['true_lag_omega'])
+        ok = d_ok and lv_ok and lw_ok
+        met &= ok
+        out.append(f'| {e} | {int(rate)} | {1e3 * t["true_delay"]:.0f} / {found_d} | {lv} | '
+                   f'{lw} | {"yes" if ok else "NO"} |')
+    return '\n'.join(out), met
+
+
+def markdown_identified_tracking(records):
+    """
+    Render tracking with the identified file against the hand-set preset, per robot.
+
+    Per (rate, reference, disturbance) cell the worst seed of each; then, per robot, the
+    largest and the median ratio identified / hand-set over the trajectory cells (circle,
+    lemniscate) and over the path cells apart: a path's last 10 s are its goal held at
+    rest, which measures where the robot stopped, not how it tracks. Returns (markdown,
+    {'trajectory' | 'path': (cells worse by more than 10 %, better by more than 10 %,
+    cells)}).
+    """
+    by = aggregate(records)
+    per = {}
+    for (e, rate, ref, d, c), a in by.items():
+        hand = by.get((e, rate, ref, d, 'real_robot'))
+        if c != 'identified' or hand is None:
+            continue
+        ratio = None
+        if not (a['diverged'] or hand['diverged']):
+            ratio = a['worst_m'] / hand['worst_m']
+        kind = 'path' if ref == 'path' else 'trajectory'
+        per.setdefault(e, {}).setdefault(kind, []).append((ratio, rate, ref, d, a, hand))
+    out = ['| robot | trajectories: worst cell | best cell | median | path goal: worst cell | '
+           'median |', '|---|---|---|---|---|---|']
+    counts = {k: [0, 0, 0] for k in ('trajectory', 'path')}
+    for e, kinds in per.items():
+        cells = []
+        for kind in ('trajectory', 'path'):
+            rows = kinds.get(kind, [])
+            ratios = [r[0] for r in rows if r[0] is not None]
+            n = counts[kind]
+            n[0] += sum(1 for x in ratios if x > 1.1) + len(rows) - len(ratios)
+            n[1] += sum(1 for x in ratios if x < 1.0 / 1.1)
+            n[2] += len(rows)
+            if not ratios:
+                cells += ['diverged' if rows else '-', ''] + ([''] if kind == 'trajectory' else [])
+                continue
+            ok = [r for r in rows if r[0] is not None]
+            picks = [max(ok, key=lambda r: r[0])]
+            if kind == 'trajectory':
+                picks.append(min(ok, key=lambda r: r[0]))
+            for ratio, rate, ref, d, a, hand in picks:
+                cells.append(f'{ratio:.2f} ({ref}/{d}/{int(rate)} Hz: '
+                             f'{1e3 * hand["worst_m"]:.1f} / {1e3 * a["worst_m"]:.1f} mm)')
+            cells.append(f'{float(np.median(ratios)):.2f}')
+        out.append(f'| {e} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(out), {k: tuple(v) for k, v in counts.items()}

@@ -2,6 +2,7 @@
 
 import math
 import subprocess
+import time
 
 from btsmc_ros import zoo
 from btsmc_ros.bags.writer import BagWriter
@@ -111,7 +112,9 @@ def test_params_rescale_the_observer_to_the_rate_and_keep_seen_limits():
     base = load_preset('diff_drive_robot')
     params, notes = idn.controller_params(ident, base)
     assert params['expected_rate'] == pytest.approx(100.0)
-    assert params['observer.K2'] == pytest.approx([k / 2.0 for k in base['observer.K2']])
+    # Per-sample gains tuned at 50 Hz, at 100 Hz: times sqrt(50 / 100).
+    assert params['observer.K2'] == pytest.approx([k / math.sqrt(2.0)
+                                                   for k in base['observer.K2']], abs=1e-6)
     assert params['compensation.lag_omega'] == pytest.approx(0.03, abs=0.005)
     # The steps reached 0.4 m/s of the preset's 0.5 (v_max narrowed) and more than its
     # 1.5 rad/s (omega_max kept: never widened).
@@ -208,3 +211,65 @@ def test_btsmc_identify_names_what_a_bag_lacks(tmp_path):
     r = subprocess.run([B / 'btsmc-identify', _write_bag(tmp_path / 'short', rec), '--odom',
                         '/odom'], capture_output=True, text=True, timeout=60)
     assert r.returncode == 1 and 'no topic /odom' in r.stderr
+
+
+@pytest.mark.dds
+def test_identify_node_excites_sim_robot_and_writes_the_file(procs, tmp_path):
+    from dds import ROOT, write_params_file
+    run = {'effect': 'all_servo100', 'rate_hz': 50.0, 'reference': 'circle',
+           'disturbance': 'none', 'controller': 'real_robot', 'seed': 2}
+    p = zoo.run_params(run)
+    robot = {k: v for k, v in p.items() if k.split('.')[0] in ('robot', 'sim')}
+    robot.update({'clock.mode': 'lockstep', 'cmd_vel_stamped': True, 'sim.duration': 0.0,
+                  'lockstep.min_odom_subscribers': 1})
+    cfg = write_params_file(tmp_path / 'robot.yaml', robot)
+    out = tmp_path / 'identified.yaml'
+    remap = ['-r', 'odom:=/diff_drive_controller/odom', '-r',
+             'cmd_vel:=/diff_drive_controller/cmd_vel']
+    ident = procs.start('identify', B / 'identify', '--ros-args', '--params-file',
+                        ROOT / 'config' / 'diff_drive_robot.yaml', '-p',
+                        'identify.duration:=13.4', '-p', f'identify.output:={out}', *remap)
+    sim = procs.start('sim_robot', B / 'sim_robot', '--ros-args', '--params-file', cfg, *remap)
+    assert ident.wait(180) == 0, procs.log('identify')[-3000:]
+    procs.stop(sim)
+    params = read_params_file(out)
+    delay, lag_v, lag_w = zoo_truth(p)
+    assert abs(params['compensation.delay'] - delay) <= 0.02, out.read_text()
+    assert abs(params['compensation.lag'] - lag_v) <= 0.25 * lag_v, out.read_text()
+    assert abs(params['compensation.lag_omega'] - lag_w) <= 0.25 * lag_w, out.read_text()
+    assert 'wrote' in procs.log('identify')
+    # The file layers on the preset the README names: every value within its range.
+    load_preset('diff_drive_robot', params)
+
+
+@pytest.mark.dds
+def test_identify_node_stops_on_lost_odometry(procs, tmp_path):
+    from dds import ROOT
+    out = tmp_path / 'identified.yaml'
+    ident = procs.start('identify', B / 'identify', '--ros-args', '--params-file',
+                        ROOT / 'config' / 'diff_drive_robot.yaml', '-p',
+                        f'identify.output:={out}')
+    sim = procs.start('sim_robot', B / 'sim_robot', '--ros-args', '-p', 'robot.model:=diff_drive',
+                      '-p', 'sim.rate:=50.0')
+    deadline = time.monotonic() + 60
+    while 'starting the excitation' not in procs.log('identify') and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    procs.stop(sim)
+    assert ident.wait(30) == 1, procs.log('identify')[-3000:]
+    assert 'no odometry for' in procs.log('identify') and not out.exists()
+
+
+def test_the_file_fixes_a_slow_servo_the_preset_was_not_set_for(tmp_path, capsys):
+    """The 150 ms servo at 100 Hz: the preset's 50 ms / 20 ms / 50 Hz values ring there."""
+    from btsmc_ros import bench
+    rc = bench.main(['--zoo', '--identify', '--effects', 'all_servo150', '--rates', '100',
+                     '--references', 'circle', '--disturbances', 'push', '--seeds', '1',
+                     '--jobs', '1', '--json', str(tmp_path / 'id.json')])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert '| all_servo150 | 100 |' in out and 'yes |' in out
+    import json
+    runs = {r['controller']: r for r in json.loads((tmp_path / 'id.json').read_text())['runs']}
+    hand, fit = runs['real_robot']['max_error_m'], runs['identified']['max_error_m']
+    assert fit < 0.25 * hand and fit < 0.01, (hand, fit)

@@ -91,23 +91,16 @@ class Identification:
     lost_share: float
     duration_s: float
     noise: tuple          # (m, m, rad): standard deviation of the pose noise
+    delay: float          # s, shared by the channels
+    delay_range: tuple
     v: ChannelFit
     omega: ChannelFit
     reached: dict         # v (m/s), omega (rad/s), a (m/s^2), alpha (rad/s^2)
     warnings: list = field(default_factory=list)
 
-    @property
-    def delay(self):
-        """Return the transport delay in s, from both channels' fits by their certainty."""
-        w = [1.0 / max(c.delay_range[1] - c.delay_range[0], FINE_STEP) ** 2
-             for c in (self.v, self.omega)]
-        return max(0.0, (w[0] * self.v.delay + w[1] * self.omega.delay) / (w[0] + w[1]))
-
     def as_dict(self):
         """Return a JSON-ready dict."""
-        d = asdict(self)
-        d['delay'] = self.delay
-        return d
+        return asdict(self)
 
 
 def _sorted_unique(t, x):
@@ -186,28 +179,42 @@ class _Response:
         return np.where(before, self.u[0] * dt, out)
 
 
+class _Channel:
+    """One channel's data: the command's response and the measured window sums."""
+
+    def __init__(self, name, t_cmd, u, t_odom, y_inc, k):
+        self.name, self.u, self.t, self.k = name, np.asarray(u, dtype=float), t_odom, k
+        self.resp = _Response(t_cmd, u)
+        cum = np.concatenate([[0.0], np.cumsum(y_inc)])
+        self.meas = cum[k:] - cum[:-k]
+
+    def grid(self, delays, lags):
+        """Return SSE and gain over the (delay, lag) grid, each (len(delays), len(lags))."""
+        k, meas = self.k, self.meas
+        sse = np.empty((delays.size, lags.size))
+        gain = np.empty_like(sse)
+        j, jc, dt = self.resp.index(self.t[None, :] - delays[:, None])
+        s2 = float(meas @ meas)
+        for il, tau in enumerate(lags):
+            tau = max(tau, 1e-6)
+            cum = self.resp.integral(tau, j, jc, dt, self.resp.at_events(tau))
+            model = cum[:, k:] - cum[:, :-k]
+            mm = np.einsum('ij,ij->i', model, model)
+            ms = model @ meas
+            ok = mm > 0.0
+            g = np.where(ok, ms / np.where(ok, mm, 1.0), 0.0)
+            gain[:, il] = g
+            sse[:, il] = s2 - g * ms
+        return sse, gain
+
+
 def _grid(lo, hi, step):
     return np.round(np.arange(lo, hi + 0.5 * step, step), 9)
 
 
-def _fit_grid(resp, t_odom, meas, k, delays, lags):
-    """SSE and gain over the (delay, lag) grid: arrays of shape (len(delays), len(lags))."""
-    sse = np.empty((delays.size, lags.size))
-    gain = np.empty_like(sse)
-    q_t = t_odom[None, :] - delays[:, None]
-    j, jc, dt = resp.index(q_t)
-    s2 = float(meas @ meas)
-    for il, tau in enumerate(lags):
-        tau = max(tau, 1e-6)
-        cum = resp.integral(tau, j, jc, dt, resp.at_events(tau))
-        model = cum[:, k:] - cum[:, :-k]
-        mm = np.einsum('ij,ij->i', model, model)
-        ms = model @ meas
-        ok = mm > 0.0
-        g = np.where(ok, ms / np.where(ok, mm, 1.0), 0.0)
-        gain[:, il] = g
-        sse[:, il] = s2 - g * ms
-    return sse, gain
+def _around(x, step, lo=0.0):
+    span = 2.0 * step
+    return _grid(max(x - span, lo), x + span, FINE_STEP)
 
 
 def _range(grid, profile, threshold):
@@ -216,56 +223,59 @@ def _range(grid, profile, threshold):
 
 
 def _steps(u):
-    """Excursions of a command beyond half its largest |value|."""
-    big = np.abs(u) > 0.5 * np.max(np.abs(u)) if np.any(u) else np.zeros(u.size, bool)
-    sign = np.where(big, np.sign(u), 0.0)
-    nz = sign[sign != 0.0]
-    return int(nz.size > 0) + int(np.count_nonzero(np.diff(nz))) if nz.size else 0
+    """Count the excursions of a command beyond half its largest |value| (each sign)."""
+    if not np.any(u):
+        return 0
+    label = np.where(np.abs(u) > 0.5 * np.max(np.abs(u)), np.sign(u), 0.0)
+    starts = (label != 0.0) & (label != np.concatenate([[0.0], label[:-1]]))
+    return int(np.count_nonzero(starts))
 
 
-def fit_channel(name, t_cmd, u, t_odom, y_inc, k):
+def fit(channels):
     """
-    Fit delay, lag and gain of one channel.
+    Fit one delay for all channels and a lag and gain per channel.
 
-    Parameters
-    ----------
-    name : str
-        'v' or 'omega'.
-    t_cmd : ndarray, shape (N,)
-        Command times (s, on the odometry's time base).
-    u : ndarray, shape (N,)
-        That channel's commands.
-    t_odom : ndarray, shape (M,)
-        Odometry stamps (s).
-    y_inc : ndarray, shape (M - 1,)
-        Measured increments over each odometry interval (m or rad).
-    k : int
-        Intervals per compared window.
+    The transport delay is the same for v and omega (one command message): it is the
+    delay that minimises the channels' squared errors, each scaled by its own residual
+    variance; each channel's lag and gain are then its best at that delay. A channel
+    whose own best delay differs from the shared one by more than its range says so in
+    the ranges reported (``delay_range`` is the channel's own).
 
+    Returns (delay s, delay range, [ChannelFit]).
     """
-    resp = _Response(t_cmd, u)
-    cum_meas = np.concatenate([[0.0], np.cumsum(y_inc)])
-    meas = cum_meas[k:] - cum_meas[:-k]
     delays, lags = _grid(*DELAY_GRID), _grid(*LAG_GRID)
-    sse, gain = _fit_grid(resp, t_odom, meas, k, delays, lags)
-    i, j = np.unravel_index(np.argmin(sse), sse.shape)
-    at_edge = i == delays.size - 1 or j == lags.size - 1
-    n = meas.size
-    span = DELAY_GRID[2] * 2.0
-    fd = _grid(max(delays[i] - span, 0.0), delays[i] + span, FINE_STEP)
-    fl = _grid(max(lags[j] - span, 0.0), lags[j] + span, FINE_STEP)
-    fsse, fgain = _fit_grid(resp, t_odom, meas, k, fd, fl)
-    a, b = np.unravel_index(np.argmin(fsse), fsse.shape)
-    threshold = fsse[a, b] * (1.0 + k / max(n - 3, 1))
-    d_rng = _range(np.concatenate([delays, fd]), np.concatenate(
-        [sse.min(axis=1), fsse.min(axis=1)]), threshold)
-    l_rng = _range(np.concatenate([lags, fl]), np.concatenate(
-        [sse.min(axis=0), fsse.min(axis=0)]), threshold)
-    var = float(np.sum((meas - meas.mean()) ** 2))
-    r2 = 1.0 - float(fsse[a, b]) / var if var > 0.0 else 0.0
-    return ChannelFit(name=name, delay=float(fd[a]), lag=float(fl[b]), gain=float(fgain[a, b]),
-                      r2=r2, delay_range=d_rng, lag_range=l_rng,
-                      command_std=float(np.std(u)), steps=_steps(u), at_edge=bool(at_edge))
+    coarse = [c.grid(delays, lags) for c in channels]
+    n = channels[0].meas.size
+    k = channels[0].k
+    scale = [max(float(sse.min()), 1e-30) / max(n - 3, 1) for sse, _ in coarse]
+    total = sum(sse.min(axis=1) / sc for (sse, _), sc in zip(coarse, scale))
+    i = int(np.argmin(total))
+    fd = _around(delays[i], DELAY_GRID[2])
+    fine = []
+    for c, (sse, _) in zip(channels, coarse):
+        fl = _around(lags[int(np.argmin(sse[i]))], LAG_GRID[2])
+        fine.append((fl, *c.grid(fd, fl)))
+    total_f = sum(fs.min(axis=1) / sc for (_, fs, _), sc in zip(fine, scale))
+    a = int(np.argmin(total_f))
+    limit = float(total_f[a]) + k  # one standard error, overlapping windows counted once
+    d_rng = _range(np.concatenate([delays, fd]), np.concatenate([total, total_f]), limit)
+    fits = []
+    for c, (sse, gain), (fl, fs, fg), sc in zip(channels, coarse, fine, scale):
+        b = int(np.argmin(fs[a]))
+        own = np.unravel_index(np.argmin(sse), sse.shape)
+        own_limit = float(sse.min()) + k * sc
+        row = sse[int(np.argmin(np.abs(delays - fd[a])))]
+        var = float(np.sum((c.meas - c.meas.mean()) ** 2))
+        fits.append(ChannelFit(
+            name=c.name, delay=float(delays[own[0]]), lag=float(fl[b]),
+            gain=float(fg[a, b]),
+            r2=1.0 - float(fs[a, b]) / var if var > 0.0 else 0.0,
+            delay_range=_range(delays, sse.min(axis=1), own_limit),
+            lag_range=_range(np.concatenate([lags, fl]), np.concatenate([row, fs[a]]),
+                             float(fs[a, b]) + k * sc),
+            command_std=float(np.std(c.u)), steps=_steps(c.u),
+            at_edge=bool(own[0] == delays.size - 1 or own[1] == lags.size - 1)))
+    return float(fd[a]), d_rng, fits
 
 
 def _reached(t, inc, window):
@@ -296,15 +306,15 @@ def identify(rec, sample_period=None):
     tc = (tc_ns - t0) * 1e-9
     k = max(1, int(round(WINDOW_S * rate)))
     ds, dth = increments(q)
-    fits = [fit_channel(c, tc, u[:, i], t, inc, k) for i, (c, inc) in
-            enumerate(zip(CHANNELS, (ds, dth)))]
+    delay, delay_range, fits = fit([_Channel(c, tc, u[:, i], t, inc, k) for i, (c, inc) in
+                                    enumerate(zip(CHANNELS, (ds, dth)))])
     v_r, a_r = _reached(t, ds, ACCEL_WINDOW_S)
     w_r, al_r = _reached(t, dth, ACCEL_WINDOW_S)
     v_w, _ = _reached(t, ds, WINDOW_S)
     w_w, _ = _reached(t, dth, WINDOW_S)
     ident = Identification(
         rate_hz=float(rate), jitter_s=jitter, lost_share=lost, duration_s=float(t[-1]),
-        noise=pose_noise(q), v=fits[0], omega=fits[1],
+        noise=pose_noise(q), delay=delay, delay_range=delay_range, v=fits[0], omega=fits[1],
         reached={'v': max(v_r, v_w), 'omega': max(w_r, w_w), 'a': a_r, 'alpha': al_r})
     ident.warnings = _warnings(ident, sample_period or 1.0 / rate)
     return ident
@@ -330,11 +340,14 @@ def _warnings(ident, period):
         if c.lag_range[1] - c.lag_range[0] > max(c.lag, 0.02):
             out.append(f'{c.name}: the lag is uncertain ({c.lag_range[0]:.3f}-'
                        f'{c.lag_range[1]:.3f} s): more steps, or less noise')
-    width = min(c.delay_range[1] - c.delay_range[0] for c in (ident.v, ident.omega))
-    if width > max(2.0 * period, 0.02):
-        out.append(f'the delay is uncertain (ranges {ident.v.delay_range[0]:.3f}-'
-                   f'{ident.v.delay_range[1]:.3f} s on v, {ident.omega.delay_range[0]:.3f}-'
-                   f'{ident.omega.delay_range[1]:.3f} s on omega): more steps, or less noise')
+    lo, hi = ident.delay_range
+    if hi - lo > max(2.0 * period, 0.02):
+        out.append(f'the delay is uncertain ({lo:.3f}-{hi:.3f} s): more steps, or less noise')
+    for c in (ident.v, ident.omega):
+        if not c.delay_range[0] - period <= ident.delay <= c.delay_range[1] + period:
+            out.append(f'{c.name} alone fits a delay of {c.delay:.3f} s, not the '
+                       f'{ident.delay:.3f} s both channels share: is the command path the '
+                       'same for both (one message)?')
     if ident.lost_share > 0.05:
         out.append(f'{100 * ident.lost_share:.0f} % of the odometry samples are missing')
     return out
@@ -344,18 +357,24 @@ def controller_params(ident, base):
     """
     Return the controller's parameters for the identified robot (dotted names).
 
-    ``base`` is the parameter set the file will be layered on (the real-robot preset):
-    its observer gains, tuned per sample at its ``expected_rate``, are rescaled to the
-    measured rate (same gains per second); its speed limits are narrowed to what the
-    robot was seen to reach when that is less than 90 % of them (the fit says nothing
-    beyond). Returns (params, notes): notes say what was narrowed.
+    ``base`` is the parameter set the file will be layered on (the real-robot preset).
+    Its observer gains K2 and K3 are per sample, tuned at its ``expected_rate``; at another
+    rate they are scaled by sqrt(tuned rate / rate). Odometry noise of the same size per
+    sample weighs less per second at a higher rate: kept per sample, the gains would
+    spend all of that on learning faster (the estimate's noise as tuned); scaled by the
+    full ratio, all of it on less noise (learning as fast as tuned); the square root
+    shares it (both better by the fourth root of the ratio). Measured at 100 Hz on the
+    zoo: the full ratio cost up to 1.8x under the push, keeping them up to 1.3x calm. The
+    speed limits are narrowed to what the robot was seen to reach when that is less than
+    90 % of them (the fit says nothing beyond). Returns (params, notes): notes say what
+    was narrowed.
     """
     rate = round(ident.rate_hz, 1)
     out = {'expected_rate': rate,
            'compensation.delay': round(ident.delay, 4),
            'compensation.lag': round(ident.v.lag, 4),
            'compensation.lag_omega': round(ident.omega.lag, 4)}
-    scale = float(base['expected_rate']) / rate
+    scale = math.sqrt(float(base['expected_rate']) / rate)
     for name in ('observer.K2', 'observer.K3'):
         out[name] = [round(float(x) * scale, 6) for x in base[name]]
     notes = []
@@ -397,14 +416,17 @@ def summary(ident):
              f'{100 * ident.lost_share:.1f} % lost, {ident.duration_s:.1f} s; pose noise '
              f'{1e3 * ident.noise[0]:.2f} mm, {1e3 * ident.noise[1]:.2f} mm, '
              f'{1e3 * ident.noise[2]:.2f} mrad']
+    lo, hi = ident.delay_range
+    lines.append(f'delay {1e3 * ident.delay:.1f} ms ({1e3 * lo:.0f}-{1e3 * hi:.0f}), shared by '
+                 'v and omega')
     for c in (ident.v, ident.omega):
-        lines.append(f'{c.name}: delay {1e3 * c.delay:.1f} ms ({1e3 * c.delay_range[0]:.0f}-'
-                     f'{1e3 * c.delay_range[1]:.0f}), lag {1e3 * c.lag:.1f} ms '
-                     f'({1e3 * c.lag_range[0]:.0f}-{1e3 * c.lag_range[1]:.0f}), gain '
-                     f'{c.gain:.3f}, fit R^2 {c.r2:.3f}, {c.steps} excursions')
+        lines.append(f'{c.name}: lag {1e3 * c.lag:.1f} ms ({1e3 * c.lag_range[0]:.0f}-'
+                     f'{1e3 * c.lag_range[1]:.0f}), gain {c.gain:.3f}, fit R^2 {c.r2:.3f}, '
+                     f'{c.steps} excursions; alone it fits a delay of {1e3 * c.delay:.0f} ms '
+                     f'({1e3 * c.delay_range[0]:.0f}-{1e3 * c.delay_range[1]:.0f})')
     r = ident.reached
     lines.append(f"reached: {r['v']:.3f} m/s, {r['omega']:.3f} rad/s, {r['a']:.2f} m/s^2, "
-                 f"{r['alpha']:.2f} rad/s^2; delay for the controller {1e3 * ident.delay:.1f} ms")
+                 f"{r['alpha']:.2f} rad/s^2")
     lines += [f'WARNING: {w}' for w in ident.warnings]
     return lines
 

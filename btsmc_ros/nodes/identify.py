@@ -18,12 +18,13 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
-from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run, STEADY
+from .common import BtsmcNode, CONTROL_QOS, log_at, PUBLISH_QOS, run, STEADY
 from .convert import cmd_vel, cmd_vel_type, odom_state
 from .wire import subscribe
 from ..core import identification
 from ..core.excitation import Excitation
 from ..core.factory import make_limits
+from ..core.health import OK, WARN
 from ..core.params import group
 
 SETTLE_S = 1.0  # s at rest after the excitation, recorded too
@@ -105,7 +106,7 @@ class IdentifyNode(BtsmcNode):
         out = Path(self.p['identify.output'])
         out.write_text(text)
         for line in identification.summary(ident):
-            (log.warn if line.startswith('WARNING') else log.info)(line)
+            log_at(log, WARN if line.startswith('WARNING') else OK, line)
         log.info(f'wrote {out.resolve()}')
         self.exit_code, self.done = 0, True
 
