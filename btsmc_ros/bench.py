@@ -280,7 +280,7 @@ def main(argv=None):
                     help='zoo: odometry-noise seeds per cell (worst and median reported)')
     ap.add_argument('--disturbances', default=None, help='zoo: disturbances, comma separated')
     ap.add_argument('--identify', action='store_true',
-                    help='zoo: identify each robot from the identify node\'s excitation, '
+                    help="zoo: identify each robot from the identify node's excitation, "
                     'compare with its known delay and lags, and track with the file '
                     'btsmc-identify writes against the hand-set preset')
     a = ap.parse_args(argv)

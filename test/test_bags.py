@@ -77,8 +77,10 @@ def test_killed_recorder_leaves_a_bag_that_repair_restores(tmp_path):
         bag = tmp_path / 'bag'
         rec = procs.start('recorder', B / 'recorder', '--ros-args', '-p', f'bag.path:={bag}')
         time.sleep(1.5)
+        # Four simulated seconds a second: the chunks fill four times as fast.
         sim = procs.start('sim_robot', B / 'sim_robot', '--ros-args', '-p',
-                          'lockstep.min_odom_subscribers:=1')
+                          'lockstep.min_odom_subscribers:=1', '-p', 'clock.mode:=scaled',
+                          '-p', 'clock.rate_factor:=4.0')
         assert wait_for(lambda: len(list(bag.glob('*.mcap'))) and
                         (bag / 'bag_0.mcap').stat().st_size > 150_000, 30.0)
         rec.send_signal(signal.SIGKILL)
