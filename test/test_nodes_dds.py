@@ -138,6 +138,15 @@ def test_runtime_parameter_set_is_validated(procs):
         assert val == 0.05
         assert set_one('gain.eps', 0.04).successful
         assert call(get, GetParameters.Request(names=['gain.eps'])).values[0].double_value == 0.04
+        # Read at start-up only: refused with the reason, not accepted and ignored (a
+        # cmd_vel type changed under a live publisher used to kill the node).
+        res = set_one('cmd_vel_stamped', True)
+        assert not res.successful and 'read-only' in res.reason, res.reason
+        res = set_one('reference.type', 'path')
+        assert not res.successful and 'needs a restart' in res.reason, res.reason
+        assert call(get, GetParameters.Request(names=['reference.type'])).values[0] \
+            .string_value == 'paper'
+        assert set_one('frame_id', 'map').successful  # the odometry watch is rebuilt
         node.destroy_node()
     finally:
         rclpy.shutdown(context=ctx)

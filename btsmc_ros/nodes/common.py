@@ -48,8 +48,8 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def _descriptor(spec):
-    d = ParameterDescriptor(name=spec.name, description=spec.description)
+def _descriptor(spec, read_only=False):
+    d = ParameterDescriptor(name=spec.name, description=spec.description, read_only=read_only)
     extra = []
     if spec.choices:
         extra.append(f'one of {spec.choices}')
@@ -72,6 +72,9 @@ class BtsmcNode(Node):
     """A node whose parameters are the schema entries named in PARAMS."""
 
     PARAMS = ()
+    # Read once at start-up (a publisher's type, a timer's period): declared read-only, so
+    # `ros2 param set` is refused with the reason rather than accepted and ignored.
+    START_ONLY = ()
     done = False        # True ends run_nodes()
     exit_code = 0       # the process's exit status
     DRAIN_SECONDS = 0.0  # take what is queued for up to this long before shutting down
@@ -84,7 +87,9 @@ class BtsmcNode(Node):
         for pname in self.PARAMS:
             spec = SPECS[pname]
             try:
-                value = self.declare_parameter(pname, defaults[pname], _descriptor(spec)).value
+                value = self.declare_parameter(
+                    pname, defaults[pname],
+                    _descriptor(spec, pname in self.START_ONLY)).value
             except (InvalidParameterValueException, ParameterException) as exc:
                 raise ParameterError(f'parameter {pname}: {exc} (range {spec.range_text()})')
             self.p[pname] = spec.validate(value)
@@ -157,12 +162,21 @@ class BtsmcNode(Node):
             try:
                 self.on_parameters_changed(sorted(new))
             except (ParameterError, ValueError) as exc:
-                self.p = old
+                # In place: the node's helpers hold this same dict.
+                self.p.clear()
+                self.p.update(old)
                 return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
     def on_parameters_changed(self, names):
-        """Apply accepted parameter changes (names: the changed ones); override per node."""
+        """
+        Apply accepted parameter changes (names: the changed ones); override per node.
+
+        A node that does not override it applies nothing at run time: the change is
+        refused (ValueError), not accepted and ignored.
+        """
+        raise ValueError(f'{self.get_name()} reads {", ".join(names)} at start-up only: '
+                         'restart it with the new value')
 
     def on_shutdown(self):
         """Last words before the process ends (e.g. a zero command, closing a bag)."""

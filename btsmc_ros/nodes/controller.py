@@ -51,6 +51,8 @@ class ControllerNode(BtsmcNode):
         'diagnostics.limited_share', 'diagnostics.error_limit', 'frame_id', 'child_frame_id',
         'cmd_vel_stamped', 'publish_state', 'odom_jump.action', 'odom_jump.distance',
         'odom_jump.angle')
+    # The command's type, the diagnostics timer, the matcher's wait: built once.
+    START_ONLY = ('cmd_vel_stamped', 'diagnostics_period', 'input_wait')
     DIAGNOSTIC_NAME = 'barrier SMC'
 
     def __init__(self, **kwargs):
@@ -90,6 +92,10 @@ class ControllerNode(BtsmcNode):
             self.loop.watch.take_over(old.watch)
 
     def on_parameters_changed(self, names):
+        if 'reference.type' in names and (self.plan is None) != (self.p['reference.type'] !=
+                                                                 'path'):
+            raise ValueError('reference.type: to or from path needs a restart (the plan '
+                             'subscription is made at start-up)')
         self._build()
         self.get_logger().info(f'parameters {names} applied: gains and observer reset')
 

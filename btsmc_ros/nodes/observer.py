@@ -40,6 +40,8 @@ class ObserverNode(BtsmcNode):
     PARAMS = OBSERVER_TUNING + ('observer.max_tau', 'odom_jump.distance', 'odom_jump.angle',
                                 'input_wait', 'frame_id',
                                 'cmd_vel_stamped', 'diagnostics_period')
+    # Only the observer is rebuilt on a change; its inputs are set up once.
+    START_ONLY = PARAMS[len(OBSERVER_TUNING):]
     DIAGNOSTIC_NAME = 'learning observer'
 
     def __init__(self, **kwargs):

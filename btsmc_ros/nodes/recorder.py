@@ -101,9 +101,6 @@ class Recorder(BtsmcNode):
         level = DiagnosticStatus.WARN if vals['dropped'] else DiagnosticStatus.OK
         return level, f'recording to {self.bag.path}', vals
 
-    def on_parameters_changed(self, names):
-        raise ValueError('recorder parameters are read at start-up only')
-
     def _subscribe(self, name, msgtype):
         latched = name.rsplit('/', 1)[-1] in LATCHED
         dur = DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE

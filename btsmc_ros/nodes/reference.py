@@ -25,6 +25,8 @@ class ReferenceNode(BtsmcNode):
     PARAMS = TRAJECTORY + ('reference.trigger', 'reference.rate', 'reference.start_on_odom',
                            'reference.path_duration', 'reference.path_resolution', 'frame_id',
                            'diagnostics_period')
+    START_ONLY = ('reference.trigger', 'reference.rate', 'reference.start_on_odom',
+                  'diagnostics_period')
     DIAGNOSTIC_NAME = 'reference'
 
     def __init__(self, **kwargs):
@@ -56,6 +58,9 @@ class ReferenceNode(BtsmcNode):
         self.ref = factory.make_reference(self.p)
 
     def on_parameters_changed(self, names):
+        if (self.plan is None) != (self.p['reference.type'] != 'path'):
+            raise ValueError('reference.type: to or from path needs a restart (the plan '
+                             'subscription is made at start-up)')
         self._build()
         if self.origin_ns is not None:
             self._publish_path()

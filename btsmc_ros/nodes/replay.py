@@ -109,9 +109,6 @@ class Replay(BtsmcNode):
         self.thread = threading.Thread(target=self._play, daemon=True)
         self.thread.start()
 
-    def on_parameters_changed(self, names):
-        raise ValueError('replay parameters are read at start-up only')
-
     def _play(self):
         p = self.p
         if self.stop.wait(p['replay.start_delay']):

@@ -124,10 +124,6 @@ class SimRobot(BtsmcNode):
                                          'publishing nothing'), vals
         return DiagnosticStatus.OK, 'running', vals
 
-    def on_parameters_changed(self, names):
-        # The plant's set-up is fixed at start; say so instead of silently ignoring.
-        raise ValueError(f'sim_robot parameters {names} are read at start-up only')
-
     # -- commands ------------------------------------------------------------------------
     def _on_cmd(self, msg):
         v, w = msg.vx, msg.wz
