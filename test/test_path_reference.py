@@ -70,10 +70,15 @@ def test_l_path_reached_and_held_at_rest(tmp_path, robot):
     assert np.hypot(*(r.q[-1, :2] - [2.0, 2.0])) <= 0.05
     cross = max(ref.cross_track(q[:2]) for q in r.q)
     assert cross <= (0.01 if robot == 'ideal' else 0.05)  # measured 0.005 / 0.034 m
-    moving = np.hypot(*np.diff(r.q[:, :2], axis=0).T) / np.diff(r.t) > 1e-3
-    last_move = r.t[1:][moving].max()
-    assert last_move <= ref.duration + 2.0  # at rest within 2 s of the profile's end
-    assert np.all(r.v[r.t > ref.duration + 0.5] == 0.0)
+    if p['reference.goal_hold'] == 'stop':
+        moving = np.hypot(*np.diff(r.q[:, :2], axis=0).T) / np.diff(r.t) > 1e-3
+        last_move = r.t[1:][moving].max()
+        assert last_move <= ref.duration + 2.0  # at rest within 2 s of the profile's end
+        assert np.all(r.v[r.t > ref.duration + 0.5] == 0.0)
+    else:  # the real-robot preset holds the goal along the heading: no turning, mm moves
+        held = r.q[r.t > ref.duration + 2.0, :2]
+        assert np.all(r.omega[r.t > ref.duration + 0.5] == 0.0)
+        assert np.hypot(*(held - [2.0, 2.0]).T).max() <= 0.004  # measured 1.9 mm (stop: 6.2)
 
 
 def test_a_waypoints_file_started_sideways_is_turned_to_first(tmp_path):
@@ -262,3 +267,19 @@ def test_goal_detected_when_the_reference_comes_from_a_reference_node():
         q = q + dt * np.array([st.v * np.cos(q[2]), st.v * np.sin(q[2]), st.omega])
     assert loop.goal_reached and st.status == 'goal reached' and (st.v, st.omega) == (0, 0)
     assert math.hypot(q[0] - 0.6, q[1]) <= 0.05
+
+
+def test_goal_held_along_the_heading_against_a_load_a_p_servo_gives_way_to():
+    """The zoo's P-servo robot with gripping tyres, pushed 40 N along the last leg."""
+    from btsmc_ros import zoo
+    run = {'effect': 'all_grip', 'rate_hz': 50.0, 'reference': 'path', 'disturbance': 'push',
+           'controller': 'real_robot', 'seed': 0}
+    err = {}
+    for hold in ('stop', 'along'):
+        p = zoo.run_params(run)
+        p['reference.goal_hold'] = hold
+        res = simulate(p)
+        err[hold] = res.position_error[res.t >= zoo.DURATION - zoo.WINDOW].max()
+    # Stopped, the servo gives way at F / its stiffness until twice the tolerance (0.1 m)
+    # and the robot is driven back; held, the law's integral takes the load.
+    assert err['stop'] > 0.09 and err['along'] < 0.01, err

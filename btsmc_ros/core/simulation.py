@@ -180,8 +180,7 @@ def simulate(params, progress=None):
             ref_time[k], ref_rate[k] = loop.progress.s, loop.progress.r
         else:
             ref_time[k] = t - (loop.origin or 0.0)
-        # At a path's goal the loop holds the robot at rest: that is an ending, not a fault.
-        if (stepped is not None and not st.ok and st.status != 'goal reached') or np.any(
+        if (stepped is not None and not st.ok) or np.any(
                 np.abs(q[:2] - r.pos) > DIVERGED_ERROR):
             diverged = True
             break

@@ -42,6 +42,7 @@ TURNING = 'turning to the goal heading'
 ALIGNING = 'turning to the path'
 TURN_GAIN = 2.0  # 1/s: heading error to turn rate at the goal
 LATE = 'late sample dropped'
+GOAL = 'goal reached'  # zero sent, or with reference.goal_hold along, the law's speed
 COUNTERS = ('pose_jumps', 'nonfinite_cmd', 'observer_restarts', 'disabled_steps', 'steps')
 
 
@@ -60,7 +61,7 @@ class Step:
     @property
     def ok(self):
         """Tell whether this command is to be sent (the law's, or a turn at the goal)."""
-        return self.status in ('ok', TURNING, ALIGNING)
+        return self.status in ('ok', TURNING, ALIGNING, GOAL)
 
 
 def shifted(ref, h):
@@ -314,8 +315,16 @@ class TrackingLoop:
         # path's samples (both follow plan).
         goal = self._at_goal(t, q, tau, sent[1])
         if goal == 'reached':
+            if p['reference.goal_hold'] == 'along' and math.isfinite(out.v):
+                # Hold along the heading with the law's own speed (its integral and the
+                # learned load included); no turning at rest, where noise would only
+                # make the robot hunt.
+                v, omega, _ = self.ctl.limits.apply(out.v, 0.0, *sent, tau)
+                self.ctl.hold(v, omega)
+                self.model.send((v, omega))
+                return Step(v, omega, GOAL, out, f_hat, r, now)
             self.stopped()
-            return Step(0.0, 0.0, 'goal reached', out, f_hat, r, now)
+            return Step(0.0, 0.0, GOAL, out, f_hat, r, now)
         if goal == 'turning':
             v, omega = self._turn(self.ref.goal_heading - q[2], tau, sent)
             self.model.send((v, omega))

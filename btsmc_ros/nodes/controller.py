@@ -40,7 +40,7 @@ from ..core.step_stats import StepStats
 from ..core.tracking import TrackingLoop
 
 COUNTS = ('invalid_odom', 'nonfinite_cmd', 'stale_reference', 'steps')
-QUIET = ('disabled', 'waiting for a path', 'goal reached')  # zero sent, nothing wrong
+QUIET = ('disabled', 'waiting for a path')  # zero sent, nothing wrong
 LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
 
 

@@ -78,7 +78,9 @@ class PlanInput:
             return
         self.goal = reached
         self.goal_pub.publish(Bool(data=reached))
-        self.node.get_logger().info('goal reached: at rest, publishing zero' if reached
+        held = ('holding it along the heading' if self.p['reference.goal_hold'] == 'along'
+                else 'at rest, publishing zero')
+        self.node.get_logger().info(f'goal reached: {held}' if reached
                                     else 'pushed off the goal: driving back to it')
 
     def odometry(self, msg):
