@@ -129,7 +129,8 @@ class IdentifyNode(BtsmcNode):
         if self.t_odom:
             self._send(0.0, 0.0, self.t_odom[-1])
         if self.exit_code == 130:
-            self.get_logger().warn('interrupted: zero velocity, no file written')
+            sent = 'zero velocity, ' if self.t_odom else ''
+            self.get_logger().warn(f'interrupted: {sent}no file written')
 
 
 def main(args=None):
