@@ -150,16 +150,21 @@ def test_sim_robot_faults_over_dds(procs, tmp_path):
     b = VENV / 'bin'
     rec = procs.start('recorder', b / 'recorder', '--ros-args', '-p', f'bag.path:={bag}',
                       '-p', 'cmd_vel_stamped:=true', '-p', 'use_sim_time:=true', '-p',
-                      'bag.topics:=[cmd_vel,ground_truth,controller_state,/diagnostics]')
+                      'bag.topics:=[cmd_vel,ground_truth,controller_state,/diagnostics,'
+                      'disturbance_estimate]')
+    # An observer node beside it, on the same faulty odometry: the reset is not learned.
+    obs = procs.start('observer', b / 'observer', '--ros-args', '--params-file',
+                      ROOT / 'config' / 'diff_drive_robot.yaml', '-p', 'use_sim_time:=true')
     ctl = procs.start('controller', b / 'controller', '--ros-args', '--params-file',
                       ROOT / 'config' / 'diff_drive_robot.yaml', '-p', 'use_sim_time:=true',
                       '-p', 'diagnostics_period:=0.5')
     sim = procs.start('sim_robot', b / 'sim_robot', '--ros-args', '--params-file', cfg)
     assert sim.wait(120) == 0, procs.log('sim_robot')[-3000:]
-    for x in (ctl, rec):
+    for x in (ctl, obs, rec):
         procs.stop(x)
     log = procs.log('controller')
     assert 're-anchored' in log, log[-3000:]
+    assert 'odometry jumped: observer pose restarted' in procs.log('observer')
     msgs = read_bag(bag)
     diag = [s for _, _, m in msgs['/diagnostics'] for s in m.status if s.name.endswith(
         'barrier SMC')]
@@ -192,3 +197,14 @@ def test_sim_robot_faults_over_dds(procs, tmp_path):
     # No stop on a reordered sample: the commands stay under way through the faults.
     cmds = [m.twist.linear.x for _, _, m in msgs['/cmd_vel']]
     assert sum(1 for v in cmds[100:] if v == 0.0) == 0
+    # The observer node's estimate through the faults and the reset: a jump of about a
+    # metre learned as a disturbance would be metres per second.
+    est = msgs['/disturbance_estimate']
+    t_est = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, _, m in est])
+    f = np.array([[m.twist.linear.x, m.twist.linear.y] for _, _, m in est])
+    t_est = t_est - t_est[0]
+    mag = np.hypot(*f.T)
+    before, after = mag[(t_est > 8.0) & (t_est < 12.5)], mag[t_est > 12.5]
+    print(f'observer node |f_hat|: max {before.max():.4f} m/s before the reset, '
+          f'{after.max():.4f} after')
+    assert after.max() < 2.0 * before.max() + 0.02
