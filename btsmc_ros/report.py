@@ -15,6 +15,7 @@ import sys
 
 import numpy as np
 
+from . import topics
 from .bags.reader import BagError, open_bag
 from .core.controller import STATE_FIELDS
 from .core.metrics import compute_metrics, jsonable
@@ -22,15 +23,9 @@ from .core.model import wrap_angle, yaw_from_quaternion
 from .core.params import load_preset
 
 NEEDED = ('odom', 'controller_state')
-EXPECTED_TYPES = {
-    'odom': ('nav_msgs/msg/Odometry',),
-    'controller_state': ('std_msgs/msg/Float64MultiArray',),
-    'disturbance': ('geometry_msgs/msg/TwistStamped',),
-    'disturbance_estimate': ('geometry_msgs/msg/TwistStamped',),
-    'reference': ('nav_msgs/msg/Odometry',),
-    'cmd_vel': ('geometry_msgs/msg/Twist', 'geometry_msgs/msg/TwistStamped'),
-    'diagnostics': ('diagnostic_msgs/msg/DiagnosticArray',),
-}
+EXPECTED_TYPES = {n: topics.readable_types(n) for n in (
+    'odom', 'controller_state', 'disturbance', 'disturbance_estimate', 'reference', 'cmd_vel',
+    'diagnostics')}
 
 
 class BagContentError(ValueError):
@@ -102,7 +97,7 @@ def read_series(bag, namespace=''):
     out['diagnostics'] = {}
     for arr in rows['diagnostics']:
         for s in arr.status:
-            if 'barrier SMC' in s.name:
+            if s.name.endswith(topics.CONTROLLER_DIAGNOSTIC):
                 out['diagnostics'] = {kv.key: kv.value for kv in s.values}
     return out
 

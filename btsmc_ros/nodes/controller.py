@@ -33,6 +33,7 @@ from .common import BtsmcNode, log_at, PUBLISH_QOS, run
 from .control_inputs import ControlInputs
 from .convert import cmd_vel, cmd_vel_type, odom_state, reference_sample
 from .plan_input import PlanInput
+from .. import topics
 from ..core.controller import STATE_FIELDS
 from ..core.health import LEVEL_NAMES
 from ..core.params import CONTROL_TUNING, TRAJECTORY
@@ -53,7 +54,7 @@ class ControllerNode(BtsmcNode):
         'odom_jump.angle')
     # The command's type, the diagnostics timer, the matcher's wait: built once.
     START_ONLY = ('cmd_vel_stamped', 'diagnostics_period', 'input_wait')
-    DIAGNOSTIC_NAME = 'barrier SMC'
+    DIAGNOSTIC_NAME = topics.CONTROLLER_DIAGNOSTIC
 
     def __init__(self, **kwargs):
         super().__init__('controller', **kwargs)

@@ -21,18 +21,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from .common import BtsmcNode, run, STEADY
 from .wire import header_stamp_ns
+from .. import topics
 from ..bags.writer import BagWriter, qos_dict, typestore
 
-KNOWN_TYPES = {
-    'odom': 'nav_msgs/msg/Odometry', 'cmd_vel': 'geometry_msgs/msg/Twist',
-    'reference': 'nav_msgs/msg/Odometry', 'reference_path': 'nav_msgs/msg/Path',
-    'disturbance_estimate': 'geometry_msgs/msg/TwistStamped',
-    'disturbance': 'geometry_msgs/msg/TwistStamped', 'state_estimate': 'nav_msgs/msg/Odometry',
-    'controller_state': 'std_msgs/msg/Float64MultiArray',
-    'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray', 'clock': 'rosgraph_msgs/msg/Clock',
-    'plan': 'nav_msgs/msg/Path', 'goal_reached': 'std_msgs/msg/Bool',
-}
-LATCHED = {'reference_path', 'plan', 'goal_reached'}
 LAG_BOUND_NS = 1_000_000_000  # how far this node's /clock may lag the publishers'
 
 
@@ -85,11 +76,8 @@ class Recorder(BtsmcNode):
         self.sim_time = self.get_parameter('use_sim_time').value
         self.wanted = [self.resolve_topic_name(t) for t in self.p['bag.topics']]
         for name in self.wanted:
-            base = name.rsplit('/', 1)[-1]
-            if base in KNOWN_TYPES:
-                msgtype = KNOWN_TYPES[base]
-                if base == 'cmd_vel' and self.p['cmd_vel_stamped']:
-                    msgtype = 'geometry_msgs/msg/TwistStamped'
+            msgtype = topics.type_of(name, self.p['cmd_vel_stamped'])
+            if msgtype is not None:
                 self._subscribe(name, msgtype)
         self.create_timer(0.5, self._tick, clock=STEADY)
         self.get_logger().info(f'recording {len(self.wanted)} topics to {path}')
@@ -102,7 +90,7 @@ class Recorder(BtsmcNode):
         return level, f'recording to {self.bag.path}', vals
 
     def _subscribe(self, name, msgtype):
-        latched = name.rsplit('/', 1)[-1] in LATCHED
+        latched = name.rsplit('/', 1)[-1] in topics.LATCHED
         dur = DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE
         # Deep history: the recorder must keep up with bursts, not drop.
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1 if latched else 1000,

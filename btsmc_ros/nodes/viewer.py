@@ -19,6 +19,7 @@ from rclpy.serialization import serialize_message
 
 from .common import BtsmcNode, LATCHED_QOS, run, STEADY
 from .recorder import message_class
+from .. import topics
 from ..bags.writer import typestore
 from ..core.params import ParameterError
 
@@ -26,16 +27,6 @@ TRAJECTORY = '/viewer/trajectory'
 VIEW_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.VOLATILE)
-# The package's own topics, by last name: their channels exist from start-up, so a client
-# that connects first and subscribes at once (the Foxglove app with a layout loaded) finds
-# them; other topics are added once the graph shows their type.
-KNOWN = {'odom': 'nav_msgs/msg/Odometry', 'ground_truth': 'nav_msgs/msg/Odometry',
-         'reference': 'nav_msgs/msg/Odometry', 'state_estimate': 'nav_msgs/msg/Odometry',
-         'reference_path': 'nav_msgs/msg/Path',
-         'controller_state': 'std_msgs/msg/Float64MultiArray',
-         'disturbance': 'geometry_msgs/msg/TwistStamped',
-         'disturbance_estimate': 'geometry_msgs/msg/TwistStamped',
-         'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray'}
 
 
 class Viewer(BtsmcNode):
@@ -64,11 +55,13 @@ class Viewer(BtsmcNode):
         self.trajectory.header.frame_id = 'odom'
         self.traj_channel = self._channel(TRAJECTORY, 'nav_msgs/msg/Path')
         self.wanted = [self.resolve_topic_name(t) for t in self.p['viewer.topics'] if t]
-        known = dict(KNOWN, cmd_vel='geometry_msgs/msg/TwistStamped'
-                     if self.p['cmd_vel_stamped'] else 'geometry_msgs/msg/Twist')
+        # The package's own topics have their channels from start-up, so a client that
+        # connects first and subscribes at once (the Foxglove app with a layout loaded)
+        # finds them; other topics are added once the graph shows their type.
         for topic in self.wanted:
-            if topic.rsplit('/', 1)[-1] in known:
-                self._open(topic, known[topic.rsplit('/', 1)[-1]])
+            msgtype = topics.type_of(topic, self.p['cmd_vel_stamped'])
+            if msgtype is not None:
+                self._open(topic, msgtype)
         self.create_timer(0.5, self._discover, clock=STEADY)
         self.create_timer(0.5, self._publish_trajectory, clock=STEADY)
         self._discover()
