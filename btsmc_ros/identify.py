@@ -115,6 +115,10 @@ def main(argv=None):
         print(line)
     if args.json:
         Path(args.json).write_text(json.dumps(ident.as_dict(), indent=1) + '\n')
+    why = identification.untrusted(ident)
+    if why:
+        sys.stderr.write(f'btsmc-identify: no params file: {why}\n')
+        return 1
     if args.out:
         Path(args.out).write_text(text)
         print(f'wrote {args.out}: use it after the preset (--params-file '

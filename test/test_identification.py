@@ -273,3 +273,15 @@ def test_the_file_fixes_a_slow_servo_the_preset_was_not_set_for(tmp_path, capsys
     runs = {r['controller']: r for r in json.loads((tmp_path / 'id.json').read_text())['runs']}
     hand, fit = runs['real_robot']['max_error_m'], runs['identified']['max_error_m']
     assert fit < 0.25 * hand and fit < 0.01, (hand, fit)
+
+
+def test_btsmc_identify_writes_no_file_from_a_recording_the_model_does_not_explain(tmp_path):
+    """A robot carried by a disturbance the commands know nothing of (the demo's kind)."""
+    rec = first_order_robot(delay=0.02, lag=(0.05, 0.03), gain=(1.0, 1.0), duration=20.0)
+    t = (rec.t_odom - rec.t_odom[0]) * 1e-9
+    rec.q[:, 0] += 0.5 * np.sin(0.7 * t) + 0.3 * t  # drift the commands did not ask for
+    out = tmp_path / 'robot.yaml'
+    r = subprocess.run([B / 'btsmc-identify', _write_bag(tmp_path / 'carried', rec), '--out',
+                        out], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1 and 'no params file' in r.stderr, r.stdout + r.stderr
+    assert 'v: the model explains' in r.stdout and not out.exists()

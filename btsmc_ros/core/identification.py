@@ -39,6 +39,7 @@ FINE_STEP = 0.001       # s, over two coarse steps either side of the coarse bes
 MIN_DURATION = 5.0      # s of recording
 MIN_STEPS = 4           # excursions of a command beyond half its largest value
 MIN_R2 = 0.9
+MIN_TRUST_R2 = 0.7  # below this on a channel no file: the model does not hold (zoo >= 0.89)
 CHANNELS = ('v', 'omega')
 
 
@@ -335,8 +336,9 @@ def _warnings(ident, period):
                        f'{DELAY_GRID[1]:g} s, lag {LAG_GRID[1]:g} s): is this topic the '
                        "robot's command?")
         if c.r2 < MIN_R2:
-            out.append(f'{c.name}: the model explains only {100 * c.r2:.0f} % of the motion '
-                       '(a load, slip, or a servo that is not first order)')
+            share = f'only {100 * c.r2:.0f} %' if c.r2 > 0.0 else 'none'
+            out.append(f'{c.name}: the model explains {share} of the motion (a load, '
+                       'slip, a disturbance, or a servo that is not first order)')
         if c.lag_range[1] - c.lag_range[0] > max(c.lag, 0.02):
             out.append(f'{c.name}: the lag is uncertain ({c.lag_range[0]:.3f}-'
                        f'{c.lag_range[1]:.3f} s): more steps, or less noise')
@@ -351,6 +353,13 @@ def _warnings(ident, period):
     if ident.lost_share > 0.05:
         out.append(f'{100 * ident.lost_share:.0f} % of the odometry samples are missing')
     return out
+
+
+def untrusted(ident):
+    """Return why the fit is not to be used (a channel's R^2 below MIN_TRUST_R2), or ''."""
+    bad = [f'{c.name} R^2 {c.r2:.2f}' for c in (ident.v, ident.omega) if c.r2 < MIN_TRUST_R2]
+    return (f'the model does not hold ({", ".join(bad)} < {MIN_TRUST_R2}): record steps in v '
+            'and omega on a calm robot (the identify node does)') if bad else ''
 
 
 def controller_params(ident, base):

@@ -102,6 +102,12 @@ class IdentifyNode(BtsmcNode):
         except ValueError as exc:
             self._stop(1, f'the fit failed: {exc}')
             return
+        why = identification.untrusted(ident)
+        if why:
+            for line in identification.summary(ident):
+                log_at(log, WARN if line.startswith('WARNING') else OK, line)
+            self._stop(1, why)
+            return
         text, _ = identification.params_file(ident, self.p, 'the identify node')
         out = Path(self.p['identify.output'])
         out.write_text(text)
