@@ -109,6 +109,30 @@ def test_a_reset_with_an_external_reference_stops():
     assert 'reference from a topic' in loop.events[-1][1]
 
 
+def test_a_command_acting_a_sample_late_is_no_pose_jump():
+    """
+    Drive the paper preset on a robot whose command acts one sample late: not a reset.
+
+    No limits and metres-per-second start-up commands, as a realtime robot on its own
+    clock sees them (a DDS test once stopped on such a false jump).
+    """
+    from btsmc_ros.core.model import wrap
+    from btsmc_ros.core.tracking import TrackingLoop
+    p = load_preset('recommended')
+    loop = TrackingLoop(p)
+    q = np.array(p['sim.initial_pose'], dtype=float)
+    u_late, tau, biggest = (0.0, 0.0), 0.01, 0.0
+    for k in range(300):
+        st = loop.step(k * tau, q)
+        assert 'jumped' not in st.status, (k, st.status)
+        biggest = max(biggest, abs(st.v))
+        v, w = u_late
+        q = q + tau * np.array([v * np.cos(q[2]), v * np.sin(q[2]), w])
+        q[2] = wrap(q[2])
+        u_late = (st.v, st.omega)
+    assert loop.counts['pose_jumps'] == 0 and biggest > 10.0  # metres per second: the case
+
+
 def test_reordered_samples_never_send_zero():
     loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
     link = OdometryLink(load_preset('recommended', {'faults.jitter': 0.05}),

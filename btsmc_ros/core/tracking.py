@@ -98,6 +98,7 @@ class TrackingLoop:
         self.watch = OdometryWatch(p['frame_id'], p['odom_timeout'])
         self.anchor = Anchor(p['odom_jump.distance'], p['odom_jump.angle'])
         self.q_prev = None         # the last pose stepped, in the loop's frame
+        self.acted_prev = np.zeros(2)  # the velocity modelled over the interval before
         self.f_last = np.zeros(3)  # the f_hat of that step
         self.jump_stopped = None   # why, while stopped after a pose jump
         self.last_step = None
@@ -270,8 +271,13 @@ class TrackingLoop:
             # command allow (a gap after a time-out, a command it did not follow).
             expected = moved(self.q_prev, acted, tau, self.f_last)
             lim = self.ctl.limits
-            jump = self.anchor.jump(q, expected, max(lim.v_max, abs(acted[0])) * tau,
-                                    max(lim.omega_max, abs(acted[1])) * tau)
+            # A command acting a sample early or late (a robot on another clock) moves the
+            # robot by a neighbouring command instead, |a - b| <= |a| + |b| off the model:
+            # without limits that can be metres a second.
+            near = np.abs(acted) + np.maximum(np.abs(self.acted_prev),
+                                              np.abs([self.ctl.v_prev, self.ctl.omega_prev]))
+            jump = self.anchor.jump(q, expected, max(lim.v_max, near[0]) * tau,
+                                    max(lim.omega_max, near[1]) * tau)
             if jump[0] or jump[1]:
                 # Anchored on the observer's prediction where there is one: a filtered
                 # pose, so that the odometry noise of two samples does not turn the frame.
@@ -282,7 +288,7 @@ class TrackingLoop:
                 if turned is not None:
                     return turned
                 q = expected
-        self.q_prev = q
+        self.q_prev, self.acted_prev = q, np.asarray(acted, dtype=float)
         if tau > p['observer.max_tau'] and self.obs.samples:
             self.counts['observer_restarts'] += 1
             self.obs.restart()
