@@ -148,7 +148,7 @@ def _pool_map(fn, runs, jobs):
     return records
 
 
-def identify_main(a, sel):
+def identify_main(a, sel, rates):
     """
     btsmc-bench --zoo --identify: identification against the zoo robots' known values.
 
@@ -159,8 +159,7 @@ def identify_main(a, sel):
     """
     from . import zoo
     effects = [e for e in sel.get('effects', zoo.IDENTIFY_ROBOTS) if e in zoo.IDENTIFY_ROBOTS]
-    rates = _parse_list(a.rates, float) if a.rates != ','.join(str(int(r)) for r in RATES) \
-        else zoo.RATES
+    rates = rates or zoo.RATES
     jobs = [{'effect': e, 'rate_hz': r, 'seed': s, 'name': f'{e}/{int(r)}Hz/seed{s}'}
             for e in effects for r in rates for s in range(a.seeds)]
     t0 = time.perf_counter()
@@ -216,8 +215,6 @@ def zoo_main(a, ap):
             bad = [x for x in sel[name] if x not in allowed]
             if bad:
                 ap.error(f'--{name}: {bad} not in {tuple(allowed)}')
-    if a.identify:
-        return identify_main(a, sel)
     # --controllers and --rates keep the paper table's defaults: those mean "all" here.
     ctl = rates = None
     if a.controllers != ','.join(CONTROLLERS):
@@ -227,6 +224,8 @@ def zoo_main(a, ap):
             ap.error(f'--controllers: {bad} not in {tuple(zoo.ALL_CONTROLLERS)}')
     if a.rates != ','.join(str(int(r)) for r in RATES):
         rates = _parse_list(a.rates, float)
+    if a.identify:
+        return identify_main(a, sel, rates)
     runs = zoo.plan(rates=rates, controllers=ctl, seeds=tuple(range(a.seeds)), **sel)
     t0 = time.perf_counter()
     records = _pool_map(zoo.run_one, runs, a.jobs)

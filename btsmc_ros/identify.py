@@ -23,13 +23,14 @@ import sys
 
 import numpy as np
 
+from . import topics
 from .bags.reader import BagError, open_bag
 from .core import identification
 from .core.model import yaw_from_quaternion
 from .core.params import load_preset, ParameterError
 
-ODOM_TYPE = 'nav_msgs/msg/Odometry'
-CMD_TYPES = ('geometry_msgs/msg/Twist', 'geometry_msgs/msg/TwistStamped')
+ODOM_TYPE = topics.ODOMETRY
+CMD_TYPES = topics.readable_types('cmd_vel')
 
 
 class IdentifyError(ValueError):
@@ -109,7 +110,6 @@ def main(argv=None):
     except (BagError, IdentifyError, ParameterError, ValueError, OSError) as exc:
         sys.stderr.write(f'btsmc-identify: {exc}\n')
         return 1
-    text, _ = identification.params_file(ident, base, f'{args.bag} ({odom}, {cmd})')
     print(f'{args.bag}: {odom} and {cmd}')
     for line in identification.summary(ident):
         print(line)
@@ -119,6 +119,7 @@ def main(argv=None):
     if why:
         sys.stderr.write(f'btsmc-identify: no params file: {why}\n')
         return 1
+    text, _ = identification.params_file(ident, base, f'{args.bag} ({odom}, {cmd})')
     if args.out:
         Path(args.out).write_text(text)
         print(f'wrote {args.out}: use it after the preset (--params-file '

@@ -64,7 +64,3 @@ class Excitation:
         if t < self.half:
             return self.v_amp * self._level(t), 0.0
         return 0.0, self.omega_amp * self._level(t - self.half)
-
-    def done(self, t):
-        """Return whether the schedule is over at t s after the start."""
-        return t >= self.duration

@@ -289,13 +289,8 @@ def _reached(t, inc, window):
     return float(np.percentile(np.abs(speed), 99)), float(np.percentile(np.abs(acc), 99))
 
 
-def identify(rec, sample_period=None):
-    """
-    Identify the command path from a Recording; return an Identification.
-
-    ``sample_period`` (s) sets the tolerance of the delay's range warning (one odometry
-    interval when None).
-    """
+def identify(rec):
+    """Identify the command path from a Recording; return an Identification."""
     t_ns, q = _sorted_unique(rec.t_odom, rec.q)
     tc_ns, u = _sorted_unique(rec.t_cmd, rec.u)
     if t_ns.size < 20 or tc_ns.size < 2:
@@ -317,7 +312,7 @@ def identify(rec, sample_period=None):
         rate_hz=float(rate), jitter_s=jitter, lost_share=lost, duration_s=float(t[-1]),
         noise=pose_noise(q), delay=delay, delay_range=delay_range, v=fits[0], omega=fits[1],
         reached={'v': max(v_r, v_w), 'omega': max(w_r, w_w), 'a': a_r, 'alpha': al_r})
-    ident.warnings = _warnings(ident, sample_period or 1.0 / rate)
+    ident.warnings = _warnings(ident, 1.0 / rate)
     return ident
 
 
@@ -373,7 +368,7 @@ def controller_params(ident, base):
     spend all of that on learning faster (the estimate's noise as tuned); scaled by the
     full ratio, all of it on less noise (learning as fast as tuned); the square root
     shares it (both better by the fourth root of the ratio). Measured at 100 Hz on the
-    zoo: the full ratio cost up to 1.8x under the push, keeping them up to 1.3x calm. The
+    zoo: the full ratio cost up to 1.8x under the push, keeping them up to 1.4x calm. The
     speed limits are narrowed to what the robot was seen to reach when that is less than
     90 % of them (the fit says nothing beyond). Returns (params, notes): notes say what
     was narrowed.

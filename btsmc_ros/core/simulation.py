@@ -108,6 +108,15 @@ class SimResult:
         return m
 
 
+def measured(q, rng, noise_std):
+    """Return the odometry of the true pose q: plus white noise (none drawn when zero)."""
+    if not np.any(noise_std > 0.0):
+        return q
+    qm = q + rng.normal(0.0, noise_std)
+    qm[2] = wrap_angle(qm[2])
+    return qm
+
+
 def simulate(params, progress=None):
     """
     Run the scenario described by the flat parameter dict ``params`` (params.py).
@@ -124,7 +133,6 @@ def simulate(params, progress=None):
     loop = TrackingLoop(p, observer=p['observer.type'] != 'none')
     noise_std = np.asarray(p['sim.odom_noise_std'], dtype=float)
     rng = np.random.default_rng(p['sim.seed'])
-    use_noise = bool(np.any(noise_std > 0.0))
     ts = np.arange(n) * tau
     f_all = robot.disturbance.values(ts)
 
@@ -144,9 +152,7 @@ def simulate(params, progress=None):
     for k in range(n):
         t = ts[k]
         now = int(round(t * 1e9))
-        qm = q + rng.normal(0.0, noise_std) if use_noise else q
-        if use_noise:
-            qm[2] = wrap_angle(qm[2])
+        qm = measured(q, rng, noise_std)
         if link.active:
             link.send(now, qm)
             arrivals = link.deliver(now)
@@ -218,9 +224,7 @@ def simulate_excitation(params, excitation):
     u = (0.0, 0.0)
     for k in range(n):
         t = k * tau
-        qm = robot.q + rng.normal(0.0, noise_std)
-        qm[2] = wrap_angle(qm[2])
-        q_meas[k] = qm
+        q_meas[k] = measured(robot.q, rng, noise_std)
         v, w = excitation.command(t)
         v, w, _ = limits.apply(v, w, u[0], u[1], tau)
         u = (v, w)

@@ -7,9 +7,12 @@ cmd_vel_stamped). Once per odometry sample it sends the excitation's command
 identify.duration seconds of odometry time and one second at rest after; then fits delay,
 lag and gain per channel (core/identification.py), writes identify.output and exits 0.
 
-Safety: nothing is sent before the first odometry; odometry that is not finite, or none
-for odom_timeout (steady clock), sends zero and exits 1 without a file; Ctrl-C sends zero
-and exits 130. Run it where the robot may move about half a metre and turn on the spot.
+Safety: nothing is sent before the first odometry; each sample goes through the
+controller's validity policy (core/odometry_watch.py): one it refuses (not finite, another
+frame than frame_id, a stamp that does not advance while the pose moves), a time jump, or
+none for odom_timeout (steady clock) sends zero and exits 1 without a file; a late or
+repeated sample is skipped; Ctrl-C sends zero and exits 130. Run it where the robot may
+move about half a metre and turn on the spot.
 """
 
 from pathlib import Path
@@ -25,6 +28,7 @@ from ..core import identification
 from ..core.excitation import Excitation
 from ..core.factory import make_limits
 from ..core.health import OK, WARN
+from ..core.odometry_watch import OdometryWatch
 from ..core.params import group
 
 SETTLE_S = 1.0  # s at rest after the excitation, recorded too
@@ -33,7 +37,7 @@ SETTLE_S = 1.0  # s at rest after the excitation, recorded too
 class IdentifyNode(BtsmcNode):
     PARAMS = group('limits.', 'identify.') + (
         'expected_rate', 'observer.K2', 'observer.K3', 'odom_timeout', 'cmd_vel_stamped',
-        'child_frame_id')
+        'frame_id', 'child_frame_id')
 
     def __init__(self, **kwargs):
         super().__init__('identify', **kwargs)
@@ -48,7 +52,7 @@ class IdentifyNode(BtsmcNode):
         subscribe(self, Odometry, 'odom', self._on_odom, CONTROL_QOS,
                   qos_overriding_options=QoSOverridingOptions.with_default_policies())
         self.t_odom, self.q, self.u = [], [], []
-        self.last_rx = None
+        self.watch = OdometryWatch(p['frame_id'], p['odom_timeout'])
         self.waited = STEADY.now().nanoseconds
         self.create_timer(0.05, self._watchdog, clock=STEADY)
         self.get_logger().info(
@@ -70,12 +74,13 @@ class IdentifyNode(BtsmcNode):
             return
         q = odom_state(msg)
         t_ns = msg.stamp_ns
-        if not np.all(np.isfinite(q)):
-            self._stop(1, 'odometry is not finite')
+        a = self.watch.arrive(t_ns, q, msg.frame_id, STEADY.now().nanoseconds)
+        if a.action == 'refuse' or a.restart:
+            self._stop(1, a.why or a.clean)
             return
-        if self.t_odom and t_ns <= self.t_odom[-1]:
-            return  # late or repeated: answered already
-        self.last_rx = STEADY.now().nanoseconds
+        if a.action != 'step':
+            return  # late, or the same sample again: answered already
+        self.watch.last_ns = t_ns
         if not self.t_odom:
             self.get_logger().info('odometry: starting the excitation')
         t = (t_ns - self.t_odom[0]) * 1e-9 if self.t_odom else 0.0
@@ -102,17 +107,15 @@ class IdentifyNode(BtsmcNode):
         except ValueError as exc:
             self._stop(1, f'the fit failed: {exc}')
             return
+        for line in identification.summary(ident):
+            log_at(log, WARN if line.startswith('WARNING') else OK, line)
         why = identification.untrusted(ident)
         if why:
-            for line in identification.summary(ident):
-                log_at(log, WARN if line.startswith('WARNING') else OK, line)
             self._stop(1, why)
             return
         text, _ = identification.params_file(ident, self.p, 'the identify node')
         out = Path(self.p['identify.output'])
         out.write_text(text)
-        for line in identification.summary(ident):
-            log_at(log, WARN if line.startswith('WARNING') else OK, line)
         log.info(f'wrote {out.resolve()}')
         self.exit_code, self.done = 0, True
 
@@ -120,15 +123,15 @@ class IdentifyNode(BtsmcNode):
         if self.done:
             return
         now = STEADY.now().nanoseconds
-        if self.last_rx is None:
+        if self.watch.last_rx is None:
             if now - self.waited > 5e9:
                 self.waited = now
                 self.get_logger().warn('no odometry yet on '
                                        f'{self.resolve_topic_name("odom")}')
             return
-        silent = (now - self.last_rx) * 1e-9
-        if silent > self.p['odom_timeout']:
-            self._stop(1, f'no odometry for {silent:.2f} s (odom_timeout '
+        late = self.watch.overdue(now)
+        if late is not None:
+            self._stop(1, f'no odometry for {late[0]:.2f} s (odom_timeout '
                           f'{self.p["odom_timeout"]:g} s)')
 
     def on_shutdown(self):
