@@ -118,6 +118,8 @@ def test_health_levels_and_reasons():
 def test_health_converging_start_and_held_changes():
     h = Health(eps=0.05, band_time=1.0, limited_share=0.5, error_limit=0.5)
     h.update(0.0, [2.0, 1.0, 0.0], False, [1.0] * 3, 2.0)
+    # The first sample of a start away from the trajectory: not yet judged.
+    assert h.level == WARN and 'converging' in h.message and not h.changed
     for k in range(1, 100):  # a start 2.2 m away, closing at 0.5 m/s
         h.update(0.02 * k, [2.0 - 0.01 * k, 1.0, 0.0], False, [1.0] * 3, 2.0)
     assert h.level == WARN and 'converging: position error' in h.message

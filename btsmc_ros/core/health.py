@@ -87,7 +87,8 @@ class Health:
         reasons = []
         level = OK
         if err > self.error_limit:
-            shrinking = len(self.errors) > 1 and err < self.errors[0][1]
+            # One sample tells nothing yet (a clean start away from the trajectory).
+            shrinking = len(self.errors) == 1 or err < self.errors[0][1]
             if not self.converged and shrinking:
                 level = WARN
                 reasons.append(('converging', f'converging: position error {err:.3f} m'))

@@ -335,6 +335,9 @@ SPECS = {p.name: p for p in [
        'matches an odometry stamp before the latest one is used', 0.0, 10.0, default=0.05),
     _p('expected_rate', 'float', 'odometry rate the controller expects (Hz): tau of the first '
        'sample, and the loop-rate check in diagnostics', 0.1, 1e5, default=100.0),
+    _p('managed', 'bool', 'controller: a lifecycle node (unconfigured at start; configure '
+       'and activate through ~/change_state, silent until active); false: active at start',
+       default=False),
     _p('publish_state', 'bool', 'controller publishes controller_state (for bags and reports)',
        default=True),
     _p('diagnostics_period', 'float', 'period of /diagnostics (s, node clock)', 0.01, 3600.0,

@@ -178,7 +178,7 @@ class BtsmcNode(Node):
         raise ValueError(f'{self.get_name()} reads {", ".join(names)} at start-up only: '
                          'restart it with the new value')
 
-    def on_shutdown(self):
+    def before_exit(self):
         """Last words before the process ends (e.g. a zero command, closing a bag)."""
 
     def activity(self):
@@ -251,7 +251,7 @@ def run_nodes(factories, args=None):
     (sim_robot at the end of its scenario); ``exit_code`` is the process's exit status
     (the largest of the nodes'); a node with ``DRAIN_SECONDS`` > 0 (the recorder) first
     takes what is still queued, while its ``activity()`` counter moves; then every node's
-    ``on_shutdown()`` runs, in reverse order of creation, and its publishers wait
+    ``before_exit()`` runs, in reverse order of creation, and its publishers wait
     ``ACK_SECONDS`` at most for their readers' acknowledgements. rclpy's own signal
     handlers would shut the context down before a node could send a last zero command or
     close its bag, so the nodes handle the signals themselves. Nodes that read the same
@@ -302,7 +302,7 @@ def run_nodes(factories, args=None):
     finally:
         for node in reversed(nodes):
             try:
-                node.on_shutdown()
+                node.before_exit()
                 # Samples a slow reader (a recorder on a loaded machine) has not got yet
                 # die with their writer: the middleware's repairs need it alive. Wait for
                 # the acknowledgements, ACK_SECONDS at most in all.

@@ -18,6 +18,12 @@ and then the controller resumes from a clean state (gains and observer reset); a
 non-finite command is never sent. Services ~/reset (std_srvs/Trigger) and ~/enable
 (std_srvs/SetBool). /diagnostics reports phase, gain and |s|/eps per channel, counts and
 the loop rate.
+
+managed:=true makes it a lifecycle node (rclpy.lifecycle): unconfigured at start; configure
+creates the subscriptions, publishers, services and timers (odometry taken, nothing sent),
+activate starts the commands, deactivate sends one zero and then nothing, cleanup destroys
+what configure made, shutdown ends the process. Without it the node configures and
+activates itself at start-up, through the same transitions.
 """
 
 
@@ -25,6 +31,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
+from rclpy.lifecycle import LifecycleNodeMixin, TransitionCallbackReturn
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import SetBool, Trigger
@@ -45,23 +52,46 @@ QUIET = ('disabled', 'waiting for a path')  # zero sent, nothing wrong
 LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
 
 
-class ControllerNode(BtsmcNode):
+class ControllerNode(LifecycleNodeMixin, BtsmcNode):
     PARAMS = CONTROL_TUNING + TRAJECTORY + (
         'observer.source', 'observer.max_tau', 'reference.source', 'odom_timeout',
         'input_wait', 'expected_rate', 'diagnostics_period', 'diagnostics.band_time',
         'diagnostics.limited_share', 'diagnostics.error_limit', 'frame_id', 'child_frame_id',
         'cmd_vel_stamped', 'publish_state', 'odom_jump.action', 'odom_jump.distance',
-        'odom_jump.angle')
+        'odom_jump.angle', 'managed')
     # The command's type, the diagnostics timer, the matcher's wait: built once.
-    START_ONLY = ('cmd_vel_stamped', 'diagnostics_period', 'input_wait')
+    START_ONLY = ('cmd_vel_stamped', 'diagnostics_period', 'input_wait', 'managed')
     DIAGNOSTIC_NAME = topics.CONTROLLER_DIAGNOSTIC
 
     def __init__(self, **kwargs):
-        super().__init__('controller', **kwargs)
-        self.counts = dict.fromkeys(COUNTS, 0)
+        BtsmcNode.__init__(self, 'controller', **kwargs)
+        managed = self.p['managed']
+        # The lifecycle state machine always; its services only when managed.
+        LifecycleNodeMixin.__init__(self, enable_communication_interface=managed)
         self.enabled = True
+        self.active = False
         self.loop = None
-        self._build()
+        self._made = None  # what configure created, for cleanup
+        if managed:
+            self.get_logger().info('managed: unconfigured; configure and activate through '
+                                   '~/change_state')
+            return
+        for step in (self.trigger_configure, self.trigger_activate):
+            if step() != TransitionCallbackReturn.SUCCESS:
+                raise self._failure or RuntimeError('start-up failed')
+
+    # -- lifecycle -------------------------------------------------------------------------
+    _failure = None
+
+    def _entities(self):
+        return {'publisher': list(self.publishers), 'subscription': list(self.subscriptions),
+                'service': list(self.services), 'timer': list(self.timers)}
+
+    def _configure(self):
+        before = self._entities()
+        self.counts = dict.fromkeys(COUNTS, 0)
+        self.loop = None
+        self._build()  # disabled until activated
         self.odom_msg = self.out = self.last_cmd = None
         self.stats = StepStats()
         # qos_overrides./cmd_vel.publisher.* sets the command's QoS from a params file.
@@ -84,15 +114,82 @@ class ControllerNode(BtsmcNode):
         self.create_service(SetBool, '~/enable', self._on_enable)
         self.create_timer(min(0.05, self.p['odom_timeout'] / 2.0), self._check_timeout)
         self.start_diagnostics(self.p['diagnostics_period'])
+        after = self._entities()
+        self._made = {k: [e for e in after[k] if all(e is not b for b in before[k])]
+                      for k in after}
+
+    def _transition(self, name, work):
+        """Run one transition's work; log and keep a failure (rclpy only returns ERROR)."""
+        try:
+            work()
+        except Exception as exc:  # noqa: B902 - reported, then the transition fails
+            self._failure = exc
+            self.get_logger().error(f'{name} failed: {exc}')
+            return TransitionCallbackReturn.FAILURE
+        if self.p['managed']:
+            self.get_logger().info(f'{name}: done')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_configure(self, state):
+        """Create the loop, subscriptions, publishers, services and timers (inactive)."""
+        return self._transition('configure', self._configure)
+
+    def on_activate(self, state):
+        """Start answering odometry with commands (the loop starts from rest)."""
+        def work():
+            self.active = True
+            self.loop.set_enabled(self.enabled)
+        return self._transition('activate', work)
+
+    def on_deactivate(self, state):
+        """Send one zero command, then nothing until activated again."""
+        def work():
+            self._publish_cmd(0.0, 0.0, self.get_clock().now().nanoseconds)
+            self.active = False
+            self.loop.set_enabled(False)
+        return self._transition('deactivate', work)
+
+    def on_cleanup(self, state):
+        """Destroy what configure created: back to parameters only."""
+        return self._transition('cleanup', self._cleanup)
+
+    def on_shutdown(self, state):
+        """Zero if active, destroy what configure created, and end the process."""
+        def work():
+            if self.active:
+                self._publish_cmd(0.0, 0.0, self.get_clock().now().nanoseconds)
+                self.active = False
+            self._cleanup()
+            self.done = True
+        return self._transition('shutdown', work)
+
+    def _cleanup(self):
+        if self._made is None:
+            return
+        destroy = {'publisher': self.destroy_publisher, 'timer': self.destroy_timer,
+                   'subscription': self.destroy_subscription,
+                   'service': self.destroy_service}
+        for kind, items in self._made.items():
+            for e in items:
+                destroy[kind](e)
+        self._made = None
+        self.loop = None
+
+    def before_exit(self):
+        """Leave the robot at rest: one zero command if this node was commanding it."""
+        if self.active and self.last_cmd is not None:
+            self._publish_cmd(0.0, 0.0, self.get_clock().now().nanoseconds)
 
     def _build(self):
         old = self.loop
         self.loop = TrackingLoop(self.p, observer=self.p['observer.source'] != 'none')
-        self.loop.set_enabled(self.enabled)
+        self.loop.set_enabled(self.enabled and self.active)
         if old is not None:  # what arrived (and the counts) outlive a parameter change
             self.loop.watch.take_over(old.watch)
 
     def on_parameters_changed(self, names):
+        if self.loop is None:
+            return  # unconfigured: configure reads them
         if 'reference.type' in names and (self.plan is None) != (self.p['reference.type'] !=
                                                                  'path'):
             raise ValueError('reference.type: to or from path needs a restart (the plan '
@@ -176,11 +273,13 @@ class ControllerNode(BtsmcNode):
         if h.changed:
             log_at(self.get_logger(), h.level, f'tracking {LEVEL_NAMES[h.level]}: {h.message}'
                    if h.level else 'tracking OK again')
-        if self.p['publish_state']:
+        if self.p['publish_state'] and self.active:
             self.state_msg.data = [float(x) for x in self.loop.state_row(t_ns * 1e-9, step)]
             self.state_pub.publish(self.state_msg)
 
     def _publish_cmd(self, v, omega, t_ns):
+        if not self.active:
+            return  # an inactive managed node is silent
         # One message object, filled each time (publish serialises at once).
         self.last_cmd = cmd_vel(v, omega, self.p['cmd_vel_stamped'], t_ns,
                                 self.p['child_frame_id'], self.cmd_msg)
@@ -194,6 +293,8 @@ class ControllerNode(BtsmcNode):
             self._log_events()
 
     def _check_timeout(self):
+        if not self.active:
+            return
         late = self.loop.overdue(self.get_clock().now().nanoseconds)
         if late is not None:  # (never had odometry: publish nothing)
             if late[1]:
@@ -214,7 +315,7 @@ class ControllerNode(BtsmcNode):
 
     def _on_enable(self, request, response):
         self.enabled = bool(request.data)
-        self.loop.set_enabled(self.enabled)
+        self.loop.set_enabled(self.enabled and self.active)
         if not self.enabled:
             self._publish_cmd(0.0, 0.0, self.get_clock().now().nanoseconds)
         response.success = True
@@ -230,6 +331,8 @@ class ControllerNode(BtsmcNode):
         q = None if self.odom_msg is None else odom_state(self.odom_msg)
         vals.update(self.loop.diagnostic_values(q, self.out))
         watch = self.loop.watch
+        if not self.active:
+            return DiagnosticStatus.OK, 'inactive (lifecycle): no commands', vals
         if watch.stale:
             why = f' (arriving, refused: {watch.refused})' if watch.refused else ''
             return DiagnosticStatus.ERROR, f'odometry timed out{why}: stopped', vals

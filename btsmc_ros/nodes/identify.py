@@ -134,7 +134,7 @@ class IdentifyNode(BtsmcNode):
             self._stop(1, f'no odometry for {late[0]:.2f} s (odom_timeout '
                           f'{self.p["odom_timeout"]:g} s)')
 
-    def on_shutdown(self):
+    def before_exit(self):
         if self.t_odom:
             self._send(0.0, 0.0, self.t_odom[-1])
         if self.exit_code == 130:

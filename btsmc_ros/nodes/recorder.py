@@ -181,7 +181,7 @@ class Recorder(BtsmcNode):
     def activity(self):
         return sum(t.count for t in self.bag.topics.values())
 
-    def on_shutdown(self):
+    def before_exit(self):
         lost = sum(self.lost.values())
         self.bag.custom_data = {'dropped_messages': str(lost)}
         self.bag.close()

@@ -166,7 +166,7 @@ class Replay(BtsmcNode):
         dt = wall - time.monotonic()
         return self.stop.wait(dt) if dt > 0 else self.stop.is_set()
 
-    def on_shutdown(self):
+    def before_exit(self):
         self.stop.set()
         self.thread.join(timeout=2.0)
 

@@ -139,7 +139,7 @@ class Viewer(BtsmcNode):
     def activity(self):
         return self.forwarded
 
-    def on_shutdown(self):
+    def before_exit(self):
         self.server.stop()
 
 

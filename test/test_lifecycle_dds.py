@@ -1,0 +1,112 @@
+"""The controller as a managed (lifecycle) node, driven through the standard services."""
+
+import os
+import time
+
+from dds import ROOT, VENV
+import pytest
+
+pytestmark = pytest.mark.dds
+CFG = ROOT / 'config' / 'diff_drive_robot.yaml'
+
+
+def test_managed_controller_follows_the_lifecycle(procs):
+    import rclpy
+    from geometry_msgs.msg import TwistStamped
+    from lifecycle_msgs.msg import State, Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+    from std_srvs.srv import Trigger
+    b = VENV / 'bin'
+    # A realtime robot on its own clock, publishing odometry whoever listens.
+    procs.start('sim_robot', b / 'sim_robot', '--ros-args', '--params-file', CFG, '-p',
+                'clock.mode:=realtime', '-p', 'sim.duration:=600.0')
+    ctl = procs.start('controller', b / 'controller', '--ros-args', '--params-file', CFG,
+                      '-p', 'managed:=true')
+    old = os.environ.get('ROS_DOMAIN_ID')
+    os.environ['ROS_DOMAIN_ID'] = procs.env['ROS_DOMAIN_ID']
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = rclpy.create_node('lifecycle_manager', context=ctx)
+        ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        got = []
+        node.create_subscription(TwistStamped, 'cmd_vel',
+                                 lambda m: got.append((time.monotonic(), m)), 100)
+        change = node.create_client(ChangeState, '/controller/change_state')
+        get = node.create_client(GetState, '/controller/get_state')
+        assert change.wait_for_service(timeout_sec=30.0)
+
+        def call(c, req):
+            fut = c.call_async(req)
+            ex.spin_until_future_complete(fut, timeout_sec=10.0)
+            return fut.result()
+
+        def state():
+            return call(get, GetState.Request()).current_state.id
+
+        def transition(tid):
+            assert call(change, ChangeState.Request(transition=Transition(id=tid))).success
+
+        def spin(seconds):
+            until = time.monotonic() + seconds
+            while time.monotonic() < until:
+                ex.spin_once(timeout_sec=0.05)
+
+        def has_reset_service():
+            names = [n for n, _ in node.get_service_names_and_types()]
+            return '/controller/reset' in names
+
+        # Unconfigured: parameters and the lifecycle services only; silent.
+        assert state() == State.PRIMARY_STATE_UNCONFIGURED
+        spin(2.0)
+        assert not got and not has_reset_service()
+        transition(Transition.TRANSITION_CONFIGURE)
+        assert state() == State.PRIMARY_STATE_INACTIVE
+        spin(2.0)
+        assert not got, 'an inactive controller published a command'
+        assert has_reset_service()
+        transition(Transition.TRANSITION_ACTIVATE)
+        assert state() == State.PRIMARY_STATE_ACTIVE
+        spin(2.0)
+        assert len(got) > 40, len(got)  # 50 Hz odometry answered
+        assert any(abs(m.twist.linear.x) > 0.01 for _, m in got)
+        # Deactivate: one zero command, then nothing.
+        n = len(got)
+        transition(Transition.TRANSITION_DEACTIVATE)
+        done = time.monotonic()
+        spin(1.5)
+        after = [m for t, m in got[n:] if t >= done - 0.05]
+        assert after and after[-1].twist.linear.x == 0.0 and after[-1].twist.angular.z == 0.0
+        assert len(got) - n <= 3, len(got) - n  # the answers in flight and the zero
+        k = len(got)
+        spin(1.0)
+        assert len(got) == k
+        # Cleanup destroys what configure made; configure and activate track again.
+        transition(Transition.TRANSITION_CLEANUP)
+        assert state() == State.PRIMARY_STATE_UNCONFIGURED
+        spin(1.0)
+        assert not has_reset_service()
+        transition(Transition.TRANSITION_CONFIGURE)
+        transition(Transition.TRANSITION_ACTIVATE)
+        spin(2.0)
+        assert len(got) - k > 40
+        reset = node.create_client(Trigger, '/controller/reset')
+        assert reset.wait_for_service(timeout_sec=10.0)
+        assert call(reset, Trigger.Request()).success
+        # Shutdown: zero, and the process ends by itself.
+        transition(Transition.TRANSITION_ACTIVE_SHUTDOWN)
+        ctl.wait(10.0)
+        assert ctl.returncode == 0
+        spin(0.5)
+        assert got[-1][1].twist.linear.x == 0.0
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+        if old is None:
+            os.environ.pop('ROS_DOMAIN_ID', None)
+        else:
+            os.environ['ROS_DOMAIN_ID'] = old
+    log = procs.log('controller')
+    assert 'managed: unconfigured' in log and 'deactivate: done' in log
