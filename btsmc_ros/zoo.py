@@ -284,10 +284,16 @@ def run_params(run):
     return load_preset('recommended', p)
 
 
-def run_one(run):
-    """Simulate one planned run; return its JSON record."""
+def run_one(run, robot=None, overrides=None):
+    """
+    Simulate one planned run; return its JSON record.
+
+    ``overrides`` (a parameter dict) is applied over the run's parameters; ``robot``, a
+    callable of those parameters, builds the plant to run on instead of the zoo's.
+    """
     p = run_params(run)
-    res = simulate(p)
+    p.update(overrides or {})
+    res = simulate(p, robot=None if robot is None else robot(p))
     t = res.t
     rec = dict(run)
     rec['theta_d'] = p['control.theta_d']

@@ -44,7 +44,7 @@ class SimResult:
     clips: int = 0
     params: dict = field(default_factory=dict)
     limited: np.ndarray = None  # (N,) bool, the command was limited
-    health: np.ndarray = None   # (N,) level 0 OK, 1 WARN, 2 ERROR
+    health: np.ndarray = None   # (N,) level 0 OK, 1 WARN, 2 ERROR (the loop status)
     ref_time: np.ndarray = None  # (N,) the reference's own time (progress control; else t)
     ref_rate: np.ndarray = None  # (N,) its rate (1 on the clock)
 
@@ -117,9 +117,13 @@ def measured(q, rng, noise_std):
     return qm
 
 
-def simulate(params, progress=None):
+def simulate(params, progress=None, robot=None):
     """
     Run the scenario described by the flat parameter dict ``params`` (params.py).
+
+    ``robot`` replaces the simulated robot ``params`` describe with another plant of the
+    same interface (``q``, ``disturbance.values(ts)``, ``step(t, u, dt)``; robots.py), for
+    example one in a physics engine (bench/mujoco_robot.py).
 
     Returns a SimResult; a diverging run stops early with ``diverged=True`` and keeps
     its samples up to that point. The reference recorded per sample is the one at the
@@ -129,7 +133,7 @@ def simulate(params, progress=None):
     rate = p['expected_rate'] = p['sim.rate']  # the loop runs at the odometry rate
     tau = 1.0 / rate
     n = int(round(p['sim.duration'] * rate)) + 1
-    robot = factory.make_robot(p)
+    robot = factory.make_robot(p) if robot is None else robot
     loop = TrackingLoop(p, observer=p['observer.type'] != 'none')
     noise_std = np.asarray(p['sim.odom_noise_std'], dtype=float)
     rng = np.random.default_rng(p['sim.seed'])
@@ -181,7 +185,7 @@ def simulate(params, progress=None):
         if out is not None:
             cols['K'][k], cols['phase'][k], theta_d[k] = out.K, out.phase, out.theta_d
             limited[k] = out.clipped
-        health[k] = loop.health.level
+        health[k] = loop.status()[0]  # what /diagnostics says
         if loop.progress is not None:
             ref_time[k], ref_rate[k] = loop.progress.s, loop.progress.r
         else:

@@ -1,0 +1,194 @@
+"""
+Cross-check on a physics engine: the real-robot preset beside the Kanayama baselines.
+
+The plant is a MuJoCo differential drive (bench/mujoco_robot.py), one the zoo's own
+equations did not write, on robots the preset was not tuned for.
+
+Each row is the zoo's 'all' robot (1 sample of delay, 2 mm noise, 5 N m wheels, 3 %
+calibration error, the controller limits) in the engine, with one thing changed; each cell
+is the worst (median) over the seeds of the max position error of the true pose against
+the reference over the last 10 s, mm, as in btsmc-bench --zoo. The push is 40 N sideways
+from 10 s with the left tyre wet from then on.
+
+Run: .venv/bin/pip install mujoco; .venv/bin/python bench/mujoco_check.py [--seeds 3]
+     [--rows spec,servo130] [--json FILE]  (prints a Markdown table)
+"""
+
+import argparse
+from concurrent.futures import ProcessPoolExecutor
+import json
+import os
+import platform
+import sys
+import time
+
+sys.path.insert(0, str(__import__('pathlib').Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(__import__('pathlib').Path(__file__).resolve().parent))
+from btsmc_ros import zoo  # noqa: E402, I100
+
+# name: (zoo effect, parameter overrides for the run, what it is)
+ROWS = {
+    'spec': ('all', {'robot.servo_time_constant': 0.063}, '63 ms P servos'),
+    'servo40': ('all', {'robot.servo_time_constant': 0.04}, '40 ms P servos'),
+    'servo130': ('all', {'robot.servo_time_constant': 0.132}, '132 ms P servos'),
+    'servo250': ('all', {'robot.servo_time_constant': 0.25}, '250 ms P servos'),
+    'servo300': ('all', {'robot.servo_time_constant': 0.3}, '300 ms P servos'),
+    'pi': ('all', {'robot.servo_time_constant': 0.063, 'robot.servo_integral': 0.1},
+           '63 ms PI servos (integral time 0.1 s)'),
+    'pi_servo150': ('all', {'robot.servo_time_constant': 0.15, 'robot.servo_integral': 0.3},
+                    '150 ms PI servos (integral time 0.3 s)'),
+    'delay3': ('all', {'robot.servo_time_constant': 0.063, 'robot.delay': 3},
+               '3 samples of command delay'),
+    'noise5mm': ('all', {'robot.servo_time_constant': 0.063,
+                         'sim.odom_noise_std': [0.005, 0.005, 0.005]}, '5 mm, 5 mrad noise'),
+    'push_x': ('all', {'robot.servo_time_constant': 0.063}, 'the push along +x'),
+    'lossy': ('all_lossy', {'robot.servo_time_constant': 0.063},
+              "odometry faults of the zoo's all_lossy row"),
+    'reset': ('all_reset', {'robot.servo_time_constant': 0.063},
+              'odometry restarting at zero at 35 s'),
+}
+PUSH = {'push.force': [0.0, 40.0, 0.0]}
+CONTROLLERS = ('real_robot', 'kanayama_i', 'kanayama')
+REFERENCES = ('circle', 'lemniscate', 'path')
+
+
+def make_robot(p):
+    from mujoco_robot import MujocoDiffDrive
+    push = p['push.force'] if p['disturbance.type'] == 'none' and any(p['push.force']) \
+        else [0.0, 0.0, 0.0]
+    return MujocoDiffDrive(
+        p['sim.initial_pose'], wheel_radius=p['robot.wheel_radius'], track=p['robot.track'],
+        radius_error=p['robot.radius_error'], track_error=p['robot.track_error'],
+        servo_time_constant=p['robot.servo_time_constant'],
+        servo_integral=p['robot.servo_integral'], torque_max=p['robot.torque_max'],
+        push=push, push_start=p['push.start'] if any(push) else float('inf'),
+        delay=p['robot.delay'])
+
+
+def controller_overrides(name):
+    """Split 'kanayama_i@kanayama.k_i=4,...' into the zoo column and its overrides."""
+    base, _, rest = name.partition('@')
+    over = {}
+    for item in filter(None, rest.split(',')):
+        k, _, v = item.partition('=')
+        over[k] = float(v)
+    return base, over
+
+
+def one(job):
+    row, run = job
+    name = run['controller']
+    run = dict(run)
+    run['controller'], over = controller_overrides(name)
+    over.update(ROWS[row][1])
+    if run['disturbance'] == 'push':
+        over.update(PUSH)
+        if row == 'push_x':
+            over['push.force'] = [40.0, 0.0, 0.0]
+    rec = zoo.run_one(run, robot=make_robot, overrides=over)
+    rec['effect'] = row  # the table's row, not the zoo effect it starts from
+    rec['controller'] = name
+    return rec
+
+
+def plan(rows, seeds, controllers=CONTROLLERS, references=REFERENCES):
+    jobs = []
+    for row in rows:
+        for ref in references:
+            for dist in ('push', 'none'):
+                for ctl in controllers:
+                    for seed in range(seeds):
+                        jobs.append((row, {'effect': ROWS[row][0], 'rate_hz': 50.0,
+                                           'reference': ref, 'disturbance': dist,
+                                           'controller': ctl, 'seed': seed}))
+    return jobs
+
+
+def table(records, rows, controllers=CONTROLLERS, references=REFERENCES):
+    """Render one line per row, reference and disturbance; first column against the rest."""
+    by = zoo.aggregate(records)
+    out = ['| robot | reference | disturbance | ' + ' | '.join(controllers) +
+           ' | first / strongest other |', '|' + '---|' * (len(controllers) + 4)]
+    for row in rows:
+        for ref in references:
+            for dist in ('push', 'none'):
+                cells = [by.get((row, 50.0, ref, dist, c)) for c in controllers]
+                base = [a['worst_m'] for a in cells[1:] if a and not a['diverged']]
+                ratio = '-'
+                if cells[0] and not cells[0]['diverged'] and base:
+                    ratio = f"{cells[0]['worst_m'] / min(base):.2f}"
+                out.append(f'| {row} | {ref} | {dist} | ' +
+                           ' | '.join(zoo._cell(a) for a in cells) + f' | {ratio} |')
+    return '\n'.join(out)
+
+
+def targets(records, rows, controllers=CONTROLLERS, references=REFERENCES):
+    """Count the rows within 0.5x (push) / 1.0x (calm) of the strongest other column."""
+    by = zoo.aggregate(records)
+    lines = []
+    for kind, refs in (('circle and lemniscate', ('circle', 'lemniscate')), ('path', ('path',))):
+        for dist, bound in (('push', 0.5), ('none', 1.0)):
+            met, total = [], 0
+            for row in rows:
+                for ref in refs:
+                    if ref not in references:
+                        continue
+                    cells = [by.get((row, 50.0, ref, dist, c)) for c in controllers]
+                    if not cells[0] or any(a is None or a['diverged'] for a in cells):
+                        continue
+                    total += 1
+                    ratio = cells[0]['worst_m'] / min(a['worst_m'] for a in cells[1:])
+                    if ratio <= bound:
+                        met.append(f'{row}/{ref}')
+            if total:
+                lines.append(f'- {kind}, {"pushed" if dist == "push" else "calm"}: within '
+                             f'{bound:g}x on {len(met)} of {total} rows')
+    return '\n'.join(lines)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--seeds', type=int, default=3)
+    ap.add_argument('--rows', default=','.join(ROWS))
+    ap.add_argument('--jobs', type=int, default=os.cpu_count() or 1)
+    ap.add_argument('--controllers', default=','.join(CONTROLLERS),
+                    help='zoo columns, the first compared with the others; a column '
+                    "'kanayama_i@kanayama.k_i=4;kanayama.bandwidth=3' sets parameters")
+    ap.add_argument('--references', default=','.join(REFERENCES))
+    ap.add_argument('--json', help='write the run records to this file')
+    ap.add_argument('--from-json', help='render the tables of records written before')
+    a = ap.parse_args(argv)
+    rows = [r for r in a.rows.split(',') if r]
+    bad = [r for r in rows if r not in ROWS]
+    if bad:
+        ap.error(f'unknown rows {bad}; known: {", ".join(ROWS)}')
+    ctls = [c.replace(';', ',') for c in a.controllers.split(',') if c]
+    refs = [r for r in a.references.split(',') if r]
+    if a.from_json:
+        with open(a.from_json) as f:
+            records = json.load(f)
+        print(f'MuJoCo differential drive, {len(records)} runs from {a.from_json}')
+    else:
+        jobs = plan(rows, a.seeds, ctls, refs)
+        t0 = time.perf_counter()
+        with ProcessPoolExecutor(max_workers=max(1, a.jobs)) as pool:
+            records = list(pool.map(one, jobs, chunksize=2))
+        wall = time.perf_counter() - t0
+        print(f'MuJoCo differential drive, {len(jobs)} runs, {a.seeds} seeds, {wall:.0f} s on '
+              f'{platform.machine()} ({os.cpu_count()} cores), Python '
+              f'{platform.python_version()}')
+    print()
+    for row in rows:
+        print(f'- {row}: {ROWS[row][2]}')
+    print()
+    print(table(records, rows, ctls, refs))
+    print()
+    print(f'{ctls[0]} against the strongest of the other columns, worst of the seeds:')
+    print(targets(records, rows, ctls, refs))
+    if a.json:
+        with open(a.json, 'w') as f:
+            json.dump(records, f, indent=1)
+
+
+if __name__ == '__main__':
+    main()
