@@ -90,6 +90,23 @@ def test_limits_clip_and_count():
     assert out.v == pytest.approx(0.1)  # acceleration limit from rest: a_max tau
     assert out.clipped and c.clips == 1
     assert lim.apply(5.0, -3.0, 5.0, 0.0, 0.01) == (1.0, -0.5, True)
+    assert out.held_back  # asked 2 m/s from rest: the limits, for real
+
+
+def test_a_rate_limit_trimming_noise_is_not_held_back():
+    lim = Limits(v_max=0.5, omega_max=1.5, a_max=1.0, alpha_max=3.0)
+    tau = 0.02  # 0.02 m/s and 0.06 rad/s per sample
+    # omega asked 0.1 rad/s off the last sent: trimmed to 0.06, within two samples' worth.
+    v, w, clipped = lim.apply(0.2, 0.4, 0.2, 0.3, tau)
+    assert clipped and w == pytest.approx(0.36)
+    assert not lim.held_back(0.2, 0.4, v, w, tau)
+    # A step of 0.5 rad/s needs eight samples: held back. So is a speed 0.1 m/s past v_max.
+    v, w, clipped = lim.apply(0.2, 0.8, 0.2, 0.3, tau)
+    assert lim.held_back(0.2, 0.8, v, w, tau)
+    v, w, clipped = lim.apply(0.6, 0.3, 0.5, 0.3, tau)
+    assert clipped and v == 0.5 and lim.held_back(0.6, 0.3, v, w, tau)
+    # Without rate limits any cut counts.
+    assert Limits(v_max=0.5).held_back(0.51, 0.0, 0.5, 0.0, tau)
 
 
 def test_filtered_difference_and_levant_follow_a_ramp():

@@ -110,7 +110,11 @@ def test_health_levels_and_reasons():
     for k in range(60, 200):
         h.update(0.02 * k, [0.1, 0.0, 0.0], k % 4 != 0, [1.0, 1.0, 1.0], 2.0)
     assert h.level == WARN and '|s| above eps' in h.message and 'limited' in h.message
-    h.update(4.0, [0.6, 0.0, 0.0], False, [2.0, 1.0, 1.0], 2.0)
+    h.update(4.0, [0.06, 0.0, 0.0], False, [2.0, 1.0, 1.0], 2.0)
+    assert 'K_max' not in h.message  # the gain touching its cap: the adaptation at work
+    for k in range(201, 260):  # ... held there for over band_time: reported
+        h.update(0.02 * k, [0.06, 0.0, 0.0], False, [2.0, 1.0, 1.0], 2.0)
+    h.update(5.2, [0.6, 0.0, 0.0], False, [2.0, 1.0, 1.0], 2.0)
     assert h.level == ERROR and 'position error 0.600 m' in h.message
     assert 'gain at K_max on x' in h.message
 
@@ -133,7 +137,7 @@ def test_health_converging_start_and_held_changes():
         h.update(0.02 * k, [0.01, 0.0, 0.0], False, [1.0, 1.0, cap], 2.0)
         changes += h.changed
     assert changes == 0
-    for k in range(200, 300):  # at the cap for 2 s: logged once, after HOLD
+    for k in range(200, 350):  # at the cap for 3 s: WARN after band_time, logged after HOLD
         h.update(0.02 * k, [0.01, 0.0, 0.0], False, [1.0, 1.0, 2.0], 2.0)
         changes += h.changed
     assert changes == 1 and h.level == WARN

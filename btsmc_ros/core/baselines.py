@@ -105,13 +105,15 @@ class Kanayama:
             heading, speed, rate = ref.heading, ref.speed, ref.heading_rate
         v, omega, _ = kanayama_law(q, self._target(q, ref, tau), *self._gains(speed),
                                    heading, speed, rate)
+        ask = (v, omega)
         v, omega, clipped = self.limits.apply(v, omega, self.v_prev, self.omega_prev, tau)
         self.clips += clipped
         self.limited = clipped
         self.v_prev, self.omega_prev = v, omega
         s = np.array([q[0] - ref.pos[0], q[1] - ref.pos[1], wrap(q[2] - ref.heading)])
         return ControlOutput(v, omega, s, ref.heading, ref.heading_rate, np.zeros(3),
-                             (0, 0, 0), clipped)
+                             (0, 0, 0), clipped,
+                             clipped and self.limits.held_back(*ask, v, omega, tau))
 
 
 def scheduled_gains(bandwidth, zeta, speed, speed_floor):

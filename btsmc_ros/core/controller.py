@@ -62,7 +62,8 @@ class ControlOutput:
     thetad_dot: float = 0.0
     K: np.ndarray = field(default_factory=lambda: np.zeros(3))
     phase: tuple = (0, 0, 0)
-    clipped: bool = False
+    clipped: bool = False    # a limit changed the command (anti-windup, counts)
+    held_back: bool = False  # ... by more than trimming noise (health: Limits.held_back)
 
 
 def reachable(fb, s, acc_max):
@@ -227,12 +228,14 @@ class BarrierSMC:
         if self.theta_d_form == 'smooth':
             fb = reachable(fb, s3, self.limits.alpha_max)
         omega = thetad_dot - f_hat[2] - fb
+        ask = (v, omega)
         v, omega, clipped = self.limits.apply(v, omega, self.v_prev, self.omega_prev, tau)
         self.clips += clipped
         self.limited = clipped
         self.v_prev, self.omega_prev = v, omega
         return ControlOutput(v, omega, np.array([s1, s2, s3]), theta_d, thetad_dot,
-                             np.array([k1, k2, k3]), (gx.phase, gy.phase, gth.phase), clipped)
+                             np.array([k1, k2, k3]), (gx.phase, gy.phase, gth.phase), clipped,
+                             clipped and self.limits.held_back(*ask, v, omega, tau))
 
     def _integral(self, q, ref, tau):
         """

@@ -7,7 +7,9 @@ tracking fails even though every message is valid:
 - ERROR when the position error |p - p_d| exceeds ``error_limit`` (m);
 - WARN when |s| of a position channel has stayed above eps for longer than
   ``band_time`` (s), when more than ``limited_share`` of the last second's commands
-  were limited, or while a channel's gain sits at K_max.
+  were held back by the limits (Limits.held_back: not a rate limit trimming noise), or
+  when a channel's gain has sat at K_max for longer than ``band_time`` (touching the cap
+  for a few samples is the adaptive gain at work, not a failure).
 
 Until the error has first come within ``error_limit`` (a start away from the trajectory)
 a large error that is shrinking is WARN 'converging', not ERROR. The message names every
@@ -55,6 +57,7 @@ class Health:
         self.position_error = 0.0
         self.share = 0.0
         self.at_cap = ()
+        self.cap_since = {}        # channel -> time its gain reached K_max
         self._key = (OK, ())       # the state last reported
         self._pending = None       # (key, since) of a state not yet held for HOLD
         self.converged = False     # the error has been within error_limit once
@@ -82,8 +85,9 @@ class Health:
             self.errors.popleft()
         self.converged = self.converged or err <= self.error_limit
         self.share = sum(c for _, c in self.window) / len(self.window)
-        self.at_cap = tuple(ch for ch, k in zip('xyt', gains)
-                            if math.isfinite(gain_cap) and k >= gain_cap)
+        capped = [ch for ch, k in zip('xyt', gains) if math.isfinite(gain_cap) and k >= gain_cap]
+        self.cap_since = {ch: self.cap_since.get(ch, t) for ch in capped}
+        self.at_cap = tuple(ch for ch in capped if t - self.cap_since[ch] > self.band_time)
         reasons = []
         level = OK
         if err > self.error_limit:

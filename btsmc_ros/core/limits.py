@@ -30,6 +30,21 @@ class Limits:
             clipped |= c
         return v, omega, clipped
 
+    def held_back(self, v_ask, omega_ask, v, omega, tau, samples=2.0):
+        """
+        Return True when the limits keep the command from what the law asked, for real.
+
+        That is: (v, omega) sent is further from (v_ask, omega_ask) than ``samples``
+        samples of the rate limit cover (any cut, where a channel has no rate limit). A
+        rate limit trimming the noise of one sample to the next is not that; a speed
+        limit, or a step the robot needs several samples for, is.
+        """
+        for ask, sent, rate in ((v_ask, v, self.a_max), (omega_ask, omega, self.alpha_max)):
+            allow = rate * tau * samples if rate > 0.0 and tau > 0.0 else 0.0
+            if abs(ask - sent) > allow + 1e-12:
+                return True
+        return False
+
 
 def _clamp(x, lo, hi):
     if x < lo:

@@ -342,7 +342,7 @@ class TrackingLoop:
             return Step(0.0, 0.0, 'non-finite command', out, f_hat, r, now)
         self.model.send((out.v, out.omega))
         self.counts['steps'] += 1
-        self.health.update(t, out.s, out.clipped, out.K, self.gain_cap)
+        self.health.update(t, out.s, out.held_back, out.K, self.gain_cap)
         return Step(out.v, out.omega, 'ok', out, f_hat, r, now)
 
     def elapsed(self, t):
