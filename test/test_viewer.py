@@ -39,7 +39,7 @@ def connect(port, timeout=30.0):
 
 
 def test_viewer_serves_odometry_as_published(tmp_path):
-    from nav_msgs.msg import Odometry
+    from nav_msgs.msg import Odometry, Path
     from rclpy.serialization import deserialize_message
     port = free_port()
     params = tmp_path / 'view.yaml'
@@ -51,6 +51,7 @@ def test_viewer_serves_odometry_as_published(tmp_path):
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                            start_new_session=True)
     got, channels, server, ops = [], {}, None, []
+    ref_path = None
     t_start = time.monotonic()
     try:
         with connect(port) as ws:
@@ -58,14 +59,16 @@ def test_viewer_serves_odometry_as_published(tmp_path):
             end = time.monotonic() + 30.0
             sub = None
             seen = None
-            while time.monotonic() < end and len(got) < 100:
+            while time.monotonic() < end and (
+                    len(got) < 100 or ref_path is None or len(ref_path.poses) < 5):
                 # Subscribe a moment after the advertisement: a subscription that arrives
                 # with it can reach the SDK's server before the channel does ("attempted to
                 # subscribe to unknown channel"), as a client clicking in the app never does.
                 if sub is None and seen is not None and time.monotonic() - seen > 0.5:
                     sub = 7
                     ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
-                        {'id': sub, 'channelId': channels['/odom']['id']}]}))
+                        {'id': sub, 'channelId': channels['/odom']['id']},
+                        {'id': 8, 'channelId': channels['/viewer/reference']['id']}]}))
                 try:
                     frame = ws.recv(timeout=0.2)
                 except TimeoutError:
@@ -86,8 +89,11 @@ def test_viewer_serves_odometry_as_published(tmp_path):
                             seen = time.monotonic()
                 elif frame[0] == 0x01:  # messageData: subscription id, log time, payload
                     sid, _ = struct.unpack_from('<IQ', frame, 1)
-                    assert sid == sub
-                    got.append(deserialize_message(frame[13:], Odometry))
+                    assert sid in (sub, 8)
+                    if sid == 8:
+                        ref_path = deserialize_message(frame[13:], Path)
+                    else:
+                        got.append(deserialize_message(frame[13:], Odometry))
     finally:
         _, err = run.communicate(timeout=120)
     assert run.returncode == 0, err[-2000:]
@@ -96,6 +102,11 @@ def test_viewer_serves_odometry_as_published(tmp_path):
     assert (odom['encoding'], odom['schemaName'], odom['schemaEncoding']) == (
         'cdr', 'nav_msgs/msg/Odometry', 'ros2msg')
     assert '/viewer/trajectory' in channels and '/controller_state' in channels
+    # The reference the controller tracked, from controller_state (wherever it runs).
+    assert ref_path is not None and len(ref_path.poses) >= 5
+    assert ref_path.header.frame_id == 'odom'
+    xy = [(p.pose.position.x, p.pose.position.y) for p in ref_path.poses]
+    assert len(set(xy)) >= 5 and all(abs(x) < 10 and abs(y) < 10 for x, y in xy)
     (tmp_path / 'ops.json').write_text(json.dumps(ops))
     assert len(got) >= 100, ops
     # The bytes served decode to the odometry that was published, as the recorder got it.

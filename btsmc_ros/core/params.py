@@ -345,7 +345,8 @@ SPECS = {p.name: p for p in [
     _p('diagnostics.band_time', 'float', 'WARN when a position |s| stays above eps this long '
        '(s)', 0.0, 3600.0, default=1.0),
     _p('diagnostics.limited_share', 'float', 'WARN when more than this share of the last '
-       "second's commands were limited", 0.0, 1.0, default=0.5),
+       "second's commands the limits held back (more than two samples of their rate)", 0.0, 1.0,
+       default=0.5),
     _p('diagnostics.error_limit', 'float', 'ERROR when the position error exceeds this (m)',
        POS, 1e6, default=0.5),
     _p('clock.mode', 'str', 'sim_robot time: realtime (system clock), scaled (simulated '

@@ -4,8 +4,10 @@ viewer: the package's topics live in Foxglove, over the Foxglove WebSocket proto
 With a pip-only install there is neither RViz nor the C++ foxglove_bridge; this node is the
 live view. Each topic in viewer.topics that appears on the graph becomes a channel with
 its ros2msg schema; messages are forwarded as the CDR bytes received, never decoded. It
-adds ``/viewer/trajectory`` (nav_msgs/Path: the robot's path so far, from odom), beside
-``reference_path`` (the reference's path, forwarded). The server listens on viewer.host
+adds ``/viewer/trajectory`` (nav_msgs/Path: the robot's path so far, from odom) and
+``/viewer/reference`` (the reference points the controller tracked, from controller_state:
+there whether the reference runs in its own node or inside the controller), beside
+``reference_path`` (the reference node's path, forwarded). The server listens on viewer.host
 (127.0.0.1 unless you choose otherwise: opening it to the network is your decision) and
 viewer.port. Open it in the Foxglove app: "Open connection", Foxglove WebSocket,
 ``ws://localhost:8765``, and import the layout ``config/foxglove_layout.json``.
@@ -21,9 +23,12 @@ from .common import BtsmcNode, LATCHED_QOS, run, STEADY
 from .recorder import message_class
 from .. import topics
 from ..bags.writer import typestore
+from ..core.controller import STATE_FIELDS
 from ..core.params import ParameterError
 
 TRAJECTORY = '/viewer/trajectory'
+REFERENCE = '/viewer/reference'
+XD, YD = STATE_FIELDS.index('xd'), STATE_FIELDS.index('yd')
 VIEW_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.VOLATILE)
@@ -54,6 +59,9 @@ class Viewer(BtsmcNode):
         self.trajectory = Path()
         self.trajectory.header.frame_id = 'odom'
         self.traj_channel = self._channel(TRAJECTORY, 'nav_msgs/msg/Path')
+        self.reference = Path()
+        self.reference.header.frame_id = 'odom'
+        self.ref_channel = self._channel(REFERENCE, 'nav_msgs/msg/Path')
         self.wanted = [self.resolve_topic_name(t) for t in self.p['viewer.topics'] if t]
         # The package's own topics have their channels from start-up, so a client that
         # connects first and subscribes at once (the Foxglove app with a layout loaded)
@@ -117,6 +125,8 @@ class Viewer(BtsmcNode):
         self.forwarded += 1
         if topic.endswith('/odom'):
             self._grow_trajectory(raw)
+        elif topic.endswith('/controller_state'):
+            self._grow_reference(raw)
 
     def _grow_trajectory(self, raw):
         from geometry_msgs.msg import PoseStamped
@@ -131,10 +141,30 @@ class Viewer(BtsmcNode):
         self.trajectory.header.stamp = m.header.stamp
         self.trajectory.header.frame_id = m.header.frame_id
 
+    def _grow_reference(self, raw):
+        import math
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.serialization import deserialize_message
+        from std_msgs.msg import Float64MultiArray
+        d = deserialize_message(raw, Float64MultiArray).data
+        if len(d) <= max(XD, YD) or not (math.isfinite(d[XD]) and math.isfinite(d[YD])):
+            return
+        ps = PoseStamped()
+        ps.header.frame_id = self.trajectory.header.frame_id
+        ps.pose.position.x, ps.pose.position.y = float(d[XD]), float(d[YD])
+        ps.pose.orientation.w = 1.0
+        self.reference.poses.append(ps)
+        keep = self.p['viewer.trajectory_length']
+        if len(self.reference.poses) > keep:
+            del self.reference.poses[:len(self.reference.poses) - keep]
+        self.reference.header.frame_id = ps.header.frame_id
+
     def _publish_trajectory(self):
-        if self.trajectory.poses:
-            self.traj_channel.log(serialize_message(self.trajectory),
-                                  log_time=self.get_clock().now().nanoseconds)
+        now = self.get_clock().now().nanoseconds
+        for path, ch in ((self.trajectory, self.traj_channel),
+                         (self.reference, self.ref_channel)):
+            if path.poses:
+                ch.log(serialize_message(path), log_time=now)
 
     def activity(self):
         return self.forwarded
