@@ -22,8 +22,9 @@
     observer:
       source: internal           # no observer node: the learning observer runs inside
       # Per-sample gains, tuned at 50 Hz with one sample of command delay: a slow observer
-      # (2 1/s) that also filters the odometry noise for the law (control.state).
-      L: [2.0, 2.0, 2.0]
+      # that also filters the odometry noise for the law (control.state). L = 3 1/s damps
+      # the learning loop enough for servos up to 300 ms (2 1/s rang on 250 ms ones).
+      L: [3.0, 3.0, 3.0]
       K2: [0.1, 0.1, 0.1]
       K3: [0.05, 0.05, 0.05]
       k1: 1.0

@@ -261,7 +261,12 @@ def test_identify_node_stops_on_lost_odometry(procs, tmp_path):
 
 
 def test_the_file_fixes_a_slow_servo_the_preset_was_not_set_for(tmp_path, capsys):
-    """The 150 ms servo at 100 Hz: the preset's 50 ms / 20 ms / 50 Hz values ring there."""
+    """
+    Track the 150 ms servo at 100 Hz under the push better with the identified file.
+
+    The preset's 50 ms / 20 ms / 50 Hz values give 1.5x the file's error there (they rang,
+    53 mm, before the observer's damping went from L = 2 to 3).
+    """
     from btsmc_ros import bench
     rc = bench.main(['--zoo', '--identify', '--effects', 'all_servo150', '--rates', '100',
                      '--references', 'circle', '--disturbances', 'push', '--seeds', '1',
@@ -272,7 +277,7 @@ def test_the_file_fixes_a_slow_servo_the_preset_was_not_set_for(tmp_path, capsys
     import json
     runs = {r['controller']: r for r in json.loads((tmp_path / 'id.json').read_text())['runs']}
     hand, fit = runs['real_robot']['max_error_m'], runs['identified']['max_error_m']
-    assert fit < 0.25 * hand and fit < 0.01, (hand, fit)
+    assert fit < 0.8 * hand and fit < 0.01, (hand, fit)
 
 
 def test_btsmc_identify_writes_no_file_from_a_recording_the_model_does_not_explain(tmp_path):
