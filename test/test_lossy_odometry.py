@@ -3,7 +3,7 @@
 import math
 
 from btsmc_ros import zoo
-from btsmc_ros.core.faults import OdometryLink
+from btsmc_ros.core import factory
 from btsmc_ros.core.health import ERROR, WARN
 from btsmc_ros.core.observer import LearningObserver
 from btsmc_ros.core.params import load_preset
@@ -18,7 +18,7 @@ MS = 1_000_000
 
 def _link(**over):
     p = load_preset('recommended', over)
-    return OdometryLink(p, np.random.default_rng(0))
+    return factory.make_odometry_link(p, np.random.default_rng(0))
 
 
 def _through(link, n=500, period=20 * MS):
@@ -135,8 +135,8 @@ def test_a_command_acting_a_sample_late_is_no_pose_jump():
 
 def test_reordered_samples_never_send_zero():
     loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
-    link = OdometryLink(load_preset('recommended', {'faults.jitter': 0.05}),
-                        np.random.default_rng(1))
+    link = factory.make_odometry_link(load_preset('recommended', {'faults.jitter': 0.05}),
+                                      np.random.default_rng(1))
     zeros = late = 0
     for k in range(500):
         link.send(k * 20 * MS, np.array([0.0, 0.0, 0.0]))

@@ -9,10 +9,14 @@ from .barrier_gain import AdaptiveBarrierGain, ClassicAdaptiveGain, FixedGain
 from .baselines import Kanayama, KanayamaIntegral
 from .controller import BarrierSMC
 from .differentiator import make_differentiator
+from .health import Health
 from .limits import Limits
 from .observer import LearningObserver, NullObserver
+from .odometry_watch import OdometryWatch
 from .params import ParameterError
 from .path_reference import load_waypoints
+from .pose_jump import Anchor
+from .progress import Progress
 from .robots import DiffDriveRobot, UnicycleRobot
 
 GAIN_LAWS = {'barrier': AdaptiveBarrierGain, 'classic': ClassicAdaptiveGain, 'fixed': FixedGain}
@@ -88,6 +92,72 @@ def make_robot(p):
         servo_integral=p['robot.servo_integral'], coulomb=p['robot.coulomb'],
         lateral_static=p['robot.lateral_static'],
         max_step=p['sim.max_step'], delay=p['robot.delay'])
+
+
+def make_loop_settings(p):
+    """Build the tracking loop's own settings (tracking.LoopSettings) from parameters."""
+    from .tracking import LoopSettings
+    return LoopSettings(
+        expected_rate=p['expected_rate'], observer_max_tau=p['observer.max_tau'],
+        use_estimate=p['control.state'] == 'estimate', blend=p['control.blend'],
+        heading_blend=p['control.heading_blend'], goal_hold=p['reference.goal_hold'],
+        goal_tolerance=p['reference.goal_tolerance'],
+        goal_heading_tolerance=p['reference.goal_heading_tolerance'],
+        align_angle=p['reference.align_angle'], jump_action=p['odom_jump.action'],
+        eps=p['gain.eps'], warn_lag=p['progress.warn_lag'])
+
+
+def make_tracking_loop(p):
+    """Build the tracking loop, its own observer unless observer.type is none."""
+    from .tracking import TrackingLoop
+    return TrackingLoop(p, observer=p['observer.type'] != 'none')
+
+
+def make_run_settings(p):
+    """Build a simulated run's settings (simulation.RunSettings) from sim.* and the rest."""
+    from .simulation import RunSettings
+    return RunSettings(
+        rate=p['sim.rate'], duration=p['sim.duration'],
+        noise_std=tuple(p['sim.odom_noise_std']), seed=p['sim.seed'],
+        onset=p['disturbance.start'], eps=p['gain.eps'],
+        path_errors=str(p['controller.type']).startswith('kanayama'))
+
+
+def at_rate(p, rate):
+    """Return a copy of the parameters for a controller that expects odometry at rate Hz."""
+    return {**p, 'expected_rate': float(rate)}
+
+
+def make_odometry_watch(p):
+    """Build the odometry validity check: frame_id, odom_timeout."""
+    return OdometryWatch(p['frame_id'], p['odom_timeout'])
+
+
+def make_anchor(p):
+    """Build the pose-jump anchor: odom_jump.distance and .angle."""
+    return Anchor(p['odom_jump.distance'], p['odom_jump.angle'])
+
+
+def make_progress(p):
+    """Build progress control from progress.* (None when off, or for a path)."""
+    if not p['progress.enable'] or p['reference.type'] == 'path':
+        return None
+    return Progress(p['gain.eps'], p['progress.free'], p['progress.headroom'],
+                    p['progress.r_max'], p['progress.catch_up'], p['progress.rate'],
+                    p['progress.r_min'])
+
+
+def make_odometry_link(p, rng):
+    """Build the lossy odometry link (faults.OdometryLink) from faults.*."""
+    from .faults import Faults, NAMES, OdometryLink
+    return OdometryLink(Faults(**{n.split('.', 1)[1]: (tuple(p[n]) if isinstance(p[n], list)
+                                                       else p[n]) for n in NAMES}), rng)
+
+
+def make_health(p):
+    """Build the tracking health judgement from gain.eps and diagnostics.*."""
+    return Health(p['gain.eps'], p['diagnostics.band_time'], p['diagnostics.limited_share'],
+                  p['diagnostics.error_limit'])
 
 
 def disturbance_spec(p):

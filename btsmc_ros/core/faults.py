@@ -8,6 +8,7 @@ diff_drive_controller). Used by the offline simulation (simulate, the zoo's faul
 and by sim_robot (``faults.*``), so both break odometry alike.
 """
 
+from dataclasses import dataclass
 import heapq
 
 import numpy as np
@@ -23,25 +24,43 @@ def _within(t, window):
     return window[0] <= t < window[1]
 
 
+@dataclass(frozen=True)
+class Faults:
+    """
+    What the link does (factory.make_odometry_link builds it from faults.*).
+
+    drop (probability), jitter (largest extra delay, s) and duplicate (probability), each
+    within its [start, end) window (s); blackout_at / blackout_for (s: nothing delivered
+    in between) and reset_at (s: from there the pose is published relative to where the
+    robot was then). A negative time is none.
+    """
+
+    drop: float = 0.0
+    drop_window: tuple = (0.0, 0.0)
+    jitter: float = 0.0
+    jitter_window: tuple = (0.0, 0.0)
+    duplicate: float = 0.0
+    duplicate_window: tuple = (0.0, 0.0)
+    blackout_at: float = -1.0
+    blackout_for: float = 0.0
+    reset_at: float = -1.0
+
+
 class OdometryLink:
     """
     Deliver odometry samples as a lossy link would.
 
     Parameters
     ----------
-    p : dict
-        faults.drop (probability), faults.jitter (largest extra delay, s),
-        faults.duplicate (probability), each with its [start, end) window in s;
-        faults.blackout_at / faults.blackout_for (s; nothing delivered in between) and
-        faults.reset_at (s; from there the pose is published relative to where the robot
-        was then). A negative time is none.
+    faults : Faults
+        What to do to the samples, and when.
     rng : numpy.random.Generator
         For the random faults (drop, jitter, duplicate).
 
     """
 
-    def __init__(self, p, rng):
-        self.p = {n: p[n] for n in NAMES}
+    def __init__(self, faults, rng):
+        self.f = faults
         self.rng = rng
         self.queue = []  # (delivery ns, sequence, stamp ns, pose)
         self.seq = 0
@@ -51,13 +70,12 @@ class OdometryLink:
     @property
     def active(self):
         """Tell whether any fault is set (an ideal link passes samples straight through)."""
-        p = self.p
-        return (p['faults.drop'] > 0.0 or p['faults.jitter'] > 0.0
-                or p['faults.duplicate'] > 0.0 or p['faults.blackout_at'] >= 0.0
-                or p['faults.reset_at'] >= 0.0)
+        f = self.f
+        return (f.drop > 0.0 or f.jitter > 0.0 or f.duplicate > 0.0 or f.blackout_at >= 0.0
+                or f.reset_at >= 0.0)
 
     def _published(self, t, q):
-        reset = self.p['faults.reset_at']
+        reset = self.f.reset_at
         if reset >= 0.0 and t >= reset:
             if self.origin is None:
                 self.origin = np.array(q, dtype=float)
@@ -70,23 +88,22 @@ class OdometryLink:
 
         ``t``: the scenario's time (s) the fault windows refer to (None: the stamp's).
         """
-        p = self.p
+        f = self.f
         t = t_ns * 1e-9 if t is None else t
         q = self._published(t, q)
-        b0, b1 = p['faults.blackout_at'], p['faults.blackout_at'] + p['faults.blackout_for']
+        b0, b1 = f.blackout_at, f.blackout_at + f.blackout_for
         if b0 >= 0.0 and b0 <= t < b1:
             self.counts['dropped'] += 1
             return
-        if _within(t, p['faults.drop_window']) and self.rng.random() < p['faults.drop']:
+        if _within(t, f.drop_window) and self.rng.random() < f.drop:
             self.counts['dropped'] += 1
             return
         delay = 0
-        if p['faults.jitter'] > 0.0 and _within(t, p['faults.jitter_window']):
-            delay = int(self.rng.uniform(0.0, p['faults.jitter']) * 1e9)
+        if f.jitter > 0.0 and _within(t, f.jitter_window):
+            delay = int(self.rng.uniform(0.0, f.jitter) * 1e9)
             self.counts['late'] += delay > 0
         copies = 1
-        if _within(t, p['faults.duplicate_window']) and self.rng.random() < p[
-                'faults.duplicate']:
+        if _within(t, f.duplicate_window) and self.rng.random() < f.duplicate:
             copies = 2
             self.counts['duplicated'] += 1
         for _ in range(copies):

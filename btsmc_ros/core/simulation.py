@@ -14,12 +14,24 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import factory
-from .faults import OdometryLink
 from .metrics import compute_metrics
 from .model import wrap_angle
-from .tracking import Step, TrackingLoop
+from .tracking import Step
 
 DIVERGED_ERROR = 1e3  # m or rad: a run past this is reported as diverged and stopped
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """A simulated run's own settings (factory.make_run_settings builds them)."""
+
+    rate: float             # Hz: odometry and control rate
+    duration: float         # s
+    noise_std: tuple        # (3,) odometry noise std, m, m, rad
+    seed: int               # of the noise (the lossy link draws from [seed, 1])
+    onset: float            # s: where the disturbance's metrics start
+    eps: float              # m: the band the metrics count against
+    path_errors: bool       # judge the heading against the path's (Kanayama laws)
 
 
 @dataclass
@@ -47,6 +59,7 @@ class SimResult:
     health: np.ndarray = None   # (N,) level 0 OK, 1 WARN, 2 ERROR (the loop status)
     ref_time: np.ndarray = None  # (N,) the reference's own time (progress control; else t)
     ref_rate: np.ndarray = None  # (N,) its rate (1 on the clock)
+    settings: RunSettings = None
 
     @property
     def errors(self):
@@ -94,12 +107,11 @@ class SimResult:
 
     def metrics(self, onset=None, eps=None):
         """Section-6 metrics of this run, plus the event counts and divergence flag."""
-        p = self.params
-        onset = p.get('disturbance.start', 30.0) if onset is None else onset
-        eps = p.get('gain.eps', 0.05) if eps is None else eps
-        kan = str(p.get('controller.type', '')).startswith('kanayama')
-        e = self.path_errors if kan else self.errors
-        end = p.get('sim.duration', float(self.t[-1]) if self.t.size else 0.0)
+        cfg = self.settings
+        onset = cfg.onset if onset is None else onset
+        eps = cfg.eps if eps is None else eps
+        e = self.path_errors if cfg.path_errors else self.errors
+        end = cfg.duration
         m = compute_metrics(self.t, e, self.v, self.omega, self.f, self.f_hat, onset=onset,
                             eps=eps, f_window=(onset + 1.0, end), end=end)
         m.update(gain_caps=self.gain_caps, barrier_exits=self.barrier_exits,
@@ -129,14 +141,14 @@ def simulate(params, progress=None, robot=None):
     its samples up to that point. The reference recorded per sample is the one at the
     sample's own time (what the robot is judged against), not the predicted one.
     """
-    p = dict(params)
-    rate = p['expected_rate'] = p['sim.rate']  # the loop runs at the odometry rate
-    tau = 1.0 / rate
-    n = int(round(p['sim.duration'] * rate)) + 1
+    cfg = factory.make_run_settings(params)
+    p = factory.at_rate(params, cfg.rate)  # the loop runs at the odometry rate
+    tau = 1.0 / cfg.rate
+    n = int(round(cfg.duration * cfg.rate)) + 1
     robot = factory.make_robot(p) if robot is None else robot
-    loop = TrackingLoop(p, observer=p['observer.type'] != 'none')
-    noise_std = np.asarray(p['sim.odom_noise_std'], dtype=float)
-    rng = np.random.default_rng(p['sim.seed'])
+    loop = factory.make_tracking_loop(p)
+    noise_std = np.asarray(cfg.noise_std, dtype=float)
+    rng = np.random.default_rng(cfg.seed)
     ts = np.arange(n) * tau
     f_all = robot.disturbance.values(ts)
 
@@ -149,7 +161,7 @@ def simulate(params, progress=None, robot=None):
     q = robot.q.copy()
     diverged = False
     k = 0
-    link = OdometryLink(p, np.random.default_rng([p['sim.seed'], 1]))
+    link = factory.make_odometry_link(p, np.random.default_rng([cfg.seed, 1]))
     u = (0.0, 0.0)  # the command the robot holds
     st = None
     f_hat = np.zeros(3)
@@ -203,7 +215,7 @@ def simulate(params, progress=None, robot=None):
                      heading[:m], f_all[:m], cols['f_hat'][:m], v_arr[:m], w_arr[:m],
                      cols['K'][:m], cols['phase'][:m], diverged, ctl.gain_caps,
                      ctl.barrier_exits, ctl.clips, dict(p), limited[:m], health[:m],
-                     ref_time[:m], ref_rate[:m])
+                     ref_time[:m], ref_rate[:m], cfg)
 
 
 def simulate_excitation(params, excitation):
@@ -216,13 +228,13 @@ def simulate_excitation(params, excitation):
     second at rest after it. Returns an identification.Recording.
     """
     from .identification import Recording
-    p = dict(params)
-    tau = 1.0 / p['sim.rate']
+    cfg = factory.make_run_settings(params)
+    tau = 1.0 / cfg.rate
     n = int(round((excitation.duration + 1.0) / tau)) + 1
-    robot = factory.make_robot(p)
-    limits = factory.make_limits(p)
-    noise_std = np.asarray(p['sim.odom_noise_std'], dtype=float)
-    rng = np.random.default_rng(p['sim.seed'])
+    robot = factory.make_robot(params)
+    limits = factory.make_limits(params)
+    noise_std = np.asarray(cfg.noise_std, dtype=float)
+    rng = np.random.default_rng(cfg.seed)
     t_ns = np.round(np.arange(n) * tau * 1e9).astype(np.int64)
     q_meas, u_all = np.zeros((n, 3)), np.zeros((n, 2))
     u = (0.0, 0.0)

@@ -30,12 +30,10 @@ import numpy as np
 
 from . import factory
 from .barrier_gain import PHASE_NAMES
-from .health import ERROR, Health, OK, WARN
+from .health import ERROR, OK, WARN
 from .model import wrap
 from .observer import NullObserver
-from .odometry_watch import OdometryWatch
-from .pose_jump import Anchor, moved
-from .progress import Progress
+from .pose_jump import moved
 from .references import ReferenceSample
 
 TURNING = 'turning to the goal heading'
@@ -64,6 +62,24 @@ class Step:
         return self.status in ('ok', TURNING, ALIGNING, GOAL)
 
 
+@dataclass(frozen=True)
+class LoopSettings:
+    """The loop's own settings (factory.make_loop_settings builds them from parameters)."""
+
+    expected_rate: float  # Hz: tau of the first sample
+    observer_max_tau: float  # s: a longer interval restarts the pose estimate
+    use_estimate: bool  # the law on the observer's estimate, not the pose
+    blend: float  # ... how much of it, position
+    heading_blend: float  # ... and heading
+    goal_hold: str  # stop | along
+    goal_tolerance: float  # m
+    goal_heading_tolerance: float  # rad
+    align_angle: float  # rad: turn in place to a path's first heading past it
+    jump_action: str  # reanchor | stop
+    eps: float  # m: the band /diagnostics reports |s| against
+    warn_lag: float  # s behind schedule that gives a WARN
+
+
 def shifted(ref, h):
     """Extrapolate a ReferenceSample h seconds ahead (second order)."""
     if h == 0.0:
@@ -89,30 +105,26 @@ class TrackingLoop:
     """
 
     def __init__(self, params, observer=True):
-        self.p = dict(params)
-        p = self.p
+        p = dict(params)
+        self.cfg = factory.make_loop_settings(p)
         self.ctl = factory.make_controller(p)
         self.obs = factory.make_observer(p) if observer else NullObserver()
         self.ref = factory.make_reference(p)
         self.model = factory.make_command_model(p)
-        self.watch = OdometryWatch(p['frame_id'], p['odom_timeout'])
-        self.anchor = Anchor(p['odom_jump.distance'], p['odom_jump.angle'])
+        self.watch = factory.make_odometry_watch(p)
+        self.anchor = factory.make_anchor(p)
         self.q_prev = None         # the last pose stepped, in the loop's frame
         self.acted_prev = np.zeros(2)  # the velocity modelled over the interval before
         self.f_last = np.zeros(3)  # the f_hat of that step
         self.jump_stopped = None   # why, while stopped after a pose jump
         self.last_step = None
-        self.progress = Progress(
-            p['gain.eps'], p['progress.free'], p['progress.headroom'], p['progress.r_max'],
-            p['progress.catch_up'], p['progress.rate'], p['progress.r_min']) \
-            if p['progress.enable'] and p['reference.type'] != 'path' else None
-        self.health = Health(p['gain.eps'], p['diagnostics.band_time'],
-                             p['diagnostics.limited_share'], p['diagnostics.error_limit'])
+        self.progress = factory.make_progress(p)
+        self.health = factory.make_health(p)
         self.counts = dict.fromkeys(COUNTERS, 0)
         self.enabled = True
         self.origin = None
         self.last_t = None
-        self.use_estimate = p['control.state'] == 'estimate'
+        self.use_estimate = self.cfg.use_estimate
         # Constant for the loop's life: the cap health compares each gain with.
         self.gain_cap = min((g.K_max for g in self.ctl.gains), default=math.inf)
         self.events = []  # (health level, text) to log, since the caller last looked
@@ -251,12 +263,12 @@ class TrackingLoop:
         return st
 
     def _step(self, t_ns, q_odom, f_hat, ref):
-        p = self.p
+        cfg = self.cfg
         self.watch.last_ns = t_ns
         t = t_ns * 1e-9
         if self.origin is None:
             self.origin = t
-        tau = 1.0 / p['expected_rate'] if self.last_t is None else t - self.last_t
+        tau = 1.0 / cfg.expected_rate if self.last_t is None else t - self.last_t
         self.last_t = t
         if self.jump_stopped is not None:
             return self._refuse(self.jump_stopped, None)
@@ -289,7 +301,7 @@ class TrackingLoop:
                     return turned
                 q = expected
         self.q_prev, self.acted_prev = q, np.asarray(acted, dtype=float)
-        if tau > p['observer.max_tau'] and self.obs.samples:
+        if tau > cfg.observer_max_tau and self.obs.samples:
             self.counts['observer_restarts'] += 1
             self.obs.restart()
         own = self.obs.update(q, acted, tau)
@@ -309,7 +321,7 @@ class TrackingLoop:
         horizon = self.model.delay
         q_ctl = q
         if self.use_estimate and self.obs.samples > 1:
-            q_ctl = self.obs.estimate(p['control.blend'], p['control.heading_blend'])
+            q_ctl = self.obs.estimate(cfg.blend, cfg.heading_blend)
         q_pred = self.model.predict(q_ctl, f_hat)
         if ref is None:
             r, now = self._reference(t, q, tau, horizon)
@@ -321,7 +333,7 @@ class TrackingLoop:
         # path's samples (both follow plan).
         goal = self._at_goal(t, q, tau, sent[1])
         if goal == 'reached':
-            if p['reference.goal_hold'] == 'along' and math.isfinite(out.v):
+            if cfg.goal_hold == 'along' and math.isfinite(out.v):
                 # Hold along the heading with the law's own speed (its integral and the
                 # learned load included); no turning at rest, where noise would only
                 # make the robot hunt.
@@ -397,7 +409,7 @@ class TrackingLoop:
         """
         self.counts['pose_jumps'] += 1
         size = f'odometry jumped {jump[0]:.3f} m, {jump[1]:.3f} rad'
-        action = self.p['odom_jump.action']
+        action = self.cfg.jump_action
         # A second jump while the first is still being taken up is not a reset but
         # odometry (or a model) gone wrong: re-anchoring again could run away.
         again = self.anchor.refining
@@ -428,11 +440,11 @@ class TrackingLoop:
         if goal is None:
             return None
         dist = math.hypot(q[0] - goal[0], q[1] - goal[1])
-        tol = self.p['reference.goal_tolerance']
+        tol = self.cfg.goal_tolerance
         heading = getattr(self.ref, 'goal_heading', None)
         err = 0.0 if heading is None else wrap(q[2] - heading)
-        if self.goal_reached and (dist > 2.0 * tol or abs(err) > 2.0 * self.p[
-                'reference.goal_heading_tolerance']):
+        if self.goal_reached and (dist > 2.0 * tol or
+                                  abs(err) > 2.0 * self.cfg.goal_heading_tolerance):
             self.goal_reached = False
             self.ctl.reset()  # from rest, with fresh gains
         if not self.goal_reached and self.elapsed(t) >= self.ref.duration and dist <= tol:
@@ -445,7 +457,7 @@ class TrackingLoop:
     def _turned(self, err, omega_sent, tau):
         """Tell whether a turn in place is done: within the heading tolerance, able to stop."""
         alpha = self.ctl.limits.alpha_max
-        return abs(err) <= self.p['reference.goal_heading_tolerance'] and (
+        return abs(err) <= self.cfg.goal_heading_tolerance and (
             alpha <= 0.0 or abs(omega_sent) <= alpha * tau)
 
     def _aligning(self, t, q, tau, f_hat):
@@ -459,7 +471,7 @@ class TrackingLoop:
         err = wrap(self.align - q[2])
         sent = (self.ctl.v_prev, self.ctl.omega_prev)
         if not self.aligning:
-            if abs(err) <= self.p['reference.align_angle'] or abs(sent[0]) > 0.05:
+            if abs(err) <= self.cfg.align_angle or abs(sent[0]) > 0.05:
                 self.align = None  # close enough, or under way: the law follows it
                 return None
             self.aligning = True
@@ -552,7 +564,7 @@ class TrackingLoop:
             for i, ch in enumerate(('x', 'y', 'theta')):
                 vals[f'phase_{ch}'] = PHASE_NAMES[int(out.phase[i])]
                 vals[f'K_{ch}'] = f'{out.K[i]:.4g}'
-                vals[f's_over_eps_{ch}'] = f'{abs(out.s[i]) / self.p["gain.eps"]:.3f}'
+                vals[f's_over_eps_{ch}'] = f'{abs(out.s[i]) / self.cfg.eps:.3f}'
         return vals
 
     def status(self):
@@ -567,7 +579,7 @@ class TrackingLoop:
             return OK, 'goal reached'
         level, message = self.health.level, self.health.message
         pg = self.progress
-        if pg is not None and pg.lag > self.p['progress.warn_lag'] and (
+        if pg is not None and pg.lag > self.cfg.warn_lag and (
                 pg.why or pg.r < 1.0):
             why = {'limits': 'the trajectory asks for more than the limits',
                    'error': 'the error is near eps (a disturbance beyond the limits?)'}.get(

@@ -33,7 +33,7 @@ from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run, STEADY
 from .convert import cmd_vel_type, fill_pose, fill_rates, ns_to_stamp, set_stamp
 from .wire import subscribe
 from ..core import factory
-from ..core.faults import NAMES as FAULTS, OdometryLink
+from ..core.faults import NAMES as FAULTS
 from ..core.model import wrap
 from ..core.params import ParameterError
 
@@ -61,7 +61,7 @@ class SimRobot(BtsmcNode):
         self.period_ns = int(round(1e9 / p['sim.rate']))
         self.n_steps = int(round(p['sim.duration'] * 1e9 / self.period_ns))
         self.robot = factory.make_robot(p)
-        self.link = OdometryLink(p, np.random.default_rng([p['sim.seed'], 1]))
+        self.link = factory.make_odometry_link(p, np.random.default_rng([p['sim.seed'], 1]))
         if self.link.active and self.mode == 'lockstep':
             raise ParameterError('faults.* need clock.mode realtime or scaled (lockstep waits '
                                  'for an answer to every sample)')
