@@ -27,3 +27,22 @@ def procs(tmp_path):
     p = Procs(ros_env(), tmp_path / 'logs')
     yield p
     p.stop_all()
+
+
+# What starts ROS 2 processes over DDS: these fixtures, or these words in a test's body.
+DDS_FIXTURES = {'procs', 'lockstep_bag', 'live_controller'}
+DDS_WORDS = ('ros_env(', 'Procs(', 'nodes.sh', 'demo.sh', 'rclpy.init(')
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark every test that starts DDS `dds`, so that `-m "not dds"` runs none of them."""
+    import inspect
+    for item in items:
+        fn = getattr(item, 'function', None)
+        try:
+            body = inspect.getsource(fn) if fn is not None else ''
+        except (OSError, TypeError):
+            body = ''
+        if DDS_FIXTURES & set(getattr(item, 'fixturenames', ())) or any(
+                w in body for w in DDS_WORDS):
+            item.add_marker(pytest.mark.dds)
