@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from .core.params import config_dir, load_preset
-from .core.references import from_spec
+from .core.reference_spec import from_spec
 from .core.simulation import simulate
 
 DURATION = 40.0  # s; the paper's disturbance starts at 30 s, the push at 10 s

@@ -2,7 +2,7 @@
 
 import math
 
-from btsmc_ros.core import disturbances, references
+from btsmc_ros.core import disturbances, reference_spec, references
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -37,9 +37,9 @@ def test_bad_specs_are_refused_with_names():
     with pytest.raises(ValueError, match='step'):
         disturbances.from_spec({'type': 'step', 'amplitude': 1})
     with pytest.raises(ValueError, match='reference type must be one of'):
-        references.from_spec('spiral')
+        reference_spec.from_spec('spiral')
     with pytest.raises(ValueError, match='radius'):
-        references.from_spec({'type': 'circle', 'radius': -1.0})
+        reference_spec.from_spec({'type': 'circle', 'radius': -1.0})
 
 
 SPECS = ['paper', {'type': 'line', 'start': [1, 2], 'heading': 0.7, 'speed': 0.4},
@@ -51,7 +51,7 @@ SPECS = ['paper', {'type': 'line', 'start': [1, 2], 'heading': 0.7, 'speed': 0.4
 @settings(max_examples=25, deadline=None)
 @given(t=st.floats(0.0, 100.0))
 def test_reference_derivatives_match_finite_differences(spec, t):
-    ref = references.from_spec(spec)
+    ref = reference_spec.from_spec(spec)
     h = 1e-5
     a, b, c = ref.sample(t - h), ref.sample(t), ref.sample(t + h)
     assert b.vel == pytest.approx((c.pos - a.pos) / (2 * h), abs=1e-6)
@@ -62,7 +62,7 @@ def test_reference_derivatives_match_finite_differences(spec, t):
 
 
 def test_paper_reference_hand_values():
-    s = references.from_spec('paper').sample(2.0)
+    s = reference_spec.from_spec('paper').sample(2.0)
     assert s.pos == pytest.approx([2.0, math.sin(1.0) + 2.0])
     assert s.vel == pytest.approx([1.0, 0.5 * math.cos(1.0) + 0.5])
 

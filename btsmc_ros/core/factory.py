@@ -5,6 +5,7 @@ import math
 import numpy as np
 
 from . import disturbances, references
+from . import reference_spec as reference_spec_module
 from .barrier_gain import AdaptiveBarrierGain, ClassicAdaptiveGain, FixedGain
 from .baselines import Kanayama, KanayamaIntegral
 from .controller import BarrierSMC
@@ -186,7 +187,7 @@ def make_disturbance(p):
 
 
 def reference_spec(p):
-    """Plain-data reference spec (references.from_spec) from reference.*."""
+    """Plain-data reference spec (reference_spec.from_spec) from reference.*."""
     kind = p['reference.type']
     spec = {'type': kind, 't0': p['reference.t0']}
     if kind in references.TYPES:
@@ -211,4 +212,4 @@ def path_limits(p):
 
 def make_reference(p):
     """Build the reference trajectory from reference.*."""
-    return references.from_spec(reference_spec(p))
+    return reference_spec_module.from_spec(reference_spec(p))

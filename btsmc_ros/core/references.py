@@ -135,21 +135,3 @@ class LemniscateReference(Reference, type='lemniscate'):
         return ((self.center[0] + a * s, self.center[1] + 0.5 * a * s2),
                 (a * w * c, a * w * c2),
                 (-a * w * w * s, -2.0 * a * w * w * s2))
-
-
-def from_spec(spec):
-    """Build a reference from plain data, e.g. ``{'type': 'circle', 'radius': 2.0}``."""
-    if isinstance(spec, str):
-        spec = {'type': spec}
-    spec = dict(spec)
-    kind = spec.pop('type', None)
-    if kind == 'path':
-        from .path_reference import PathReference  # it builds on Reference
-        return PathReference(**spec)
-    if kind not in TYPES:
-        raise ValueError(f'reference type must be one of {sorted(TYPES) + ["path"]}, '
-                         f'got {kind!r}')
-    try:
-        return TYPES[kind](**spec)
-    except TypeError as exc:
-        raise ValueError(f'reference {kind!r}: {exc}') from None
