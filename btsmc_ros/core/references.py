@@ -53,6 +53,11 @@ class Reference:
     """
 
     PARAMS = ()
+    # What the tracking loop asks every reference; a trajectory has no goal, a path has.
+    empty = False          # no path yet: hold the robot at rest
+    start_heading = None   # rad: a heading to turn to before starting
+    goal = None            # (2,) m: the point to reach and hold
+    goal_heading = None    # rad: the heading to end at
 
     def __init_subclass__(cls, type=None, **kwargs):  # noqa: A002 - class keyword, as in type=
         super().__init_subclass__(**kwargs)

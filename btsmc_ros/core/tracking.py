@@ -130,7 +130,7 @@ class TrackingLoop:
         self.events = []  # (health level, text) to log, since the caller last looked
         self.goal_reached = False
         # A path's first heading, until turned to (or not needed): see _aligning.
-        self.align = getattr(self.ref, 'start_heading', None)
+        self.align = self.ref.start_heading
         self.aligning = False
 
     # -- state -----------------------------------------------------------------------------
@@ -311,7 +311,7 @@ class TrackingLoop:
             self.counts['disabled_steps'] += 1
             self.stopped()
             return Step(0.0, 0.0, 'disabled', f_hat=f_hat)
-        if ref is None and getattr(self.ref, 'empty', False):
+        if ref is None and self.ref.empty:
             self.stopped()
             return Step(0.0, 0.0, 'waiting for a path', f_hat=f_hat)
         if ref is None and self.align is not None:
@@ -436,12 +436,12 @@ class TrackingLoop:
         angular deceleration). At the goal the loop sends zero. A robot pushed off by more
         than twice a tolerance is driven back and stopped again.
         """
-        goal = getattr(self.ref, 'goal', None)
+        goal = self.ref.goal
         if goal is None:
             return None
         dist = math.hypot(q[0] - goal[0], q[1] - goal[1])
         tol = self.cfg.goal_tolerance
-        heading = getattr(self.ref, 'goal_heading', None)
+        heading = self.ref.goal_heading
         err = 0.0 if heading is None else wrap(q[2] - heading)
         if self.goal_reached and (dist > 2.0 * tol or
                                   abs(err) > 2.0 * self.cfg.goal_heading_tolerance):
@@ -514,7 +514,7 @@ class TrackingLoop:
         if self.progress is not None:
             self.progress.reset()
         self.goal_reached = False
-        self.align = getattr(reference, 'start_heading', None)
+        self.align = reference.start_heading
         self.aligning = False
 
     def state_row(self, t, step):
@@ -573,7 +573,7 @@ class TrackingLoop:
             return ERROR, self.jump_stopped
         if not self.enabled:
             return WARN, 'disabled'
-        if getattr(self.ref, 'empty', False):
+        if self.ref.empty:
             return OK, 'waiting for a path on plan'
         if self.goal_reached:
             return OK, 'goal reached'
