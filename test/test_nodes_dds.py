@@ -146,7 +146,7 @@ def test_runtime_parameter_set_is_validated(procs):
         assert not res.successful and 'needs a restart' in res.reason, res.reason
         assert call(get, GetParameters.Request(names=['reference.type'])).values[0] \
             .string_value == 'paper'
-        assert set_one('frame_id', 'map').successful  # the odometry watch is rebuilt
+        assert set_one('frame_id', 'map').successful  # applied to the odometry watch
         node.destroy_node()
     finally:
         rclpy.shutdown(context=ctx)
@@ -155,6 +155,9 @@ def test_runtime_parameter_set_is_validated(procs):
         else:
             os.environ['ROS_DOMAIN_ID'] = old
     assert procs.stop(ctl) == 0
+    log = procs.log('controller')
+    assert "['gain.eps'] applied: gains and observer reset" in log, log[-2000:]
+    assert "['frame_id'] applied (nothing reset)" in log, log[-2000:]
 
 
 def test_controller_alone_against_a_plain_odom_robot_and_odom_timeout(procs, tmp_path):

@@ -141,3 +141,45 @@ def test_health_converging_start_and_held_changes():
         h.update(0.02 * k, [0.01, 0.0, 0.0], False, [1.0, 1.0, 2.0], 2.0)
         changes += h.changed
     assert changes == 1 and h.level == WARN
+
+
+# Each run-time parameter, a new value and where the running loop must show it.
+DYNAMIC_CASES = {
+    'limits.v_max': (0.3, lambda lp: lp.ctl.limits.v_max),
+    'limits.omega_max': (1.0, lambda lp: lp.ctl.limits.omega_max),
+    'limits.a_max': (0.5, lambda lp: lp.ctl.limits.a_max),
+    'limits.alpha_max': (2.0, lambda lp: lp.ctl.limits.alpha_max),
+    'diagnostics.band_time': (2.5, lambda lp: lp.health.band_time),
+    'diagnostics.limited_share': (0.7, lambda lp: lp.health.limited_share),
+    'diagnostics.error_limit': (0.3, lambda lp: lp.health.error_limit),
+    'progress.warn_lag': (4.0, lambda lp: lp.cfg.warn_lag),
+    'reference.goal_tolerance': (0.02, lambda lp: lp.cfg.goal_tolerance),
+    'reference.goal_heading_tolerance': (0.2, lambda lp: lp.cfg.goal_heading_tolerance),
+    'reference.align_angle': (0.9, lambda lp: lp.cfg.align_angle),
+    'odom_jump.action': ('stop', lambda lp: lp.cfg.jump_action),
+    'odom_jump.distance': (0.25, lambda lp: lp.anchor.distance),
+    'odom_jump.angle': (0.5, lambda lp: lp.anchor.angle),
+    'odom_timeout': (0.8, lambda lp: lp.watch.timeout_ns * 1e-9),
+    'frame_id': ('map', lambda lp: lp.watch.frame_id),
+}
+
+
+@pytest.mark.parametrize('name', sorted(DYNAMIC_CASES))
+def test_a_run_time_parameter_is_applied_in_place_and_keeps_what_was_learned(name):
+    from btsmc_ros.core.factory import apply_dynamic, DYNAMIC
+    assert set(DYNAMIC) == set(DYNAMIC_CASES)  # a test for every dynamic parameter
+    p = load_preset('diff_drive_robot', {'expected_rate': 50.0})
+    loop = TrackingLoop(p)
+    for k in range(150):  # a robot 5 cm off the circle's start, pushed sideways
+        q = np.array([0.0, -0.05 + 0.001 * k, 0.0])
+        loop.step_ns(20 * MS * k, q)
+    f_hat, gains = loop.obs.f_hat.copy(), [g.K for g in loop.ctl.gains]
+    assert np.abs(f_hat).max() > 1e-3  # something was learned
+    value, shown = DYNAMIC_CASES[name]
+    assert shown(loop) != pytest.approx(value) if isinstance(value, float) else \
+        shown(loop) != value
+    apply_dynamic(loop, {**p, name: value})
+    assert shown(loop) == (pytest.approx(value) if isinstance(value, float) else value)
+    assert np.array_equal(loop.obs.f_hat, f_hat) and [g.K for g in loop.ctl.gains] == gains
+    st = loop.step_ns(20 * MS * 150, np.array([0.0, 0.1, 0.0]))
+    assert np.all(np.isfinite([st.v, st.omega]))

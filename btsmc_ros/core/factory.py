@@ -129,6 +129,29 @@ def at_rate(p, rate):
     return {**p, 'expected_rate': float(rate)}
 
 
+# Parameters a running loop takes in place, nothing learned lost (apply_dynamic); a change
+# of any other one rebuilds the loop from a clean state.
+DYNAMIC = ('limits.v_max', 'limits.omega_max', 'limits.a_max', 'limits.alpha_max',
+           'diagnostics.band_time', 'diagnostics.limited_share', 'diagnostics.error_limit',
+           'progress.warn_lag', 'reference.goal_tolerance', 'reference.goal_heading_tolerance',
+           'reference.align_angle', 'odom_jump.action', 'odom_jump.distance',
+           'odom_jump.angle', 'odom_timeout', 'frame_id')
+
+
+def apply_dynamic(loop, p):
+    """Apply the DYNAMIC parameters of p to a running TrackingLoop, in place."""
+    lim = make_limits(p)
+    for k in ('v_max', 'omega_max', 'a_max', 'alpha_max'):  # the law's own Limits object
+        setattr(loop.ctl.limits, k, getattr(lim, k))
+    h = loop.health
+    h.band_time, h.limited_share = p['diagnostics.band_time'], p['diagnostics.limited_share']
+    h.error_limit = p['diagnostics.error_limit']
+    loop.cfg = make_loop_settings(p)  # settings only, no state
+    loop.watch.frame_id = p['frame_id']
+    loop.watch.timeout_ns = int(p['odom_timeout'] * 1e9)
+    loop.anchor.distance, loop.anchor.angle = p['odom_jump.distance'], p['odom_jump.angle']
+
+
 def make_odometry_watch(p):
     """Build the odometry validity check: frame_id, odom_timeout."""
     return OdometryWatch(p['frame_id'], p['odom_timeout'])

@@ -42,6 +42,7 @@ from .convert import cmd_vel, cmd_vel_type, odom_state, reference_sample
 from .plan_input import PlanInput
 from .. import topics
 from ..core.controller import STATE_FIELDS
+from ..core.factory import apply_dynamic, DYNAMIC
 from ..core.health import LEVEL_NAMES
 from ..core.params import CONTROL_TUNING, TRAJECTORY
 from ..core.step_stats import StepStats
@@ -194,6 +195,10 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
                                                                  'path'):
             raise ValueError('reference.type: to or from path needs a restart (the plan '
                              'subscription is made at start-up)')
+        if set(names) <= set(DYNAMIC):
+            apply_dynamic(self.loop, self.p)
+            self.get_logger().info(f'parameters {names} applied (nothing reset)')
+            return
         self._build()
         self.get_logger().info(f'parameters {names} applied: gains and observer reset')
 
