@@ -132,6 +132,12 @@ class RosClient:
         while time.monotonic() < end:
             self.ex.spin_once(timeout_sec=0.01)
 
+    def call(self, client, request, timeout=10.0):
+        """Call a service and return its response (None if it did not answer in time)."""
+        fut = client.call_async(request)
+        self.ex.spin_until_future_complete(fut, timeout_sec=timeout)
+        return fut.result()
+
     def close(self):
         import rclpy
         self.node.destroy_node()

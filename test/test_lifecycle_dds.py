@@ -1,9 +1,8 @@
 """The controller as a managed (lifecycle) node, driven through the standard services."""
 
-import os
 import time
 
-from dds import ROOT, VENV
+from dds import ROOT, RosClient, VENV
 import pytest
 
 pytestmark = pytest.mark.dds
@@ -11,7 +10,6 @@ CFG = ROOT / 'config' / 'diff_drive_robot.yaml'
 
 
 def test_managed_controller_follows_the_lifecycle(procs):
-    import rclpy
     from geometry_msgs.msg import TwistStamped
     from lifecycle_msgs.msg import State, Transition
     from lifecycle_msgs.srv import ChangeState, GetState
@@ -22,37 +20,22 @@ def test_managed_controller_follows_the_lifecycle(procs):
                 'clock.mode:=realtime', '-p', 'sim.duration:=600.0')
     ctl = procs.start('controller', b / 'controller', '--ros-args', '--params-file', CFG,
                       '-p', 'managed:=true')
-    old = os.environ.get('ROS_DOMAIN_ID')
-    os.environ['ROS_DOMAIN_ID'] = procs.env['ROS_DOMAIN_ID']
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
+    client = RosClient(procs.env, 'lifecycle_manager')
     try:
-        node = rclpy.create_node('lifecycle_manager', context=ctx)
-        ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
+        node = client.node
         got = []
         node.create_subscription(TwistStamped, 'cmd_vel',
                                  lambda m: got.append((time.monotonic(), m)), 100)
         change = node.create_client(ChangeState, '/controller/change_state')
         get = node.create_client(GetState, '/controller/get_state')
         assert change.wait_for_service(timeout_sec=30.0)
-
-        def call(c, req):
-            fut = c.call_async(req)
-            ex.spin_until_future_complete(fut, timeout_sec=10.0)
-            return fut.result()
+        call, spin = client.call, client.spin
 
         def state():
             return call(get, GetState.Request()).current_state.id
 
         def transition(tid):
             assert call(change, ChangeState.Request(transition=Transition(id=tid))).success
-
-        def spin(seconds):
-            until = time.monotonic() + seconds
-            while time.monotonic() < until:
-                ex.spin_once(timeout_sec=0.05)
 
         def has_reset_service():
             names = [n for n, _ in node.get_service_names_and_types()]
@@ -101,12 +84,7 @@ def test_managed_controller_follows_the_lifecycle(procs):
         assert ctl.returncode == 0
         spin(0.5)
         assert got[-1][1].twist.linear.x == 0.0
-        node.destroy_node()
     finally:
-        rclpy.shutdown(context=ctx)
-        if old is None:
-            os.environ.pop('ROS_DOMAIN_ID', None)
-        else:
-            os.environ['ROS_DOMAIN_ID'] = old
+        client.close()
     log = procs.log('controller')
     assert 'managed: unconfigured' in log and 'deactivate: done' in log

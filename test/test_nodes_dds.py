@@ -95,29 +95,17 @@ def test_ros2_run_resolution_and_startup_refusal():
 
 
 def test_runtime_parameter_set_is_validated(procs):
-    import os
-    import rclpy
     from rclpy.parameter import Parameter
     from rcl_interfaces.srv import GetParameters, SetParameters
+    from dds import RosClient
     ctl = procs.start('controller', VENV / 'bin' / 'controller', '--ros-args', '--params-file',
                       CFG)
-    old = os.environ.get('ROS_DOMAIN_ID')
-    os.environ['ROS_DOMAIN_ID'] = procs.env['ROS_DOMAIN_ID']
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
+    client = RosClient(procs.env, 'param_client')
     try:
-        node = rclpy.create_node('param_client', context=ctx)
-        ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
+        node, call = client.node, client.call
         cli = node.create_client(SetParameters, '/controller/set_parameters')
         get = node.create_client(GetParameters, '/controller/get_parameters')
         assert cli.wait_for_service(timeout_sec=30.0)
-
-        def call(c, req):
-            fut = c.call_async(req)
-            ex.spin_until_future_complete(fut, timeout_sec=10.0)
-            return fut.result()
 
         def set_one(name, value):
             req = SetParameters.Request(parameters=[Parameter(name, value=value)
@@ -147,13 +135,8 @@ def test_runtime_parameter_set_is_validated(procs):
         assert call(get, GetParameters.Request(names=['reference.type'])).values[0] \
             .string_value == 'paper'
         assert set_one('frame_id', 'map').successful  # applied to the odometry watch
-        node.destroy_node()
     finally:
-        rclpy.shutdown(context=ctx)
-        if old is None:
-            os.environ.pop('ROS_DOMAIN_ID', None)
-        else:
-            os.environ['ROS_DOMAIN_ID'] = old
+        client.close()
     assert procs.stop(ctl) == 0
     log = procs.log('controller')
     assert "['gain.eps'] applied: gains and observer reset" in log, log[-2000:]
