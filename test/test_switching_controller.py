@@ -145,3 +145,14 @@ def test_smooth_form_backs_up_only_when_that_saves_turning(heading, sense, v_sig
     assert c.sigma == sense
     assert math.cos(out.theta_d - heading) == pytest.approx(1.0)  # no turn asked for
     assert out.v == pytest.approx(v_sign * 0.3)
+
+
+def test_every_law_is_a_tracking_law():
+    from btsmc_ros.core import factory
+    from btsmc_ros.core.law import TrackingLaw
+    from btsmc_ros.core.params import load_preset
+    for kind in ('barrier_smc', 'kanayama', 'kanayama_ff', 'kanayama_i'):
+        law = factory.make_controller(load_preset('diff_drive_robot', {'controller.type': kind}))
+        assert isinstance(law, TrackingLaw), kind
+        out = law.compute(np.zeros(3), ref(0, 0, 0.2, 0.0), np.zeros(3), 0.02)
+        assert np.isfinite([out.v, out.omega]).all() and law.v_prev == out.v

@@ -59,7 +59,7 @@ def feedforward_reference(ref, f_hat):
 
 class Kanayama:
     """
-    Kanayama's controller with the BarrierSMC interface.
+    Kanayama's controller as a TrackingLaw (law.py): no adaptive gains, no phases.
 
     With ``feedforward`` the reference velocity is corrected by the observer's f_hat
     (feedforward_reference); without, f_hat is not used.
@@ -77,8 +77,8 @@ class Kanayama:
         self.v_prev, self.omega_prev = float(v), float(omega)
         self.limited = False
 
-    gain_caps = 0
-    barrier_exits = 0
+    gain_caps = 0      # no adaptive gain to cap
+    barrier_exits = 0  # no barrier phase
 
     def reset(self):
         """Clear the last command."""

@@ -31,6 +31,7 @@ import numpy as np
 from . import factory
 from .barrier_gain import PHASE_NAMES
 from .health import ERROR, OK, WARN
+from .law import TrackingLaw
 from .model import wrap
 from .observer import NullObserver
 from .pose_jump import moved
@@ -107,7 +108,7 @@ class TrackingLoop:
     def __init__(self, params, observer=True):
         p = dict(params)
         self.cfg = factory.make_loop_settings(p)
-        self.ctl = factory.make_controller(p)
+        self.ctl: TrackingLaw = factory.make_controller(p)
         self.obs = factory.make_observer(p) if observer else NullObserver()
         self.ref = factory.make_reference(p)
         self.model = factory.make_command_model(p)
