@@ -4,9 +4,10 @@ A differential drive in the MuJoCo physics engine: a plant the zoo's equations d
 Optional (``pip install mujoco``); used by bench/mujoco_check.py only. Same interface as
 the core's robots (core/robots.py): ``q``, ``disturbance``, ``step(t, u, dt)``.
 
-The robot: a 20 kg box chassis, two 1.3 kg rubber wheels (radius 0.1 m, track 0.5 m
-nominal) and frictionless front and rear casters, 22.6 kg in all, on a floor with friction 1.
-Each wheel has a velocity servo computed at the physics step (1 ms), torque
+The robot: a 20 kg box chassis, two 1.3 kg wheels (radius 0.1 m, track 0.5 m nominal;
+spheres for contact: a cylinder's rim contacts rocked the chassis) and frictionless front
+and rear casters 2 mm clear of the floor, 22.6 kg in all, on a floor with friction 1. Each
+wheel has a velocity servo computed at the physics step (1 ms), torque
 ``kv (w_cmd - w) + ki * integral`` clipped at ``torque_max``; kv is chosen as the zoo's
 (the body speed's time constant ``servo_time_constant`` if the wheels were massless), so the
 true lag also carries the wheels' inertia, and yaw, contact creep and load transfer come
