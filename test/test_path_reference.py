@@ -283,3 +283,27 @@ def test_goal_held_along_the_heading_against_a_load_a_p_servo_gives_way_to():
     # Stopped, the servo gives way at F / its stiffness until twice the tolerance (0.1 m)
     # and the robot is driven back; held, the law's integral takes the load.
     assert err['stop'] > 0.09 and err['along'] < 0.01, err
+
+
+def test_goal_held_keeps_its_heading_against_a_yaw_moment():
+    """
+    The zoo's gripping-tyre robot at the path's goal, pushed 40 N and 2 N m of yaw.
+
+    Held only along the heading (goal_hold along), the moment turns the robot slowly away
+    from the push (its P servos give way), which then slides it out; goal_hold heading holds
+    the heading it arrived with (within the deadband, no turning for noise).
+    """
+    from btsmc_ros import zoo
+    run = {'effect': 'all_grip', 'rate_hz': 50.0, 'reference': 'path', 'disturbance': 'push',
+           'controller': 'real_robot', 'seed': 0}
+    turned, err = {}, {}
+    for hold in ('along', 'heading'):
+        p = zoo.run_params(run)
+        p['reference.goal_hold'] = hold
+        res = simulate(p)
+        late = res.t >= zoo.DURATION - zoo.WINDOW
+        turned[hold] = np.ptp(np.unwrap(res.q[late, 2]))
+        err[hold] = res.position_error[late].max()
+    # Measured: 0.67 against 0.0008 rad, 6.3 against 2.5 mm.
+    assert turned['along'] > 0.05 and turned['heading'] < 0.02, turned
+    assert err['heading'] < 0.5 * err['along'], err

@@ -40,6 +40,8 @@ from .references import ReferenceSample
 TURNING = 'turning to the goal heading'
 ALIGNING = 'turning to the path'
 TURN_GAIN = 2.0  # 1/s: heading error to turn rate at the goal
+HOLD_GAIN = 1.0  # 1/s: heading drift to turn rate while a goal is held along the heading
+HOLD_DEADBAND = 0.03  # rad of drift left alone there (15x the odometry's 2 mrad noise)
 LATE = 'late sample dropped'
 GOAL = 'goal reached'  # zero sent, or with reference.goal_hold along, the law's speed
 COUNTERS = ('pose_jumps', 'nonfinite_cmd', 'observer_restarts', 'disabled_steps', 'steps')
@@ -72,7 +74,7 @@ class LoopSettings:
     use_estimate: bool  # the law on the observer's estimate, not the pose
     blend: float  # ... how much of it, position
     heading_blend: float  # ... and heading
-    goal_hold: str  # stop | along
+    goal_hold: str  # stop | along | heading
     goal_tolerance: float  # m
     goal_heading_tolerance: float  # rad
     align_angle: float  # rad: turn in place to a path's first heading past it
@@ -130,6 +132,7 @@ class TrackingLoop:
         self.gain_cap = min((g.K_max for g in self.ctl.gains), default=math.inf)
         self.events = []  # (health level, text) to log, since the caller last looked
         self.goal_reached = False
+        self.hold_heading = 0.0
         # A path's first heading, until turned to (or not needed): see _aligning.
         self.align = self.ref.start_heading
         self.aligning = False
@@ -334,11 +337,16 @@ class TrackingLoop:
         # path's samples (both follow plan).
         goal = self._at_goal(t, q, tau, sent[1])
         if goal == 'reached':
-            if cfg.goal_hold == 'along' and math.isfinite(out.v):
+            if cfg.goal_hold in ('along', 'heading') and math.isfinite(out.v):
                 # Hold along the heading with the law's own speed (its integral and the
-                # learned load included); no turning at rest, where noise would only
-                # make the robot hunt.
-                v, omega, _ = self.ctl.limits.apply(out.v, 0.0, *sent, tau)
+                # learned load included). 'heading' also holds the heading it arrived
+                # with: a load with a yaw moment (a wet tyre) otherwise turns the robot
+                # slowly away from it. A deadband well above the odometry's heading noise:
+                # no hunting; 'along' does not turn at all.
+                drift = wrap(q[2] - self.hold_heading) if cfg.goal_hold == 'heading' else 0.0
+                w = 0.0 if abs(drift) <= HOLD_DEADBAND else -HOLD_GAIN * (
+                    drift - math.copysign(HOLD_DEADBAND, drift))
+                v, omega, _ = self.ctl.limits.apply(out.v, w, *sent, tau)
                 self.ctl.hold(v, omega)
                 self.model.send((v, omega))
                 return Step(v, omega, GOAL, out, f_hat, r, now)
@@ -451,6 +459,7 @@ class TrackingLoop:
         if not self.goal_reached and self.elapsed(t) >= self.ref.duration and dist <= tol:
             if heading is None or self._turned(err, omega_sent, tau):
                 self.goal_reached = True
+                self.hold_heading = q[2]  # held at the goal (goal_hold heading)
             else:
                 return 'turning'
         return 'reached' if self.goal_reached else None
