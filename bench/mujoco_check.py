@@ -71,7 +71,10 @@ def controller_overrides(name):
     over = {}
     for item in filter(None, rest.split(',')):
         k, _, v = item.partition('=')
-        over[k] = float(v)
+        try:
+            over[k] = float(v)
+        except ValueError:  # a choice: reference.goal_hold=heading
+            over[k] = v
     return base, over
 
 

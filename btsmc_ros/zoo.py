@@ -180,8 +180,8 @@ ABLATIONS = {
     'no_observer': ('diff_drive_robot', {'observer.type': 'none'}),
     'no_integral': ('diff_drive_robot', {'control.k_i': 0.0}),
     'no_progress': ('diff_drive_robot', {'progress.enable': False}),
-    # Not an ablation, a candidate: the goal held with its heading (reference.goal_hold).
-    'hold_heading': ('diff_drive_robot', {'reference.goal_hold': 'heading'}),
+    # The goal held along the heading without holding the heading (the preset before).
+    'hold_along': ('diff_drive_robot', {'reference.goal_hold': 'along'}),
     'no_switching': ('diff_drive_robot', {'gain.law': 'fixed', 'gain.K_a0': 1e-9}),
     # The preset before the integral surface (k_p 2, layer slope 4).
     'before_integral': ('diff_drive_robot', {'control.k_i': 0.0, 'control.k_p': 2.0,

@@ -36,7 +36,7 @@
       radius: 1.0
       phase: -1.5707963
       omega: 0.2                 # 0.2 m/s along the circle
-      goal_hold: along           # a path's goal held along the heading (a load, a slope)
+      goal_hold: heading         # a path's goal held along its last leg, heading included
     control:
       theta_d: smooth            # heading from feed-forward, f_hat and k_p s only
       state: measured            # the observer's prediction lags a load that changes

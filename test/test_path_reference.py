@@ -3,7 +3,8 @@
 import math
 
 from btsmc_ros.core.params import load_preset, ParameterError
-from btsmc_ros.core.path_reference import load_waypoints, PathReference, rounded_polyline
+from btsmc_ros.core.path_reference import (load_waypoints, PathReference, rounded_polyline,
+                                          TimedPathReference)
 from btsmc_ros.core.simulation import simulate
 from btsmc_ros.zoo import ALL
 import numpy as np
@@ -75,10 +76,14 @@ def test_l_path_reached_and_held_at_rest(tmp_path, robot):
         last_move = r.t[1:][moving].max()
         assert last_move <= ref.duration + 2.0  # at rest within 2 s of the profile's end
         assert np.all(r.v[r.t > ref.duration + 0.5] == 0.0)
-    else:  # the real-robot preset holds the goal along the heading: no turning, mm moves
+    else:  # the real-robot preset holds the goal along the last leg: mm moves, slow turns
+        late = r.t > ref.duration + 5.0
         held = r.q[r.t > ref.duration + 2.0, :2]
-        assert np.all(r.omega[r.t > ref.duration + 0.5] == 0.0)
-        assert np.hypot(*(held - [2.0, 2.0]).T).max() <= 0.004  # measured 1.9 mm (stop: 6.2)
+        assert np.hypot(*(held - [2.0, 2.0]).T).max() <= 0.004  # measured 2.0 mm (stop: 6.2)
+        # It arrives 0.07 rad off the last leg and turns onto it (measured within 0.004 rad,
+        # 0.01 rad/s, 4 s after the profile's end).
+        assert np.abs(r.q[late, 2] - np.pi / 2).max() <= 0.01
+        assert np.abs(r.omega[late]).max() <= 0.02
 
 
 def test_a_waypoints_file_started_sideways_is_turned_to_first(tmp_path):
@@ -181,7 +186,8 @@ def test_goal_heading_turned_to_in_place_when_the_path_sets_one(heading):
     assert max(abs(s.omega) for s in steps) <= p['limits.omega_max'] + 1e-9
     w = [s.omega for s in steps]
     assert max(abs(b - a) for a, b in zip(w, w[1:])) <= p['limits.alpha_max'] * 0.01 + 1e-9
-    assert steps[-1].status == 'goal reached' and steps[-1].omega == 0.0
+    # Held there (goal_hold heading in the preset): within the deadband, or turning slowly.
+    assert steps[-1].status == 'goal reached' and abs(steps[-1].omega) <= 0.01
 
 
 def test_timed_path_passes_its_poses_at_their_times_smoothly():
@@ -291,7 +297,7 @@ def test_goal_held_keeps_its_heading_against_a_yaw_moment():
 
     Held only along the heading (goal_hold along), the moment turns the robot slowly away
     from the push (its P servos give way), which then slides it out; goal_hold heading holds
-    the heading it arrived with (within the deadband, no turning for noise).
+    the direction of the last leg (within the deadband, no turning for noise).
     """
     from btsmc_ros import zoo
     run = {'effect': 'all_grip', 'rate_hz': 50.0, 'reference': 'path', 'disturbance': 'push',
@@ -307,3 +313,38 @@ def test_goal_held_keeps_its_heading_against_a_yaw_moment():
     # Measured: 0.67 against 0.0008 rad, 6.3 against 2.5 mm.
     assert turned['along'] > 0.05 and turned['heading'] < 0.02, turned
     assert err['heading'] < 0.5 * err['along'], err
+
+
+def test_goal_held_with_its_heading_against_a_push_on_sliding_tyres():
+    """
+    The zoo's pushed L path on P servos and tyres that slide sideways under any force.
+
+    The push (+y) is along the last leg, and 2 N m of yaw turns the robot away from it: a
+    few degrees off, the push's sideways part slides the robot out of the goal. Held along
+    only, it ends about 0.1 m off (twice the tolerance, then driven back); with the
+    heading held by the PI loop on the last leg's direction, within a few mm.
+    """
+    from btsmc_ros import zoo
+    run = {'effect': 'all', 'rate_hz': 50.0, 'reference': 'path', 'disturbance': 'push',
+           'controller': 'real_robot', 'seed': 0}
+    err, heading = {}, {}
+    for hold in ('along', 'heading'):
+        p = zoo.run_params(run)
+        p['reference.goal_hold'] = hold
+        res = simulate(p)
+        late = res.t >= zoo.DURATION - zoo.WINDOW
+        err[hold] = res.position_error[late].max()
+        heading[hold] = np.abs(np.angle(np.exp(1j * (res.q[late, 2] - np.pi / 2)))).max()
+    # Measured: 0.12 m and 0.0047 m; the last leg's direction held within 0.01 rad.
+    assert err['along'] > 0.08 and err['heading'] < 0.01, err
+    assert heading['heading'] < 0.02, heading
+
+
+def test_end_heading_is_the_direction_of_the_last_leg():
+    """A path and a timed path end in the direction they arrive in; that is what is held."""
+    path = PathReference([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]], speed=0.3)
+    assert path.end_heading == pytest.approx(np.pi / 2, abs=1e-6)
+    timed = TimedPathReference([0.0, 5.0, 10.0], [[0.0, 0.0], [1.0, 0.0], [1.0, -1.0]])
+    # The Hermite segment's velocity as u -> 1, over (1 - u): 6 (p1 - p0) - 2 m0 with
+    # m0 = h (p2 - p0) / (t2 - t0) = (0.5, -0.5) and m1 = 0, i.e. the direction (-1, -5).
+    assert timed.end_heading == pytest.approx(math.atan2(-5.0, -1.0), abs=0.01)

@@ -151,6 +151,7 @@ class PathReference(Reference):
         self.duration = float(self.times[-1])
         self.length = float(self.s[-1])
         self.start_heading = math.atan2(self.tangent[0][1], self.tangent[0][0])
+        self.end_heading = math.atan2(self.tangent[-1][1], self.tangent[-1][0])
 
     def _eval(self, t):
         if t >= self.duration or len(self.points) == 1:
@@ -233,6 +234,10 @@ class TimedPathReference(Reference):
         self.times = tt
         self.s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(self.points, axis=0).T))])
         self.length = float(self.s[-1])
+        # The last pose is at rest: its direction is the curve's last chord.
+        last = self.points[-1] - self.points[-2]
+        if np.hypot(*last) > 0.0:
+            self.end_heading = math.atan2(last[1], last[0])
 
     def _eval(self, t):
         if t >= self.duration:

@@ -58,6 +58,7 @@ class Reference:
     start_heading = None   # rad: a heading to turn to before starting
     goal = None            # (2,) m: the point to reach and hold
     goal_heading = None    # rad: the heading to end at
+    end_heading = None     # rad: the direction the reference arrives at its goal in
 
     def __init_subclass__(cls, type=None, **kwargs):  # noqa: A002 - class keyword, as in type=
         super().__init_subclass__(**kwargs)

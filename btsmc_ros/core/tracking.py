@@ -40,8 +40,9 @@ from .references import ReferenceSample
 TURNING = 'turning to the goal heading'
 ALIGNING = 'turning to the path'
 TURN_GAIN = 2.0  # 1/s: heading error to turn rate at the goal
-HOLD_GAIN = 1.0  # 1/s: heading drift to turn rate while a goal is held along the heading
-HOLD_DEADBAND = 0.03  # rad of drift left alone there (15x the odometry's 2 mrad noise)
+HOLD_GAIN = 2.0  # 1/s: heading drift to turn rate while a goal is held with its heading
+HOLD_GAIN_I = 2.0  # 1/s^2: ... and its integral (zeta 0.71, w_n 1.4 rad/s)
+HOLD_DEADBAND = 0.005  # rad of drift left alone there (2.5x the odometry's 2 mrad noise)
 LATE = 'late sample dropped'
 GOAL = 'goal reached'  # zero sent, or with reference.goal_hold along, the law's speed
 COUNTERS = ('pose_jumps', 'nonfinite_cmd', 'observer_restarts', 'disabled_steps', 'steps')
@@ -133,6 +134,7 @@ class TrackingLoop:
         self.events = []  # (health level, text) to log, since the caller last looked
         self.goal_reached = False
         self.hold_heading = 0.0
+        self.hold_integral = 0.0  # rad s
         # A path's first heading, until turned to (or not needed): see _aligning.
         self.align = self.ref.start_heading
         self.aligning = False
@@ -339,13 +341,9 @@ class TrackingLoop:
         if goal == 'reached':
             if cfg.goal_hold in ('along', 'heading') and math.isfinite(out.v):
                 # Hold along the heading with the law's own speed (its integral and the
-                # learned load included). 'heading' also holds the heading it arrived
-                # with: a load with a yaw moment (a wet tyre) otherwise turns the robot
-                # slowly away from it. A deadband well above the odometry's heading noise:
-                # no hunting; 'along' does not turn at all.
-                drift = wrap(q[2] - self.hold_heading) if cfg.goal_hold == 'heading' else 0.0
-                w = 0.0 if abs(drift) <= HOLD_DEADBAND else -HOLD_GAIN * (
-                    drift - math.copysign(HOLD_DEADBAND, drift))
+                # learned load included); 'along' does not turn at all, 'heading' also
+                # holds the goal's heading (see _hold_turn).
+                w = self._hold_turn(q[2], tau) if cfg.goal_hold == 'heading' else 0.0
                 v, omega, _ = self.ctl.limits.apply(out.v, w, *sent, tau)
                 self.ctl.hold(v, omega)
                 self.model.send((v, omega))
@@ -459,10 +457,34 @@ class TrackingLoop:
         if not self.goal_reached and self.elapsed(t) >= self.ref.duration and dist <= tol:
             if heading is None or self._turned(err, omega_sent, tau):
                 self.goal_reached = True
-                self.hold_heading = q[2]  # held at the goal (goal_hold heading)
+                # Held at the goal (goal_hold heading): the path's goal heading, else the
+                # direction it arrives in, so that a load along the last leg stays along
+                # the wheels; the robot's own heading only where a reference has neither.
+                self.hold_heading = next(
+                    (h for h in (heading, self.ref.end_heading) if h is not None), q[2])
+                self.hold_integral = 0.0
             else:
                 return 'turning'
         return 'reached' if self.goal_reached else None
+
+    def _hold_turn(self, heading, tau):
+        """
+        Turn rate (rad/s) that holds the goal's heading while the goal is held.
+
+        A load with a yaw moment (a wet tyre) turns a robot on P wheel servos slowly away
+        from the goal's heading, and a push along the last leg then slides it sideways
+        out of the goal. A PI loop on the heading takes the moment (a P loop alone leaves
+        the servo's give-way, measured 0.06 rad); its integral stops where the limits hold
+        the turn back, and a deadband of a few times the odometry's heading noise keeps it
+        from answering noise.
+        """
+        drift = wrap(heading - self.hold_heading)
+        err = 0.0 if abs(drift) <= HOLD_DEADBAND else drift - math.copysign(HOLD_DEADBAND, drift)
+        w = -(HOLD_GAIN * err + HOLD_GAIN_I * self.hold_integral)
+        lim = self.ctl.limits
+        if lim.omega_max <= 0.0 or abs(w) < lim.omega_max:
+            self.hold_integral += err * tau
+        return w
 
     def _turned(self, err, omega_sent, tau):
         """Tell whether a turn in place is done: within the heading tolerance, able to stop."""
