@@ -124,8 +124,18 @@ def test_runtime_parameter_set_is_validated(procs):
         assert not res.successful and 'needs 3 values' in res.reason
         val = call(get, GetParameters.Request(names=['gain.eps'])).values[0].double_value
         assert val == 0.05
+        # A law parameter restarts the loop from zero: refused while commanding, with the
+        # reason; taken once ~/enable false has stopped the commands.
+        res = set_one('gain.eps', 0.04)
+        assert not res.successful and '~/enable false' in res.reason, res.reason
+        assert call(get, GetParameters.Request(names=['gain.eps'])).values[0].double_value == 0.05
+        from std_srvs.srv import SetBool
+        enable = node.create_client(SetBool, '/controller/enable')
+        assert enable.wait_for_service(timeout_sec=30.0)
+        assert call(enable, SetBool.Request(data=False)).success
         assert set_one('gain.eps', 0.04).successful
         assert call(get, GetParameters.Request(names=['gain.eps'])).values[0].double_value == 0.04
+        assert call(enable, SetBool.Request(data=True)).success
         # Read at start-up only: refused with the reason, not accepted and ignored (a
         # cmd_vel type changed under a live publisher used to kill the node).
         res = set_one('cmd_vel_stamped', True)
@@ -139,7 +149,7 @@ def test_runtime_parameter_set_is_validated(procs):
         client.close()
     assert procs.stop(ctl) == 0
     log = procs.log('controller')
-    assert "['gain.eps'] applied: gains and observer reset" in log, log[-2000:]
+    assert "['gain.eps'] applied while not commanding" in log, log[-2000:]
     assert "['frame_id'] applied (nothing reset)" in log, log[-2000:]
 
 

@@ -199,8 +199,17 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
             apply_dynamic(self.loop, self.p)
             self.get_logger().info(f'parameters {names} applied (nothing reset)')
             return
+        if self.active and self.enabled:
+            # A rebuilt loop starts its gains, observer and integral from zero: under way,
+            # a jump in the command. Taken only while the robot is not commanded.
+            others = [n for n in names if n not in DYNAMIC]
+            raise ValueError(f'{", ".join(others)}: taken only while the controller does not '
+                             'command the robot (~/enable false, or deactivated when '
+                             'managed), since the loop then starts again from zero; the '
+                             f'ones applied under way: {", ".join(DYNAMIC)}')
         self._build()
-        self.get_logger().info(f'parameters {names} applied: gains and observer reset')
+        self.get_logger().info(f'parameters {names} applied while not commanding: gains and '
+                               'observer start from zero')
 
     # -- inputs --------------------------------------------------------------------------
     def _on_path(self, msg, path):
