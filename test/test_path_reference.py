@@ -3,8 +3,8 @@
 import math
 
 from btsmc_ros.core.params import load_preset, ParameterError
-from btsmc_ros.core.path_reference import (load_waypoints, PathReference, rounded_polyline,
-                                          TimedPathReference)
+from btsmc_ros.core.path_reference import (load_waypoints, PathReference,
+                                           rounded_polyline, TimedPathReference)
 from btsmc_ros.core.simulation import simulate
 from btsmc_ros.zoo import ALL
 import numpy as np

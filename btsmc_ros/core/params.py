@@ -214,8 +214,8 @@ SPECS = {p.name: p for p in [
     _p('reference.goal_hold', 'str', "path: at the goal, stop (zero), along (the law's "
        'speed along the heading, no turning: holds the goal against a load along it, as a '
        'P wheel servo on a slope) or heading (along, and the heading held against a yaw '
-       "moment: the path's goal heading, else the direction of its last leg)", choices=('stop', 'along', 'heading'),
-       default='stop'),
+       "moment: the path's goal heading, else the direction of its last leg)",
+       choices=('stop', 'along', 'heading'), default='stop'),
     _p('reference.goal_heading_tolerance', 'float', 'path: where the last pose sets a '
        'heading, the robot turns in place to it within this (rad)', POS, math.pi,
        default=0.1),
