@@ -11,7 +11,7 @@ import signal
 import sys
 import time
 
-from btsmc_ros.nodes.recorder import message_class
+from btsmc_ros.nodes.msg_types import message_class
 import rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions

@@ -137,7 +137,7 @@ def _replay(bag, tmp_path, extra=()):
 @pytest.mark.dds
 @pytest.mark.parametrize('bag', _folders(), ids=_name)
 def test_replay_delivers_every_message(bag, tmp_path):
-    from btsmc_ros.nodes.recorder import message_class
+    from btsmc_ros.nodes.msg_types import message_class
     from rclpy.serialization import deserialize_message
     rd = open_bag(bag)
     services = [n for n, t in rd.topics.items() if t.service_event and t.count]

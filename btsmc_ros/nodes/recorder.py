@@ -13,13 +13,13 @@ middleware reports lost are counted, logged and written to metadata custom_data
 """
 
 import datetime
-import importlib
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .common import BtsmcNode, run, STEADY
+from .msg_types import message_class
 from .wire import header_stamp_ns
 from .. import topics
 from ..bags.writer import BagWriter, qos_dict, typestore
@@ -31,27 +31,6 @@ def has_header(msgtype):
     """Return True when the type's first field is a std_msgs/Header."""
     fields = typestore().fielddefs.get(msgtype, ((), ()))[1]
     return bool(fields) and fields[0][0] == 'header' and 'std_msgs/msg/Header' in str(fields[0])
-
-
-def message_class(msgtype, missing_ok=False):
-    """
-    Import the Python class of a type name like 'nav_msgs/msg/Odometry'.
-
-    A service event type 'pkg/srv/Name_Event' is the Event class of the service. With
-    missing_ok, a type whose package is not installed gives None instead of ImportError.
-    """
-    try:
-        pkg, kind, name = msgtype.split('/')
-        module = importlib.import_module(f'{pkg}.{kind}')
-        if hasattr(module, name):
-            return getattr(module, name)
-        if kind == 'srv' and name.endswith('_Event'):
-            return getattr(module, name[:-len('_Event')]).Event
-        raise ImportError(f'{msgtype}: no such type in {pkg}.{kind}')
-    except (ImportError, ValueError, AttributeError):
-        if missing_ok:
-            return None
-        raise
 
 
 class Recorder(BtsmcNode):

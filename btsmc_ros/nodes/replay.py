@@ -25,7 +25,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from .common import BtsmcNode, run
 from .convert import ns_to_stamp
-from .recorder import message_class
+from .msg_types import message_class
 from ..bags.reader import BagError, open_bag
 from ..core.params import ParameterError
 

@@ -20,7 +20,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import serialize_message
 
 from .common import BtsmcNode, LATCHED_QOS, run, STEADY
-from .recorder import message_class
+from .msg_types import message_class
 from .. import topics
 from ..bags.writer import typestore
 from ..core.controller import STATE_FIELDS
