@@ -40,6 +40,7 @@ def connect(port, timeout=30.0):
 
 def test_viewer_serves_odometry_as_published(tmp_path):
     from nav_msgs.msg import Odometry, Path
+    from btsmc_ros.bags.writer import typestore
     from rclpy.serialization import deserialize_message
     port = free_port()
     params = tmp_path / 'view.yaml'
@@ -51,7 +52,7 @@ def test_viewer_serves_odometry_as_published(tmp_path):
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                            start_new_session=True)
     got, channels, server, ops = [], {}, None, []
-    ref_path = None
+    ref_path, tfs = None, []
     t_start = time.monotonic()
     try:
         with connect(port) as ws:
@@ -60,7 +61,8 @@ def test_viewer_serves_odometry_as_published(tmp_path):
             sub = None
             seen = None
             while time.monotonic() < end and (
-                    len(got) < 100 or ref_path is None or len(ref_path.poses) < 5):
+                    len(got) < 100 or ref_path is None or len(ref_path.poses) < 5
+                    or len(tfs) < 50):
                 # Subscribe a moment after the advertisement: a subscription that arrives
                 # with it can reach the SDK's server before the channel does ("attempted to
                 # subscribe to unknown channel"), as a client clicking in the app never does.
@@ -68,7 +70,8 @@ def test_viewer_serves_odometry_as_published(tmp_path):
                     sub = 7
                     ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
                         {'id': sub, 'channelId': channels['/odom']['id']},
-                        {'id': 8, 'channelId': channels['/viewer/reference']['id']}]}))
+                        {'id': 8, 'channelId': channels['/viewer/reference']['id']},
+                        {'id': 9, 'channelId': channels['/viewer/tf']['id']}]}))
                 try:
                     frame = ws.recv(timeout=0.2)
                 except TimeoutError:
@@ -89,9 +92,12 @@ def test_viewer_serves_odometry_as_published(tmp_path):
                             seen = time.monotonic()
                 elif frame[0] == 0x01:  # messageData: subscription id, log time, payload
                     sid, _ = struct.unpack_from('<IQ', frame, 1)
-                    assert sid in (sub, 8)
+                    assert sid in (sub, 8, 9)
                     if sid == 8:
                         ref_path = deserialize_message(frame[13:], Path)
+                    elif sid == 9:
+                        tfs.append(typestore().deserialize_cdr(frame[13:],
+                                                               'tf2_msgs/msg/TFMessage'))
                     else:
                         got.append(deserialize_message(frame[13:], Odometry))
     finally:
@@ -107,6 +113,19 @@ def test_viewer_serves_odometry_as_published(tmp_path):
     assert ref_path.header.frame_id == 'odom'
     xy = [(p.pose.position.x, p.pose.position.y) for p in ref_path.poses]
     assert len(set(xy)) >= 5 and all(abs(x) < 10 and abs(y) < 10 for x, y in xy)
+    # odom -> base_link for the 3D panel, at the odometry's stamps and poses.
+    assert channels['/viewer/tf']['schemaName'] == 'tf2_msgs/msg/TFMessage'
+    by_stamp = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in got}
+    matched = 0
+    for tf in tfs:
+        (tr,) = tf.transforms
+        assert (tr.header.frame_id, tr.child_frame_id) == ('odom', 'base_link')
+        m = by_stamp.get((tr.header.stamp.sec, tr.header.stamp.nanosec))
+        if m is not None:
+            matched += 1
+            assert (tr.transform.translation.x, tr.transform.rotation.z) == (
+                m.pose.pose.position.x, m.pose.pose.orientation.z)
+    assert matched >= 20, (len(tfs), matched)
     (tmp_path / 'ops.json').write_text(json.dumps(ops))
     assert len(got) >= 100, ops
     # The bytes served decode to the odometry that was published, as the recorder got it.

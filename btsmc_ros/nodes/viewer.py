@@ -7,7 +7,10 @@ its ros2msg schema; messages are forwarded as the CDR bytes received, never deco
 adds ``/viewer/trajectory`` (nav_msgs/Path: the robot's path so far, from odom) and
 ``/viewer/reference`` (the reference points the controller tracked, from controller_state:
 there whether the reference runs in its own node or inside the controller), beside
-``reference_path`` (the reference node's path, forwarded). The server listens on viewer.host
+``reference_path`` (the reference node's path, forwarded), and ``/viewer/tf``
+(tf2_msgs/TFMessage: odom -> the odometry's child frame, from each odometry sample), since
+tf2_msgs is not among the PyPI wheels and sim_robot publishes no /tf; Foxglove's 3D panel
+takes transforms from any topic of that type. The server listens on viewer.host
 (127.0.0.1 unless you choose otherwise: opening it to the network is your decision) and
 viewer.port. Open it in the Foxglove app: "Open connection", Foxglove WebSocket,
 ``ws://localhost:8765``, and import the layout ``config/foxglove_layout.json``.
@@ -28,10 +31,27 @@ from ..core.params import ParameterError
 
 TRAJECTORY = '/viewer/trajectory'
 REFERENCE = '/viewer/reference'
+TF = '/viewer/tf'
 XD, YD = STATE_FIELDS.index('xd'), STATE_FIELDS.index('yd')
 VIEW_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.VOLATILE)
+
+
+def odom_transform(odom):
+    """CDR bytes of a tf2_msgs/TFMessage: the odometry's frame to its child, at its pose."""
+    t = typestore().types
+    h, pose = odom.header, odom.pose.pose
+    p, q = pose.position, pose.orientation
+    msg = t['tf2_msgs/msg/TFMessage'](transforms=[t['geometry_msgs/msg/TransformStamped'](
+        header=t['std_msgs/msg/Header'](
+            stamp=t['builtin_interfaces/msg/Time'](sec=h.stamp.sec, nanosec=h.stamp.nanosec),
+            frame_id=h.frame_id),
+        child_frame_id=odom.child_frame_id or 'base_link',
+        transform=t['geometry_msgs/msg/Transform'](
+            translation=t['geometry_msgs/msg/Vector3'](x=p.x, y=p.y, z=p.z),
+            rotation=t['geometry_msgs/msg/Quaternion'](x=q.x, y=q.y, z=q.z, w=q.w)))])
+    return bytes(typestore().serialize_cdr(msg, 'tf2_msgs/msg/TFMessage'))
 
 
 class Viewer(BtsmcNode):
@@ -62,6 +82,7 @@ class Viewer(BtsmcNode):
         self.reference = Path()
         self.reference.header.frame_id = 'odom'
         self.ref_channel = self._channel(REFERENCE, 'nav_msgs/msg/Path')
+        self.tf_channel = self._channel(TF, 'tf2_msgs/msg/TFMessage')
         self.wanted = [self.resolve_topic_name(t) for t in self.p['viewer.topics'] if t]
         # The package's own topics have their channels from start-up, so a client that
         # connects first and subscribes at once (the Foxglove app with a layout loaded)
@@ -140,6 +161,7 @@ class Viewer(BtsmcNode):
             del self.trajectory.poses[:len(self.trajectory.poses) - keep]
         self.trajectory.header.stamp = m.header.stamp
         self.trajectory.header.frame_id = m.header.frame_id
+        self.tf_channel.log(odom_transform(m), log_time=self.get_clock().now().nanoseconds)
 
     def _grow_reference(self, raw):
         import math
