@@ -78,8 +78,9 @@ class PlanInput:
             return
         self.goal = reached
         self.goal_pub.publish(Bool(data=reached))
-        held = ('holding it along the heading' if self.p['reference.goal_hold'] == 'along'
-                else 'at rest, publishing zero')
+        held = {'along': 'holding it along the heading',
+                'heading': 'holding it along the last leg, and its heading'}.get(
+                    self.p['reference.goal_hold'], 'at rest, publishing zero')
         self.node.get_logger().info(f'goal reached: {held}' if reached
                                     else 'pushed off the goal: driving back to it')
 
