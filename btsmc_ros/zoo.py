@@ -660,7 +660,7 @@ def markdown_identified_tracking(records):
                 picks.append(min(ok, key=lambda r: r[0]))
             for ratio, rate, ref, d, a, hand in picks:
                 cells.append(f'{ratio:.2f} ({ref}/{d}/{int(rate)} Hz: '
-                             f'{1e3 * hand["worst_m"]:.1f} / {1e3 * a["worst_m"]:.1f} mm)')
+                             f'{1e3 * a["worst_m"]:.1f} / {1e3 * hand["worst_m"]:.1f} mm)')
             cells.append(f'{float(np.median(ratios)):.2f}')
         out.append(f'| {e} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(out), {k: tuple(v) for k, v in counts.items()}
