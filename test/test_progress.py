@@ -77,5 +77,6 @@ def test_lagging_is_reported():
         q = q + 0.02 * np.array([st.v * np.cos(q[2]), st.v * np.sin(q[2]), st.omega])
     level, message = loop.status()
     assert level >= WARN and 'behind schedule' in message and 'limits' in message
-    vals = loop.diagnostic_values()
+    from btsmc_ros.nodes.loop_report import diagnostic_values
+    vals = diagnostic_values(loop)
     assert float(vals['progress_rate']) < 0.7 and vals['progress_slowed_by'] == 'limits'

@@ -101,11 +101,16 @@ def make_loop_settings(p):
     return LoopSettings(
         expected_rate=p['expected_rate'], observer_max_tau=p['observer.max_tau'],
         use_estimate=p['control.state'] == 'estimate', blend=p['control.blend'],
-        heading_blend=p['control.heading_blend'], goal_hold=p['reference.goal_hold'],
-        goal_tolerance=p['reference.goal_tolerance'],
-        goal_heading_tolerance=p['reference.goal_heading_tolerance'],
-        align_angle=p['reference.align_angle'], jump_action=p['odom_jump.action'],
+        heading_blend=p['control.heading_blend'], jump_action=p['odom_jump.action'],
         eps=p['gain.eps'], warn_lag=p['progress.warn_lag'])
+
+
+def make_goal_settings(p):
+    """Build a path goal's settings (goal.GoalSettings) from reference.goal_* parameters."""
+    from .goal import GoalSettings
+    return GoalSettings(hold=p['reference.goal_hold'], tolerance=p['reference.goal_tolerance'],
+                        heading_tolerance=p['reference.goal_heading_tolerance'],
+                        align_angle=p['reference.align_angle'])
 
 
 def make_tracking_loop(p):
@@ -147,6 +152,7 @@ def apply_dynamic(loop, p):
     h.band_time, h.limited_share = p['diagnostics.band_time'], p['diagnostics.limited_share']
     h.error_limit = p['diagnostics.error_limit']
     loop.cfg = make_loop_settings(p)  # settings only, no state
+    loop.goal.cfg = make_goal_settings(p)
     loop.watch.frame_id = p['frame_id']
     loop.watch.timeout_ns = int(p['odom_timeout'] * 1e9)
     loop.anchor.distance, loop.anchor.angle = p['odom_jump.distance'], p['odom_jump.angle']

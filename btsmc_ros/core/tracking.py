@@ -29,22 +29,14 @@ import math
 import numpy as np
 
 from . import factory
-from .barrier_gain import PHASE_NAMES
+from .goal import ALIGNING, GOAL, GoalKeeper, TURNING
 from .health import ERROR, OK, WARN
 from .law import TrackingLaw
-from .model import wrap
 from .observer import NullObserver
 from .pose_jump import moved
 from .references import ReferenceSample
 
-TURNING = 'turning to the goal heading'
-ALIGNING = 'turning to the path'
-TURN_GAIN = 2.0  # 1/s: heading error to turn rate at the goal
-HOLD_GAIN = 2.0  # 1/s: heading drift to turn rate while a goal is held with its heading
-HOLD_GAIN_I = 2.0  # 1/s^2: ... and its integral (zeta 0.71, w_n 1.4 rad/s)
-HOLD_DEADBAND = 0.005  # rad of drift left alone there (2.5x the odometry's 2 mrad noise)
 LATE = 'late sample dropped'
-GOAL = 'goal reached'  # zero sent, or with reference.goal_hold along, the law's speed
 COUNTERS = ('pose_jumps', 'nonfinite_cmd', 'observer_restarts', 'disabled_steps', 'steps')
 
 
@@ -75,10 +67,6 @@ class LoopSettings:
     use_estimate: bool  # the law on the observer's estimate, not the pose
     blend: float  # ... how much of it, position
     heading_blend: float  # ... and heading
-    goal_hold: str  # stop | along | heading
-    goal_tolerance: float  # m
-    goal_heading_tolerance: float  # rad
-    align_angle: float  # rad: turn in place to a path's first heading past it
     jump_action: str  # reanchor | stop
     eps: float  # m: the band /diagnostics reports |s| against
     warn_lag: float  # s behind schedule that gives a WARN
@@ -132,12 +120,8 @@ class TrackingLoop:
         # Constant for the loop's life: the cap health compares each gain with.
         self.gain_cap = min((g.K_max for g in self.ctl.gains), default=math.inf)
         self.events = []  # (health level, text) to log, since the caller last looked
-        self.goal_reached = False
-        self.hold_heading = 0.0
-        self.hold_integral = 0.0  # rad s
-        # A path's first heading, until turned to (or not needed): see _aligning.
-        self.align = self.ref.start_heading
-        self.aligning = False
+        self.goal = GoalKeeper(factory.make_goal_settings(p), self.ctl.limits)
+        self.goal.follow(self.ref)
 
     # -- state -----------------------------------------------------------------------------
     def clean_start(self, why, restart_reference=False):
@@ -320,10 +304,16 @@ class TrackingLoop:
         if ref is None and self.ref.empty:
             self.stopped()
             return Step(0.0, 0.0, 'waiting for a path', f_hat=f_hat)
-        if ref is None and self.align is not None:
-            turn = self._aligning(t, q, tau, f_hat)
+        if ref is None:
+            turn = self.goal.alignment(q[2], tau, (self.ctl.v_prev, self.ctl.omega_prev))
             if turn is not None:
-                return turn
+                # Turning in place to a new path's first heading: its time stands still.
+                self.ctl.hold(*turn)
+                self.model.send(turn)
+                self.origin = t
+                if self.progress is not None:
+                    self.progress.reset()
+                return Step(*turn, ALIGNING, None, f_hat, self.ref.sample(0.0))
         horizon = self.model.delay
         q_ctl = q
         if self.use_estimate and self.obs.samples > 1:
@@ -337,13 +327,15 @@ class TrackingLoop:
         out = self.ctl.compute(q_pred, r, f_hat, tau)
         # The goal from the loop's own path, also when a reference node publishes the same
         # path's samples (both follow plan).
-        goal = self._at_goal(t, q, tau, sent[1])
+        goal = self.goal.check(self.ref, self.elapsed(t), q, tau, sent[1])
+        if self.goal.left:
+            self.ctl.reset()  # driven back from rest, with fresh gains
         if goal == 'reached':
-            if cfg.goal_hold in ('along', 'heading') and math.isfinite(out.v):
+            if self.goal.cfg.hold in ('along', 'heading') and math.isfinite(out.v):
                 # Hold along the heading with the law's own speed (its integral and the
                 # learned load included); 'along' does not turn at all, 'heading' also
-                # holds the goal's heading (see _hold_turn).
-                w = self._hold_turn(q[2], tau) if cfg.goal_hold == 'heading' else 0.0
+                # holds the goal's heading (goal.GoalKeeper.hold_turn).
+                w = self.goal.hold_turn(q[2], tau)
                 v, omega, _ = self.ctl.limits.apply(out.v, w, *sent, tau)
                 self.ctl.hold(v, omega)
                 self.model.send((v, omega))
@@ -351,7 +343,8 @@ class TrackingLoop:
             self.stopped()
             return Step(0.0, 0.0, GOAL, out, f_hat, r, now)
         if goal == 'turning':
-            v, omega = self._turn(self.ref.goal_heading - q[2], tau, sent)
+            v, omega = self.goal.turn(self.ref.goal_heading - q[2], tau, sent)
+            self.ctl.hold(v, omega)
             self.model.send((v, omega))
             return Step(v, omega, TURNING, out, f_hat, r, now)
         if not (math.isfinite(out.v) and math.isfinite(out.omega)):
@@ -363,6 +356,11 @@ class TrackingLoop:
         self.counts['steps'] += 1
         self.health.update(t, out.s, out.held_back, out.K, self.gain_cap)
         return Step(out.v, out.omega, 'ok', out, f_hat, r, now)
+
+    @property
+    def goal_reached(self):
+        """Tell whether a path's goal is reached (and held)."""
+        return self.goal.reached
 
     def elapsed(self, t):
         """Return the trajectory's own time at clock time t (s): progress's, or the clock's."""
@@ -433,103 +431,6 @@ class TrackingLoop:
         self.events.append((ERROR, f'{self.jump_stopped} ({context})'))
         return self._refuse(self.jump_stopped, None)
 
-    def _at_goal(self, t, q, tau, omega_sent):
-        """
-        Return where the robot is with a path's goal: None, 'turning' or 'reached'.
-
-        The goal is reached once the profile is over, the robot within goal_tolerance of
-        it and, where the path sets a goal heading, within goal_heading_tolerance of that
-        (before: 'turning' in place to it, until the turn can stop within one sample's
-        angular deceleration). At the goal the loop sends zero. A robot pushed off by more
-        than twice a tolerance is driven back and stopped again.
-        """
-        goal = self.ref.goal
-        if goal is None:
-            return None
-        dist = math.hypot(q[0] - goal[0], q[1] - goal[1])
-        tol = self.cfg.goal_tolerance
-        heading = self.ref.goal_heading
-        err = 0.0 if heading is None else wrap(q[2] - heading)
-        if self.goal_reached and (dist > 2.0 * tol or
-                                  abs(err) > 2.0 * self.cfg.goal_heading_tolerance):
-            self.goal_reached = False
-            self.ctl.reset()  # from rest, with fresh gains
-        if not self.goal_reached and self.elapsed(t) >= self.ref.duration and dist <= tol:
-            if heading is None or self._turned(err, omega_sent, tau):
-                self.goal_reached = True
-                # Held at the goal (goal_hold heading): the path's goal heading, else the
-                # direction it arrives in, so that a load along the last leg stays along
-                # the wheels; the robot's own heading only where a reference has neither.
-                self.hold_heading = next(
-                    (h for h in (heading, self.ref.end_heading) if h is not None), q[2])
-                self.hold_integral = 0.0
-            else:
-                return 'turning'
-        return 'reached' if self.goal_reached else None
-
-    def _hold_turn(self, heading, tau):
-        """
-        Turn rate (rad/s) that holds the goal's heading while the goal is held.
-
-        A load with a yaw moment (a wet tyre) turns a robot on P wheel servos slowly away
-        from the goal's heading, and a push along the last leg then slides it sideways
-        out of the goal. A PI loop on the heading takes the moment (a P loop alone leaves
-        the servo's give-way, measured 0.06 rad); its integral stops where the limits hold
-        the turn back, and a deadband of a few times the odometry's heading noise keeps it
-        from answering noise.
-        """
-        drift = wrap(heading - self.hold_heading)
-        err = 0.0 if abs(drift) <= HOLD_DEADBAND else drift - math.copysign(HOLD_DEADBAND, drift)
-        w = -(HOLD_GAIN * err + HOLD_GAIN_I * self.hold_integral)
-        lim = self.ctl.limits
-        if lim.omega_max <= 0.0 or abs(w) < lim.omega_max:
-            self.hold_integral += err * tau
-        return w
-
-    def _turned(self, err, omega_sent, tau):
-        """Tell whether a turn in place is done: within the heading tolerance, able to stop."""
-        alpha = self.ctl.limits.alpha_max
-        return abs(err) <= self.cfg.goal_heading_tolerance and (
-            alpha <= 0.0 or abs(omega_sent) <= alpha * tau)
-
-    def _aligning(self, t, q, tau, f_hat):
-        """
-        Turn in place to a new path's first heading when it is far from the robot's.
-
-        As Nav2's rotate-to-heading: a path that starts more than reference.align_angle
-        away from where a (slow) robot faces is turned to first, within the goal heading
-        tolerance; its time starts once aligned. Returns the turning Step, or None.
-        """
-        err = wrap(self.align - q[2])
-        sent = (self.ctl.v_prev, self.ctl.omega_prev)
-        if not self.aligning:
-            if abs(err) <= self.cfg.align_angle or abs(sent[0]) > 0.05:
-                self.align = None  # close enough, or under way: the law follows it
-                return None
-            self.aligning = True
-        elif self._turned(err, sent[1], tau):
-            self.align, self.aligning = None, False
-            return None
-        v, omega = self._turn(err, tau, sent)
-        self.model.send((v, omega))
-        self.origin = t  # the path's time stands still while turning
-        if self.progress is not None:
-            self.progress.reset()
-        return Step(v, omega, ALIGNING, None, f_hat, self.ref.sample(0.0))
-
-    def _turn(self, err, tau, sent):
-        """Turn in place by the heading error err (rad) within the limits: (v, omega)."""
-        err = wrap(err)
-        lim = self.ctl.limits
-        # Proportional near the heading, and never faster than stops on it within the
-        # angular acceleration limit: |omega| <= sqrt(2 alpha_max |err|).
-        w = TURN_GAIN * abs(err)
-        if lim.alpha_max > 0.0:
-            w = min(w, math.sqrt(2.0 * lim.alpha_max * abs(err)))
-        v, omega, _ = lim.apply(0.0, math.copysign(w, err), *sent, tau)
-        self.ctl.hold(v, omega)
-        return v, omega
-
     def set_reference(self, reference, t=None):
         """
         Follow a new reference (a path) from time t (s; None: the next sample).
@@ -545,60 +446,9 @@ class TrackingLoop:
         self.origin = t
         if self.progress is not None:
             self.progress.reset()
-        self.goal_reached = False
-        self.align = reference.start_heading
-        self.aligning = False
+        self.goal.follow(reference)
 
-    def state_row(self, t, step):
-        """
-        Return the controller_state row (controller.STATE_FIELDS) of a Step at time t (s).
-
-        The law's fields are NaN where it did not run (turning to a new path). xd, yd are
-        the reference at the sample's own time (not the predicted one the law tracked),
-        in the odometry frame as it is now, so that a recording pairs odometry and
-        reference at the same stamp.
-        """
-        out, r = step.out, step.now or step.ref
-        if out is None:
-            law = [math.nan] * 11
-            clipped = math.nan
-        else:
-            law = [*out.s, out.theta_d, out.thetad_dot, *out.K, *out.phase]
-            clipped = float(out.clipped)
-        pos = self.anchor.out_of(r.pos)
-        return [t, *law, step.v, step.omega, *step.f_hat, pos[0], pos[1], clipped]
-
-    # -- what an operator reads ----------------------------------------------------------
-    def diagnostic_values(self, q=None, out=None):
-        """
-        Key-values for /diagnostics: counters, gains and phases, health, path progress.
-
-        ``q`` (3,) the last odometry pose, for the path's cross-track error; ``out`` the
-        last ControlOutput, for the per-channel phase, gain and |s|/eps.
-        """
-        ctl, h = self.ctl, self.health
-        vals = {k: str(v) for k, v in self.watch.counts.items()}
-        vals.update({f'loop_{k}': str(v) for k, v in self.counts.items()})
-        vals.update(gain_caps=str(ctl.gain_caps), barrier_exits=str(ctl.barrier_exits),
-                    velocity_clips=str(ctl.clips), position_error_m=f'{h.position_error:.4f}',
-                    limited_share_1s=f'{h.share:.2f}', tracking=h.message)
-        if hasattr(self.ref, 'progress') and q is not None:
-            t = 0.0 if self.origin is None or self.last_t is None else self.elapsed(self.last_t)
-            along, to_go = self.ref.progress(t)
-            vals.update(path_along_m=f'{along:.3f}', path_to_go_m=f'{to_go:.3f}',
-                        path_cross_track_m=f'{self.ref.cross_track(q):.4f}',
-                        goal_reached=str(self.goal_reached))
-        if self.progress is not None:
-            pg = self.progress
-            vals.update(progress_rate=f'{pg.r:.3f}', progress_lag_s=f'{pg.lag:.2f}',
-                        progress_slowed_by=pg.why or 'nothing')
-        if out is not None:
-            for i, ch in enumerate(('x', 'y', 'theta')):
-                vals[f'phase_{ch}'] = PHASE_NAMES[int(out.phase[i])]
-                vals[f'K_{ch}'] = f'{out.K[i]:.4g}'
-                vals[f's_over_eps_{ch}'] = f'{abs(out.s[i]) / self.cfg.eps:.3f}'
-        return vals
-
+    # -- what an operator reads (formatted for /diagnostics in nodes/loop_report.py) -----
     def status(self):
         """Return (level, message) of a running loop: health.OK/WARN/ERROR and why."""
         if self.jump_stopped is not None:

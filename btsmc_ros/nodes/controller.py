@@ -39,6 +39,7 @@ from std_srvs.srv import SetBool, Trigger
 from .common import BtsmcNode, log_at, PUBLISH_QOS, run
 from .control_inputs import ControlInputs
 from .convert import cmd_vel, cmd_vel_type, odom_state, reference_sample
+from .loop_report import diagnostic_values, state_row
 from .plan_input import PlanInput
 from .. import topics
 from ..core.controller import STATE_FIELDS
@@ -288,7 +289,7 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
             log_at(self.get_logger(), h.level, f'tracking {LEVEL_NAMES[h.level]}: {h.message}'
                    if h.level else 'tracking OK again')
         if self.p['publish_state'] and self.active:
-            self.state_msg.data = [float(x) for x in self.loop.state_row(t_ns * 1e-9, step)]
+            self.state_msg.data = [float(x) for x in state_row(self.loop, t_ns * 1e-9, step)]
             self.state_pub.publish(self.state_msg)
 
     def _publish_cmd(self, v, omega, t_ns):
@@ -343,7 +344,7 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
         vals.update(self.stats.values(self.get_clock().now().nanoseconds))
         vals.update(enabled=str(self.enabled), **self.inputs.sources())
         q = None if self.odom_msg is None else odom_state(self.odom_msg)
-        vals.update(self.loop.diagnostic_values(q, self.out))
+        vals.update(diagnostic_values(self.loop, q, self.out))
         watch = self.loop.watch
         if not self.active:
             return DiagnosticStatus.OK, 'inactive (lifecycle): no commands', vals

@@ -1,0 +1,154 @@
+"""
+A path's goal and its turns in place: reached, held, turned to; a new path's first heading.
+
+The law tracks positions: at rest its heading is free, so what a robot does at a path's
+ends is decided here, outside the law (docs/method.md, section 6a). The tracking loop asks
+`GoalKeeper` each sample and sends what it returns through the law's limits.
+"""
+
+from dataclasses import dataclass
+import math
+
+from .model import wrap
+
+TURNING = 'turning to the goal heading'
+ALIGNING = 'turning to the path'
+GOAL = 'goal reached'  # zero sent, or with reference.goal_hold along / heading, the law's speed
+TURN_GAIN = 2.0  # 1/s: heading error to turn rate at the goal
+HOLD_GAIN = 2.0  # 1/s: heading drift to turn rate while a goal is held with its heading
+HOLD_GAIN_I = 2.0  # 1/s^2: ... and its integral (zeta 0.71, w_n 1.4 rad/s)
+HOLD_DEADBAND = 0.005  # rad of drift left alone there (2.5x the odometry's 2 mrad noise)
+
+
+@dataclass
+class GoalSettings:
+    """What the goal keeper reads of the parameters (reference.goal_*, align_angle)."""
+
+    hold: str  # stop | along | heading
+    tolerance: float  # m
+    heading_tolerance: float  # rad
+    align_angle: float  # rad: turn in place to a path's first heading past it
+
+
+class GoalKeeper:
+    """
+    The goal of the reference being followed, and the turns in place at a path's ends.
+
+    Parameters
+    ----------
+    settings : GoalSettings
+    limits : limits.Limits
+        The law's limits (shared, changed in place at run time): every turn keeps within
+        them.
+
+    """
+
+    def __init__(self, settings, limits):
+        self.cfg = settings
+        self.limits = limits
+        self.reached = False
+        self.left = False  # the last check found the robot pushed off the goal
+        self.hold_heading = 0.0
+        self.hold_integral = 0.0  # rad s
+        self.align = None  # a path's first heading, until turned to (or not needed)
+        self.aligning = False
+
+    def follow(self, reference):
+        """Start on a new reference: no goal reached, its first heading still to check."""
+        self.reached = self.left = False
+        self.align = reference.start_heading
+        self.aligning = False
+
+    def check(self, ref, elapsed, q, tau, omega_sent):
+        """
+        Return where the robot is with ref's goal: None, 'turning' or 'reached'.
+
+        The goal is reached once the profile is over (elapsed, the reference's own time in
+        s, past its duration), the robot within the tolerance of it and, where the path
+        sets a goal heading, within the heading tolerance of that (before: 'turning' in
+        place to it, until the turn can stop within one sample's angular deceleration). A
+        robot pushed off by more than twice a tolerance has left it (``left`` is True
+        after that check): the law drives it back, from rest with fresh gains.
+        """
+        self.left = False
+        goal = ref.goal
+        if goal is None:
+            return None
+        dist = math.hypot(q[0] - goal[0], q[1] - goal[1])
+        tol = self.cfg.tolerance
+        heading = ref.goal_heading
+        err = 0.0 if heading is None else wrap(q[2] - heading)
+        if self.reached and (dist > 2.0 * tol or abs(err) > 2.0 * self.cfg.heading_tolerance):
+            self.reached, self.left = False, True
+        if not self.reached and elapsed >= ref.duration and dist <= tol:
+            if heading is None or self.turned(err, omega_sent, tau):
+                self.reached = True
+                # Held at the goal (hold heading): the path's goal heading, else the
+                # direction it arrives in, so that a load along the last leg stays along
+                # the wheels; the robot's own heading only where a reference has neither.
+                self.hold_heading = next(
+                    (h for h in (heading, ref.end_heading) if h is not None), q[2])
+                self.hold_integral = 0.0
+            else:
+                return 'turning'
+        return 'reached' if self.reached else None
+
+    def hold_turn(self, heading, tau):
+        """
+        Turn rate (rad/s) that holds the goal's heading while the goal is held.
+
+        A load with a yaw moment (a wet tyre) turns a robot on P wheel servos slowly away
+        from the goal's heading, and a push along the last leg then slides it sideways
+        out of the goal. A PI loop on the heading takes the moment (a P loop alone leaves
+        the servo's give-way, measured 0.06 rad); its integral stops where the limits hold
+        the turn back, and a deadband of a few times the odometry's heading noise keeps it
+        from answering noise. Zero unless settings.hold is 'heading'.
+        """
+        if self.cfg.hold != 'heading':
+            return 0.0
+        drift = wrap(heading - self.hold_heading)
+        err = 0.0 if abs(drift) <= HOLD_DEADBAND else drift - math.copysign(HOLD_DEADBAND, drift)
+        w = -(HOLD_GAIN * err + HOLD_GAIN_I * self.hold_integral)
+        if self.limits.omega_max <= 0.0 or abs(w) < self.limits.omega_max:
+            self.hold_integral += err * tau
+        return w
+
+    def turned(self, err, omega_sent, tau):
+        """Tell whether a turn in place is done: within the heading tolerance, able to stop."""
+        alpha = self.limits.alpha_max
+        return abs(err) <= self.cfg.heading_tolerance and (
+            alpha <= 0.0 or abs(omega_sent) <= alpha * tau)
+
+    def alignment(self, heading, tau, sent):
+        """
+        Turn in place to a new path's first heading when it is far from the robot's.
+
+        As Nav2's rotate-to-heading: a path that starts more than align_angle away from
+        where a (slow) robot faces is turned to first, within the heading tolerance.
+        heading is the robot's (rad), sent the last (v, omega). Returns the turn's
+        (v, omega), or None once aligned or when no turn is needed.
+        """
+        if self.align is None:
+            return None
+        err = wrap(self.align - heading)
+        if not self.aligning:
+            if abs(err) <= self.cfg.align_angle or abs(sent[0]) > 0.05:
+                self.align = None  # close enough, or under way: the law follows it
+                return None
+            self.aligning = True
+        elif self.turned(err, sent[1], tau):
+            self.align, self.aligning = None, False
+            return None
+        return self.turn(err, tau, sent)
+
+    def turn(self, err, tau, sent):
+        """Turn in place by the heading error err (rad) within the limits: (v, omega)."""
+        err = wrap(err)
+        lim = self.limits
+        # Proportional near the heading, and never faster than stops on it within the
+        # angular acceleration limit: |omega| <= sqrt(2 alpha_max |err|).
+        w = TURN_GAIN * abs(err)
+        if lim.alpha_max > 0.0:
+            w = min(w, math.sqrt(2.0 * lim.alpha_max * abs(err)))
+        v, omega, _ = lim.apply(0.0, math.copysign(w, err), *sent, tau)
+        return v, omega

@@ -1,0 +1,96 @@
+"""The goal keeper on its own: reached, left, held with its heading, turns in place."""
+
+import math
+
+from btsmc_ros.core.goal import (GoalKeeper, GoalSettings, HOLD_DEADBAND, HOLD_GAIN,
+                                 HOLD_GAIN_I, TURN_GAIN)
+from btsmc_ros.core.limits import Limits
+from btsmc_ros.core.path_reference import PathReference
+import pytest
+
+
+def _keeper(hold='heading', omega_max=1.0, alpha_max=2.0):
+    limits = Limits(v_max=0.5, omega_max=omega_max, a_max=1.0, alpha_max=alpha_max)
+    return GoalKeeper(GoalSettings(hold=hold, tolerance=0.05, heading_tolerance=0.1,
+                                   align_angle=0.785), limits)
+
+
+L_PATH = [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]]
+
+
+def test_reached_after_the_profile_within_the_tolerance_and_left_beyond_twice_it():
+    ref = PathReference(L_PATH, speed=0.3)
+    g = _keeper()
+    g.follow(ref)
+    at_goal = (2.0, 1.97, 1.5)
+    # Within the tolerance before the profile has ended: not yet.
+    assert g.check(ref, ref.duration - 0.1, at_goal, 0.02, 0.0) is None and not g.reached
+    assert g.check(ref, ref.duration, at_goal, 0.02, 0.0) == 'reached'
+    # Held: the last leg's direction (+y), not the heading the robot arrived with.
+    assert g.hold_heading == pytest.approx(math.pi / 2, abs=1e-9)
+    # Between one and two tolerances off it stays reached; beyond, it has left.
+    assert g.check(ref, ref.duration + 1.0, (2.0, 2.08, 1.5), 0.02, 0.0) == 'reached'
+    assert not g.left
+    assert g.check(ref, ref.duration + 2.0, (2.0, 2.11, 1.5), 0.02, 0.0) is None
+    assert g.left and not g.reached
+    # A new reference starts with no goal reached.
+    g.check(ref, ref.duration + 3.0, at_goal, 0.02, 0.0)
+    g.follow(PathReference(L_PATH, speed=0.3))
+    assert not g.reached and not g.left
+
+
+def test_a_goal_heading_is_turned_to_before_the_goal_is_reached_and_then_held():
+    ref = PathReference(L_PATH, speed=0.3, goal_heading=math.pi)
+    g = _keeper()
+    g.follow(ref)
+    assert g.check(ref, ref.duration, (2.0, 2.0, 1.57), 0.02, 0.0) == 'turning'
+    # Within the heading tolerance but turning faster than one sample can stop: not yet.
+    assert g.check(ref, ref.duration, (2.0, 2.0, math.pi - 0.05), 0.02, 0.5) == 'turning'
+    assert g.check(ref, ref.duration, (2.0, 2.0, math.pi - 0.05), 0.02, 0.01) == 'reached'
+    assert g.hold_heading == pytest.approx(math.pi)
+
+
+def test_the_heading_hold_is_a_pi_loop_beyond_the_deadband():
+    g = _keeper()
+    g.hold_heading = 0.0
+    assert g.hold_turn(HOLD_DEADBAND * 0.9, 0.02) == 0.0 and g.hold_integral == 0.0
+    drift, tau = 0.05, 0.02
+    err = drift - HOLD_DEADBAND
+    assert g.hold_turn(drift, tau) == pytest.approx(-HOLD_GAIN * err)
+    assert g.hold_integral == pytest.approx(err * tau)
+    assert g.hold_turn(drift, tau) == pytest.approx(-(HOLD_GAIN * err + HOLD_GAIN_I * err * tau))
+    # At the turn-rate limit the integral is held (no wind-up).
+    g = _keeper(omega_max=0.05)
+    g.hold_turn(0.5, tau)
+    assert g.hold_integral == 0.0
+    # 'along' never turns.
+    g = _keeper(hold='along')
+    assert g.hold_turn(0.5, tau) == 0.0
+
+
+def test_turns_in_place_stop_on_the_heading_within_the_angular_deceleration():
+    g = _keeper(omega_max=10.0, alpha_max=1.0)
+    tau = 0.02
+    # Far off: no faster than stops on the heading, sqrt(2 alpha |e|) = 2 rad/s for 2 rad
+    # (proportional would be 4); sent at that rate already, so the rate limit is not what
+    # bounds it.
+    v, omega = g.turn(2.0, tau, (0.0, 2.0))
+    assert v == 0.0 and omega == pytest.approx(math.sqrt(2.0 * 1.0 * 2.0))
+    # Near: proportional, TURN_GAIN |e|; the other way round for a negative error.
+    v, omega = g.turn(-0.02, tau, (0.0, -0.04))
+    assert omega == pytest.approx(-TURN_GAIN * 0.02)
+
+
+def test_a_path_is_turned_to_first_only_from_rest_and_when_far_off():
+    ref = PathReference([[0.0, 0.0], [0.0, 2.0]], speed=0.3)  # starts along +y
+    g = _keeper()
+    g.follow(ref)
+    assert g.alignment(0.0, 0.02, (0.2, 0.0)) is None and g.align is None  # under way
+    g.follow(ref)
+    assert g.alignment(1.2, 0.02, (0.0, 0.0)) is None  # within align_angle of +y
+    g.follow(ref)
+    v, omega = g.alignment(0.0, 0.02, (0.0, 0.0))
+    assert g.aligning and v == 0.0 and omega > 0.0
+    # Done once within the heading tolerance and able to stop.
+    assert g.alignment(math.pi / 2 - 0.05, 0.02, (0.0, 0.01)) is None
+    assert not g.aligning and g.align is None
