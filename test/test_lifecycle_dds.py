@@ -81,7 +81,7 @@ def test_managed_controller_follows_the_lifecycle(procs):
         # Shutdown: zero, and the process ends by itself.
         transition(Transition.TRANSITION_ACTIVE_SHUTDOWN)
         ctl.wait(10.0)
-        assert ctl.returncode == 0
+        assert ctl.returncode == 0, procs.log('controller')[-3000:]
         spin(0.5)
         assert got[-1][1].twist.linear.x == 0.0
     finally:

@@ -219,8 +219,12 @@ def test_sim_robot_faults_over_dds(procs, tmp_path):
     # lockstep here, so a looser bound).
     assert faulty < 0.03
     # No stop on a reordered sample: the commands stay under way through the faults.
-    cmds = [m.twist.linear.x for _, _, m in msgs['/cmd_vel']]
-    assert sum(1 for v in cmds[100:] if v == 0.0) == 0
+    # The controller's last command is the zero it sends as it exits (stamped at the
+    # run's end, 16 s), not a stop under way.
+    stamped = [(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, m.twist.linear.x)
+               for _, _, m in msgs['/cmd_vel']]
+    under_way = [v for t, v in stamped[100:] if t < 15.9]
+    assert len(under_way) > 500 and sum(1 for v in under_way if v == 0.0) == 0
     # The observer node's estimate through the faults and the reset: a jump of about a
     # metre learned as a disturbance would be metres per second.
     est = msgs['/disturbance_estimate']

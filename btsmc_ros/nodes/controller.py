@@ -156,12 +156,16 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
         return self._transition('cleanup', self._cleanup)
 
     def on_shutdown(self, state):
-        """Zero if active, destroy what configure created, and end the process."""
+        """Zero if active, then end the process (run_nodes destroys the node)."""
         def work():
             if self.active:
                 self._publish_cmd(0.0, 0.0, self.get_clock().now().nanoseconds)
                 self.active = False
-            self._cleanup()
+                if self.loop is not None:
+                    self.loop.set_enabled(False)
+            # Nothing destroyed here: a callback already queued may still run before the
+            # process ends (it finds the node inactive), and the zero must outlive its
+            # publisher's acknowledgements, which run_nodes waits for at exit.
             self.done = True
         return self._transition('shutdown', work)
 
