@@ -1,8 +1,9 @@
 """
 The package's topic contract in one place: each topic's last name and its message type.
 
-Used by the recorder (what to subscribe before the graph shows a type), the viewer (the
-channels it opens at start-up), btsmc-report (what a bag must hold) and the controller's
+Used by the parameter defaults (what is recorded and shown), the recorder (what to
+subscribe before the graph shows a type), the viewer (the channels it opens at start-up),
+btsmc-report (what a bag must hold) and the controller's
 /diagnostics name that reports look for. No ROS import: offline tools use it too.
 """
 
@@ -25,6 +26,12 @@ TYPES = {
     'plan': 'nav_msgs/msg/Path',
     'goal_reached': 'std_msgs/msg/Bool',
 }
+# What the recorder records and the viewer shows unless bag.topics / viewer.topics say
+# otherwise (relative names follow the namespace).
+RECORDED = ('odom', 'cmd_vel', 'reference', 'reference_path', 'disturbance_estimate',
+            'disturbance', 'state_estimate', 'controller_state', '/diagnostics')
+VIEWED = ('odom', 'reference', 'reference_path', 'cmd_vel', 'controller_state', 'disturbance',
+          'disturbance_estimate', 'state_estimate', 'ground_truth', '/diagnostics')
 # Published once and kept for late readers (transient local).
 LATCHED = frozenset({'reference_path', 'plan', 'goal_reached'})
 # The controller's /diagnostics status is named '<node>: CONTROLLER_DIAGNOSTIC'.

@@ -47,3 +47,13 @@ def test_node_section_overrides_wildcard(tmp_path):
                  'controller:\n  ros__parameters:\n    gain:\n      F: 0.2\n')
     assert read_params_file(f)['gain.F'] == 0.1
     assert read_params_file(f, 'controller')['gain.F'] == 0.2
+
+
+def test_default_topic_lists_come_from_the_topic_table():
+    """What is recorded and shown by default are topics of the package's contract."""
+    from btsmc_ros import topics
+    p = load_preset('recommended')
+    assert p['bag.topics'] == list(topics.RECORDED)
+    assert p['viewer.topics'] == list(topics.VIEWED)
+    for name in topics.RECORDED + topics.VIEWED:
+        assert topics.type_of(name) is not None, name

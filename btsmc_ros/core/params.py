@@ -16,6 +16,7 @@ import sys
 import yaml
 
 from . import references
+from .. import topics
 
 
 class ParameterError(ValueError):
@@ -396,9 +397,7 @@ SPECS = {p.name: p for p in [
     _p('viewer.port', 'int', 'port of the Foxglove WebSocket server (0: any free port)', 0,
        65535, default=8765),
     _p('viewer.topics', 'str[]', 'topics shown live (relative names resolve in the namespace)',
-       default=['odom', 'reference', 'reference_path', 'cmd_vel', 'controller_state',
-                'disturbance', 'disturbance_estimate', 'state_estimate', 'ground_truth',
-                '/diagnostics']),
+       default=list(topics.VIEWED)),
     _p('viewer.trajectory_length', 'int', 'poses kept in /viewer/trajectory', 1, 1000000,
        default=20000),
     _p('replay.service_events', 'bool', 'also replay service-event topics (*/srv/*_Event)',
@@ -414,8 +413,7 @@ SPECS = {p.name: p for p in [
     _p('replay.exit_at_end', 'bool', 'exit after the last message (when not looping)',
        default=True),
     _p('bag.topics', 'str[]', 'topics to record (relative names follow the namespace)',
-       default=['odom', 'cmd_vel', 'reference', 'reference_path', 'disturbance_estimate',
-                'disturbance', 'state_estimate', 'controller_state', '/diagnostics']),
+       default=list(topics.RECORDED)),
 ]}
 
 
