@@ -291,6 +291,25 @@ def test_goal_held_along_the_heading_against_a_load_a_p_servo_gives_way_to():
     assert err['stop'] > 0.09 and err['along'] < 0.01, err
 
 
+def _held_at_the_pushed_goal(effect):
+    """
+    Run the zoo's pushed path on a robot, held along and with the heading: {hold: (q, e)}.
+
+    q (N, 3) the true poses and e (N,) the position error over the zoo's last 10 s.
+    """
+    from btsmc_ros import zoo
+    run = {'effect': effect, 'rate_hz': 50.0, 'reference': 'path', 'disturbance': 'push',
+           'controller': 'real_robot', 'seed': 0}
+    late = {}
+    for hold in ('along', 'heading'):
+        p = zoo.run_params(run)
+        p['reference.goal_hold'] = hold
+        res = simulate(p)
+        window = res.t >= zoo.DURATION - zoo.WINDOW
+        late[hold] = res.q[window], res.position_error[window]
+    return late
+
+
 def test_goal_held_keeps_its_heading_against_a_yaw_moment():
     """
     The zoo's gripping-tyre robot at the path's goal, pushed 40 N and 2 N m of yaw.
@@ -299,17 +318,9 @@ def test_goal_held_keeps_its_heading_against_a_yaw_moment():
     from the push (its P servos give way), which then slides it out; goal_hold heading holds
     the direction of the last leg (within the deadband, no turning for noise).
     """
-    from btsmc_ros import zoo
-    run = {'effect': 'all_grip', 'rate_hz': 50.0, 'reference': 'path', 'disturbance': 'push',
-           'controller': 'real_robot', 'seed': 0}
-    turned, err = {}, {}
-    for hold in ('along', 'heading'):
-        p = zoo.run_params(run)
-        p['reference.goal_hold'] = hold
-        res = simulate(p)
-        late = res.t >= zoo.DURATION - zoo.WINDOW
-        turned[hold] = np.ptp(np.unwrap(res.q[late, 2]))
-        err[hold] = res.position_error[late].max()
+    late = _held_at_the_pushed_goal('all_grip')
+    turned = {hold: np.ptp(np.unwrap(q[:, 2])) for hold, (q, _) in late.items()}
+    err = {hold: e.max() for hold, (_, e) in late.items()}
     # Measured: 0.67 against 0.0008 rad, 6.3 against 2.5 mm.
     assert turned['along'] > 0.05 and turned['heading'] < 0.02, turned
     assert err['heading'] < 0.5 * err['along'], err
@@ -324,17 +335,11 @@ def test_goal_held_with_its_heading_against_a_push_on_sliding_tyres():
     only, it ends about 0.1 m off (twice the tolerance, then driven back); with the
     heading held by the PI loop on the last leg's direction, within a few mm.
     """
-    from btsmc_ros import zoo
-    run = {'effect': 'all', 'rate_hz': 50.0, 'reference': 'path', 'disturbance': 'push',
-           'controller': 'real_robot', 'seed': 0}
-    err, heading = {}, {}
-    for hold in ('along', 'heading'):
-        p = zoo.run_params(run)
-        p['reference.goal_hold'] = hold
-        res = simulate(p)
-        late = res.t >= zoo.DURATION - zoo.WINDOW
-        err[hold] = res.position_error[late].max()
-        heading[hold] = np.abs(np.angle(np.exp(1j * (res.q[late, 2] - np.pi / 2)))).max()
+    from btsmc_ros.core.model import wrap_angle
+    late = _held_at_the_pushed_goal('all')
+    err = {hold: e.max() for hold, (_, e) in late.items()}
+    heading = {hold: np.abs(wrap_angle(q[:, 2] - np.pi / 2)).max()
+               for hold, (q, _) in late.items()}
     # Measured: 0.12 m and 0.0047 m; the last leg's direction held within 0.01 rad.
     assert err['along'] > 0.08 and err['heading'] < 0.01, err
     assert heading['heading'] < 0.02, heading

@@ -40,7 +40,8 @@ VIEW_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 
 def odom_transform(odom):
     """CDR bytes of a tf2_msgs/TFMessage: the odometry's frame to its child, at its pose."""
-    t = typestore().types
+    store = typestore()
+    t = store.types
     h, pose = odom.header, odom.pose.pose
     p, q = pose.position, pose.orientation
     msg = t['tf2_msgs/msg/TFMessage'](transforms=[t['geometry_msgs/msg/TransformStamped'](
@@ -51,7 +52,7 @@ def odom_transform(odom):
         transform=t['geometry_msgs/msg/Transform'](
             translation=t['geometry_msgs/msg/Vector3'](x=p.x, y=p.y, z=p.z),
             rotation=t['geometry_msgs/msg/Quaternion'](x=q.x, y=q.y, z=q.z, w=q.w)))])
-    return bytes(typestore().serialize_cdr(msg, 'tf2_msgs/msg/TFMessage'))
+    return bytes(store.serialize_cdr(msg, 'tf2_msgs/msg/TFMessage'))
 
 
 class Viewer(BtsmcNode):
