@@ -56,6 +56,7 @@ ALL = EFFECTS['all']
 STRESS = {
     'all_servo100': {**ALL, 'robot.servo_time_constant': 0.10},
     'all_servo150': {**ALL, 'robot.servo_time_constant': 0.15},
+    'all_servo250': {**ALL, 'robot.servo_time_constant': 0.25},
     'all_delay3': {**ALL, 'robot.delay': 3},
     'all_noise5mm': {**ALL, 'sim.odom_noise_std': [0.005, 0.005, 0.005]},
     'all_torque2': {**ALL, 'robot.torque_max': 2.0},
@@ -64,6 +65,7 @@ STRESS = {
 EFFECT_TEXT.update({
     'all_servo100': "'all' with a 100 ms servo time constant",
     'all_servo150': "'all' with a 150 ms servo time constant",
+    'all_servo250': "'all' with a 250 ms servo time constant (five times the preset's model)",
     'all_delay3': "'all' with 3 samples of delay (compensation still set for 1)",
     'all_noise5mm': "'all' with 5 mm, 5 mm, 0.005 rad odometry noise",
     'all_torque2': "'all' with a 2 N m wheel torque limit",
@@ -180,6 +182,8 @@ ABLATIONS = {
     'no_observer': ('diff_drive_robot', {'observer.type': 'none'}),
     'no_integral': ('diff_drive_robot', {'control.k_i': 0.0}),
     'no_progress': ('diff_drive_robot', {'progress.enable': False}),
+    # The servos' lag as configured only, not fitted while driving.
+    'no_fit_lag': ('diff_drive_robot', {'compensation.fit_lag': False}),
     # The goal held along the heading without holding the heading (the preset before).
     'hold_along': ('diff_drive_robot', {'reference.goal_hold': 'along'}),
     'no_switching': ('diff_drive_robot', {'gain.law': 'fixed', 'gain.K_a0': 1e-9}),

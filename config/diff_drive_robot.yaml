@@ -66,6 +66,8 @@
       delay: 0.02                # s from cmd_vel to the wheels (one 50 Hz sample)
       lag: 0.05                  # s, wheel servo time constant of v
       lag_omega: 0.05            # s, of omega (btsmc-identify measures both)
+      fit_lag: true              # and fit both while driving: a slower servo than these
+                                 # made the loop ring (docs/method.md 6.4)
     limits:                      # the robot's, not the paper's
       v_max: 0.5
       omega_max: 1.5

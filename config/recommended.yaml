@@ -50,6 +50,7 @@
       delay: 0.0            # s between cmd_vel and the wheels
       lag: 0.0              # time constant of v through the servos (s)
       lag_omega: -1.0       # of omega (s); negative: the same as lag
+      fit_lag: false        # fit both lags online from the odometry
     theta_d_rate:
       method: filter        # filter | levant | analytic | none
       time_constant: 0.02

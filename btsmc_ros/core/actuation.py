@@ -19,7 +19,8 @@ sample (no command sent for it) leaves the commands in flight where they were in
 and the interval after it is integrated over its true length.
 
 With delay 0 and lag 0 the model is the identity: the observer sees the previous
-command, as in the paper.
+command, as in the paper. With a :class:`~.lag_fit.LagFit` the lags are fitted while the
+robot drives (:meth:`CommandModel.learn`), starting from the configured ones.
 """
 
 import collections
@@ -27,6 +28,7 @@ import math
 
 import numpy as np
 
+from .lag_fit import LagFit
 from .model import wrap
 
 
@@ -42,10 +44,12 @@ class CommandModel:
         Time constant of v through the robot's servos (s); 0 = none.
     lag_omega : float or None
         Time constant of omega (s); None = the same as ``lag``.
+    fit : bool
+        Fit both lags online from the odometry (lag_fit.py), starting from these.
 
     """
 
-    def __init__(self, delay=0.0, lag=0.0, lag_omega=None):
+    def __init__(self, delay=0.0, lag=0.0, lag_omega=None, fit=False):
         lag_omega = lag if lag_omega is None else lag_omega
         if not delay >= 0.0:
             raise ValueError(f'delay must be >= 0 s, got {delay}')
@@ -54,6 +58,7 @@ class CommandModel:
         self.delay = float(delay)
         self.delay_ns = int(round(self.delay * 1e9))
         self.lag = np.array([float(lag), float(lag_omega)])
+        self.fit = LagFit(self.lag) if fit else None
         self.reset()
 
     def reset(self):
@@ -62,6 +67,9 @@ class CommandModel:
         self.acting = np.zeros(2)    # command acting now
         self.velocity = np.zeros(2)  # modelled (v, omega) now
         self.t_ns = None             # the time the model stands at
+        self.pieces = []             # (s, command) acting over the last interval
+        if self.fit is not None:
+            self.fit.restart()
 
     def _evolve(self, u_act, cmd, tau):
         """Return (velocity at the end, mean velocity) over tau with cmd held."""
@@ -96,15 +104,28 @@ class CommandModel:
         """
         if self.t_ns is None or t_ns <= self.t_ns:
             self.t_ns = t_ns if self.t_ns is None else self.t_ns
+            self.pieces = []
             return self.velocity.copy()
         total = (t_ns - self.t_ns) * 1e-9
         acc = np.zeros(2)
+        self.pieces = []
         for dt, cmd in self._segments(self.t_ns, t_ns, self.in_flight):
             self.velocity, mean = self._evolve(self.velocity, cmd, dt)
             acc += dt * mean
+            self.pieces.append((dt, cmd))
         self.acting = self._last_acting
         self.t_ns = t_ns
         return acc / total
+
+    def learn(self, measured):
+        """
+        Fit the lags to the odometry's motion over the interval advance() last integrated.
+
+        ``measured`` (2,): the distance along the heading (m) and the heading change (rad)
+        over it; None when it is not to be compared (a pose jump). No-op without a fit.
+        """
+        if self.fit is not None:
+            self.lag = self.fit.update(self.pieces, measured).copy()
 
     def send(self, u):
         """Record the command sent now (after the limits: what really went out)."""

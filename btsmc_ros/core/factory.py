@@ -38,7 +38,7 @@ def make_command_model(p):
     from .actuation import CommandModel
     lag_omega = p['compensation.lag_omega']
     return CommandModel(p['compensation.delay'], p['compensation.lag'],
-                        None if lag_omega < 0.0 else lag_omega)
+                        None if lag_omega < 0.0 else lag_omega, p['compensation.fit_lag'])
 
 
 def make_limits(p):

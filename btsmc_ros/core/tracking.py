@@ -31,6 +31,7 @@ import numpy as np
 from . import factory
 from .goal import ALIGNING, GOAL, GoalKeeper, TURNING
 from .health import ERROR, OK, WARN
+from .lag_fit import travelled
 from .law import TrackingLaw
 from .observer import NullObserver
 from .pose_jump import moved
@@ -122,6 +123,7 @@ class TrackingLoop:
         self.events = []  # (health level, text) to log, since the caller last looked
         self.goal = GoalKeeper(factory.make_goal_settings(p), self.ctl.limits)
         self.goal.follow(self.ref)
+        self.lag_said = np.maximum(self.model.lag.copy(), 1e-3)  # the lags last logged
 
     # -- state -----------------------------------------------------------------------------
     def clean_start(self, why, restart_reference=False):
@@ -268,6 +270,7 @@ class TrackingLoop:
             if pred is not None:
                 self.anchor.refine(q_odom, pred)
         q = self.anchor.into(q_odom)
+        jumped = False
         if self.q_prev is not None:
             # Beyond the model the robot may have moved as far as its limits or the
             # command allow (a gap after a time-out, a command it did not follow).
@@ -290,6 +293,8 @@ class TrackingLoop:
                 if turned is not None:
                     return turned
                 q = expected
+                jumped = True
+        self._learn_lag(None if self.q_prev is None or jumped else travelled(self.q_prev, q))
         self.q_prev, self.acted_prev = q, np.asarray(acted, dtype=float)
         if tau > cfg.observer_max_tau and self.obs.samples:
             self.counts['observer_restarts'] += 1
@@ -394,6 +399,22 @@ class TrackingLoop:
             return ReferenceSample(x.t, x.pos, k * x.vel, k * k * x.acc)
         now = scaled(pg.s)
         return (now if horizon == 0.0 else scaled(pg.s + k * horizon)), now
+
+    def _learn_lag(self, measured):
+        """Fit the servos' lag (compensation.fit_lag); say so where it settles far off."""
+        m = self.model
+        if m.fit is None:
+            return
+        before = m.lag.copy()
+        m.learn(measured)
+        for i, name in enumerate(('v', 'omega')):
+            settled = m.lag[i] == before[i]  # not on its way to a new value
+            if settled and abs(math.log(max(m.lag[i], 1e-3) / self.lag_said[i])) > math.log(1.5):
+                self.lag_said[i] = m.lag[i]
+                self.events.append((OK, f'servo lag of {name} fitted at {m.lag[i]:.3f} s '
+                                    f'(compensation.lag{"_omega" if i else ""} says '
+                                    f'{m.fit.configured[i]:.3f} s): modelled from now on; '
+                                    'btsmc-identify measures it for a params file'))
 
     def _filtered(self, acted, tau):
         """Return the observer's bias-corrected prediction of this sample (None: none yet)."""

@@ -54,6 +54,8 @@ def diagnostic_values(loop, q=None, out=None):
         pg = loop.progress
         vals.update(progress_rate=f'{pg.r:.3f}', progress_lag_s=f'{pg.lag:.2f}',
                     progress_slowed_by=pg.why or 'nothing')
+    if loop.model.fit is not None:
+        vals.update(lag_v_s=f'{loop.model.lag[0]:.3f}', lag_omega_s=f'{loop.model.lag[1]:.3f}')
     if out is not None:
         for i, ch in enumerate(('x', 'y', 'theta')):
             vals[f'phase_{ch}'] = PHASE_NAMES[int(out.phase[i])]

@@ -1,0 +1,166 @@
+"""
+The wheel servos' lag, fitted online from the commands sent and the odometry.
+
+The command model (actuation.py) needs the robot's servo time constant, per channel (v,
+omega). A robot nobody measured may be several times slower than ``compensation.lag``
+says, and the tracking loop then closes through a lag it does not model: the learning
+observer takes the lag for a disturbance and feeds it forward, which adds about as much
+lag again (on a 300 ms servo with the 50 ms default, a heading oscillation of 0.6 rad
+that never dies out). This fit finds the lag while the robot drives.
+
+It is the output-error fit of identification.py, made recursive. For each candidate lag
+T_j of a fixed grid (log-spaced, 0.02-0.5 s, plus the configured lag) the command that
+acted (after the model's delay) is passed through a first-order lag, exactly over each
+piece of held command, giving the distance x_j it predicts over each odometry interval.
+Over windows of ``window`` s, the measured distance along the heading (or the heading
+change) y is regressed on x_j and the window's length (a gain for calibration error, a
+rate for a load) by least squares with exponential forgetting (``memory`` s); the lag
+with the least residual wins, refined by a parabola in log T. Window sums telescope, so
+odometry noise enters only at the window's two ends, and a lost sample only lengthens
+one interval (both sides are integrated over the same time).
+
+With too little excitation every candidate explains the motion about equally well; the
+fit then keeps the lag it models (at first the configured one). It moves only where the
+best candidate's residual is below ``1 - contrast`` times that of the lag modelled now,
+and then towards the best at a bounded pace (ln T moves at most ``pace`` per second).
+A lag once found is kept when the excitation that showed it has been forgotten: it is a
+property of the robot, and going back to a wrong one would bring back the ringing that
+showed it.
+"""
+
+import math
+
+import numpy as np
+
+GRID = np.geomspace(0.02, 0.5, 15)  # s
+
+
+class LagFit:
+    """
+    Online fit of the servo time constant of v and of omega.
+
+    Parameters
+    ----------
+    lag : array_like, shape (2,)
+        The configured lags of v and omega (s): the start, and what is kept without
+        enough evidence.
+    window : float
+        Length of the compared windows (s).
+    memory : float
+        Time constant of the forgetting (s).
+    contrast : float
+        Least relative improvement over the configured lag that moves the estimate.
+    pace : float
+        Largest change of ln(lag) per second.
+
+    """
+
+    def __init__(self, lag, window=0.2, memory=10.0, contrast=0.25, pace=1.0):
+        self.configured = np.asarray(lag, dtype=float).reshape(2)
+        grid = np.concatenate([GRID, self.configured[self.configured > 0.0]])
+        self.grid = np.unique(np.round(grid, 6))
+        self.window, self.memory = float(window), float(memory)
+        self.contrast, self.pace = float(contrast), float(pace)
+        self.lag = self.configured.copy()
+        self._acc = np.zeros((2, 6, self.grid.size))  # xx, xd, dd, xy, dy, yy per lag
+        self.weight = 0.0     # s of data in the sums (after forgetting)
+        self.restart()
+
+    def restart(self):
+        """Start again from rest (nothing in flight, no window): the fit so far is kept."""
+        self._x = np.zeros((2, self.grid.size))  # each candidate's velocity now
+        self._ring = []  # (duration, measured (2,), predicted (2, K)) per interval
+
+    def reset(self):
+        """Forget everything: back to the configured lags."""
+        self._acc[:] = 0.0
+        self.weight = 0.0
+        self.lag = self.configured.copy()
+        self.restart()
+
+    def update(self, pieces, measured):
+        """
+        Take one odometry interval; return the lags (v, omega) to model now, s.
+
+        ``pieces`` is [(duration s, (v, omega) acting), ...] over the interval, as the
+        command model integrated it; ``measured`` (2,) the distance along the heading (m)
+        and the heading change (rad) the odometry shows over it, or None when the
+        interval is not to be compared (a pose jump): the window starts again.
+        """
+        grid = self.grid
+        pred = np.zeros((2, grid.size))
+        total = 0.0
+        for dt, u in pieces:
+            if dt <= 0.0:
+                continue
+            u = np.asarray(u, dtype=float)[:, None]
+            a = np.exp(-dt / grid)[None, :]
+            pred += u * dt + (self._x - u) * grid[None, :] * (1.0 - a)
+            self._x = u + (self._x - u) * a
+            total += dt
+        if measured is None or total <= 0.0:
+            self._ring = []
+            return self.lag
+        self._ring.append((total, np.asarray(measured, dtype=float), pred))
+        span = sum(r[0] for r in self._ring)
+        while len(self._ring) > 1 and span - self._ring[0][0] >= self.window:
+            span -= self._ring.pop(0)[0]
+        if span < self.window:
+            return self.lag
+        y = sum(r[1] for r in self._ring)[:, None]   # (2, 1)
+        x = sum(r[2] for r in self._ring)             # (2, K)
+        d = span
+        keep = math.exp(-total / self.memory)
+        self._acc *= keep
+        self.weight = self.weight * keep + total
+        acc = self._acc
+        acc[:, 0] += x * x
+        acc[:, 1] += x * d
+        acc[:, 2] += d * d
+        acc[:, 3] += x * y
+        acc[:, 4] += d * y
+        acc[:, 5] += y * y
+        if self.weight >= 0.5 * self.memory:
+            self._follow(total)
+        return self.lag
+
+    def residuals(self):
+        """Return the least-squares residual of each candidate lag, shape (2, K)."""
+        xx, xd, dd, xy, dy, yy = self._acc.transpose(1, 0, 2)
+        det = xx * dd - xd * xd
+        ok = det > 1e-12 * np.maximum(xx * dd, 1e-300)
+        safe = np.where(ok, det, 1.0)
+        g = np.where(ok, (xy * dd - dy * xd) / safe, 0.0)
+        b = np.where(ok, (dy * xx - xy * xd) / safe, 0.0)
+        return np.where(ok, yy - g * xy - b * dy, yy)
+
+    def _follow(self, dt):
+        res = self.residuals()
+        logs = np.log(self.grid)
+        for c in range(2):
+            r = res[c]
+            j = int(np.argmin(r))
+            now = math.log(max(self.lag[c], self.grid[0]))
+            # The residual at the lag modelled now, interpolated in ln T on the grid.
+            r_now = float(np.interp(now, logs, r))
+            if not r[j] < (1.0 - self.contrast) * r_now:
+                continue  # no clear evidence: keep what is modelled (a robot's property)
+            target = self.grid[j]
+            if 0 < j < r.size - 1:
+                # Parabola through the three around the least, in ln T.
+                x0, x1, x2 = logs[j - 1:j + 2]
+                y0, y1, y2 = r[j - 1:j + 2]
+                den = (x0 - x1) * (x0 - x2) * (x1 - x2)
+                a = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / den
+                bq = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / den
+                if a > 0.0:
+                    target = math.exp(min(max(-bq / (2.0 * a), x0), x2))
+            step = float(np.clip(math.log(target) - now, -self.pace * dt, self.pace * dt))
+            self.lag[c] = math.exp(now + step)
+
+
+def travelled(q0, q1):
+    """Return (distance along the heading m, heading change rad) from pose q0 to q1."""
+    dth = math.atan2(math.sin(q1[2] - q0[2]), math.cos(q1[2] - q0[2]))
+    mid = q0[2] + 0.5 * dth
+    return ((q1[0] - q0[0]) * math.cos(mid) + (q1[1] - q0[1]) * math.sin(mid), dth)
