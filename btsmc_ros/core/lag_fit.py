@@ -63,13 +63,17 @@ class LagFit:
         self.contrast, self.pace = float(contrast), float(pace)
         self.lag = self.configured.copy()
         self._acc = np.zeros((2, 6, self.grid.size))  # xx, xd, dd, xy, dy, yy per lag
+        self._new = np.empty_like(self._acc)
+        self._decays = {}  # interval (ns) -> (e^(-dt/T), T (1 - e^(-dt/T))) on the grid
         self.weight = 0.0     # s of data in the sums (after forgetting)
         self.restart()
 
     def restart(self):
         """Start again from rest (nothing in flight, no window): the fit so far is kept."""
         self._x = np.zeros((2, self.grid.size))  # each candidate's velocity now
-        self._ring = []  # (duration, measured (2,), predicted (2, K)) per interval
+        self._ring = []  # (duration, measured (2, 1), predicted (2, K)) per interval
+        self._sums = [0.0, np.zeros((2, 1)), np.zeros((2, self.grid.size))]
+        self._since = 0.0  # s since the lags were last moved
 
     def reset(self):
         """Forget everything: back to the configured lags."""
@@ -94,35 +98,57 @@ class LagFit:
             if dt <= 0.0:
                 continue
             u = np.asarray(u, dtype=float)[:, None]
-            a = np.exp(-dt / grid)[None, :]
-            pred += u * dt + (self._x - u) * grid[None, :] * (1.0 - a)
-            self._x = u + (self._x - u) * a
+            a, g = self._decay(dt)
+            dx = self._x - u
+            pred += u * dt + dx * g
+            self._x = u + dx * a
             total += dt
         if measured is None or total <= 0.0:
-            self._ring = []
+            x, since = self._x, self._since
+            self.restart()
+            self._x, self._since = x, since
             return self.lag
-        self._ring.append((total, np.asarray(measured, dtype=float), pred))
-        span = sum(r[0] for r in self._ring)
-        while len(self._ring) > 1 and span - self._ring[0][0] >= self.window:
-            span -= self._ring.pop(0)[0]
-        if span < self.window:
+        y = np.asarray(measured, dtype=float).reshape(2, 1)
+        sums = self._sums
+        self._ring.append((total, y, pred))
+        sums[0] += total
+        sums[1] = sums[1] + y
+        sums[2] = sums[2] + pred
+        while len(self._ring) > 1 and sums[0] - self._ring[0][0] >= self.window:
+            old = self._ring.pop(0)
+            sums[0] -= old[0]
+            sums[1] = sums[1] - old[1]
+            sums[2] = sums[2] - old[2]
+        if sums[0] < self.window:
             return self.lag
-        y = sum(r[1] for r in self._ring)[:, None]   # (2, 1)
-        x = sum(r[2] for r in self._ring)             # (2, K)
-        d = span
+        d, y, x = sums
         keep = math.exp(-total / self.memory)
-        self._acc *= keep
         self.weight = self.weight * keep + total
-        acc = self._acc
-        acc[:, 0] += x * x
-        acc[:, 1] += x * d
-        acc[:, 2] += d * d
-        acc[:, 3] += x * y
-        acc[:, 4] += d * y
-        acc[:, 5] += y * y
-        if self.weight >= 0.5 * self.memory:
-            self._follow(total)
+        new = self._new
+        np.multiply(x, x, out=new[:, 0])
+        np.multiply(x, d, out=new[:, 1])
+        new[:, 2] = d * d
+        np.multiply(x, y, out=new[:, 3])
+        new[:, 4] = d * y
+        new[:, 5] = y * y
+        self._acc *= keep
+        self._acc += new
+        self._since += total
+        # Moved every 0.1 s: the residuals change slowly (a 10 s memory).
+        if self.weight >= 0.5 * self.memory and self._since >= 0.1:
+            self._follow(self._since)
+            self._since = 0.0
         return self.lag
+
+    def _decay(self, dt):
+        key = int(round(dt * 1e9))
+        got = self._decays.get(key)
+        if got is None:
+            a = np.exp(-dt / self.grid)
+            got = (a, self.grid * (1.0 - a))
+            if len(self._decays) < 64:  # the few intervals a steady rate gives
+                self._decays[key] = got
+        return got
 
     def residuals(self):
         """Return the least-squares residual of each candidate lag, shape (2, K)."""
