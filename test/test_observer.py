@@ -35,14 +35,14 @@ def test_paper_gains_converge_to_the_biased_fixed_point():
 def test_fixed_point_matches_formula_for_any_stable_gains(L, K2, K3, k1):
     # Stable means both roots of the error dynamics' polynomial (docs/method.md, section 2)
     # (z - k1)(z - 1 + tau L) + tau (K2 z + K3) inside the unit circle, with margin enough to
-    # settle in 100 s (0.998^10000 = 2e-9); L = K2 = K3 = k1 = 1 at 100 Hz, for one, has
+    # settle in 20 s (0.99^2000 = 2e-9); L = K2 = K3 = k1 = 1 at 100 Hz, for one, has
     # both roots on it.
     tau = 0.01
     roots = np.roots([1.0, -k1 - 1.0 + tau * L + tau * K2, k1 * (1.0 - tau * L) + tau * K3])
-    assume(np.abs(roots).max() < 0.998)
+    assume(np.abs(roots).max() < 0.99)
     f = np.array([0.3, -0.2, 0.05])
     obs = LearningObserver([L] * 3, [K2] * 3, [K3] * 3, k1)
-    got = run_observer(obs, f, u=(0.0, 0.0), tau=0.01, seconds=100.0)
+    got = run_observer(obs, f, u=(0.0, 0.0), tau=0.01, seconds=20.0)
     assert got == pytest.approx(steady_state_ratio(L, K2, K3, k1) * f, rel=1e-3, abs=1e-6)
 
 

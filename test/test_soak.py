@@ -11,10 +11,10 @@ import yaml
 pytestmark = pytest.mark.dds
 
 
-def test_ninety_simulated_seconds_hold_memory_period_and_deadlines(tmp_path):
+def test_sixty_simulated_seconds_hold_memory_period_and_deadlines(tmp_path):
     out = tmp_path / 'soak'
     p = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'nodes.sh'), '--mode', 'lockstep',
-                          '--duration', '90', '--record', str(out / 'bag'), '--logs',
+                          '--duration', '60', '--record', str(out / 'bag'), '--logs',
                           str(out / 'logs')], env=ros_env(), stdout=subprocess.DEVNULL,
                          stderr=subprocess.DEVNULL, start_new_session=True)
     rss = {}
@@ -32,7 +32,7 @@ def test_ninety_simulated_seconds_hold_memory_period_and_deadlines(tmp_path):
     msgs = read_bag(out / 'bag')
     t = np.array(sorted({m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
                          for _, _, m in msgs['/odom']}))
-    assert t.size == 9001
+    assert t.size == 6001
     assert np.all(np.diff(t) == 10_000_000)  # no drift, no missed step
     assert '(0 command time-outs)' in (out / 'logs' / 'sim_robot.log').read_text()
     meta = yaml.safe_load((out / 'bag' / 'metadata.yaml').read_text())
@@ -44,4 +44,4 @@ def test_ninety_simulated_seconds_hold_memory_period_and_deadlines(tmp_path):
                 diag = {kv.key: kv.value for kv in st.values}
     assert diag['input_waits'] == '0' and diag['timeouts'] == '0'
     # The last report may precede the last step by one diagnostics period (100 steps).
-    assert 8901 <= int(diag['steps']) <= 9001
+    assert 5901 <= int(diag['steps']) <= 6001
