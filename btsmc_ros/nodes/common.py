@@ -78,7 +78,10 @@ class BtsmcNode(Node):
     done = False        # True ends run_nodes()
     exit_code = 0       # the process's exit status
     DRAIN_SECONDS = 0.0  # take what is queued for up to this long before shutting down
-    ACK_SECONDS = 1.0    # wait this long at most for reliable readers to acknowledge
+    # Wait this long at most for reliable readers to acknowledge. Fast DDS hears of an
+    # acknowledgement at its writer's next heartbeat (about 2 s after the last sample on an
+    # idle link, measured), so 1 s timed out, with a warning, on a reader that had it all.
+    ACK_SECONDS = 3.0
 
     def __init__(self, name, **kwargs):
         super().__init__(name, **kwargs)
