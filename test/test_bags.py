@@ -10,6 +10,7 @@ from btsmc_ros.bags import tool as bagtool
 from btsmc_ros.bags.writer import BagWriter
 from dds import Procs, read_bag, ROOT, ros_env, RosClient, VENV, wait_for
 from mcap.reader import make_reader
+import numpy as np
 import pytest
 import yaml
 
@@ -141,13 +142,16 @@ def test_replay_round_trip_same_bytes_same_order(lockstep_bag, tmp_path, rate):
             mine = set(want)
             raws = sorted(r for r in (repr(m) for _, _, m in again[topic]) if r in mine)
         assert raws == want, topic
-    # Time offsets from the first message, in bag time, within 25 ms of wall time (the
-    # recorder stamps arrivals with a /clock-driven clock, which lags by a few ms).
+    # Time offsets from the first message, in bag time, within 25 ms of wall time for 99 %
+    # of the messages and 100 ms for all (the recorder stamps arrivals with a /clock-driven
+    # clock, which lags by a few ms; on two busy cores one arrival in a few hundred came
+    # 32 ms late). A replay that ignored the recorded timing would be seconds off.
     t0a = min(v[0][0] for v in orig.values())
     t0b = min(v[0][0] for v in again.values())
-    worst = max(abs((tb - t0b) - (ta - t0a)) for topic in orig if topic != '/diagnostics'
-                for (ta, _, _), (tb, _, _) in zip(orig[topic], again[topic]))
-    assert worst <= 25e6 * rate, f'{worst * 1e-6:.1f} ms'
+    dev = np.array([abs((tb - t0b) - (ta - t0a)) for topic in orig if topic != '/diagnostics'
+                    for (ta, _, _), (tb, _, _) in zip(orig[topic], again[topic])])
+    assert np.percentile(dev, 99) <= 25e6 * rate, f'{np.percentile(dev, 99) * 1e-6:.1f} ms'
+    assert dev.max() <= 100e6 * rate, f'{dev.max() * 1e-6:.1f} ms'
 
 
 def test_replay_reads_rosbags_written_sqlite3_and_mcap(tmp_path):
