@@ -67,7 +67,7 @@
       lag: 0.05                  # s, wheel servo time constant of v
       lag_omega: 0.05            # s, of omega (btsmc-identify measures both)
       fit_lag: true              # and fit both while driving: a slower servo than these
-                                 # made the loop ring (docs/method.md 6.4)
+                                 # made the loop ring (docs/method.md 6.7)
     limits:                      # the robot's, not the paper's
       v_max: 0.5
       omega_max: 1.5

@@ -3,7 +3,8 @@
 import math
 
 from btsmc_ros import zoo
-from btsmc_ros.core.lag_fit import LagFit, travelled
+from btsmc_ros.core.identification import travelled
+from btsmc_ros.core.lag_fit import LagFit
 import numpy as np
 import pytest
 

@@ -31,6 +31,8 @@ import math
 
 import numpy as np
 
+from .model import wrap
+
 WINDOW_S = 0.1          # s of odometry per compared window
 ACCEL_WINDOW_S = 0.2    # s: speeds for the reached accelerations (noise / window^2)
 DELAY_GRID = (0.0, 0.5, 0.01)   # s: first, last, step of the coarse grid
@@ -141,6 +143,13 @@ def increments(q):
     mid = q[:-1, 2] + 0.5 * dth
     dp = np.diff(q[:, :2], axis=0)
     return dp[:, 0] * np.cos(mid) + dp[:, 1] * np.sin(mid), dth
+
+
+def travelled(q0, q1):
+    """Return increments() for one interval, pose q0 to q1: (m, rad), scalars (lag_fit.py)."""
+    dth = wrap(q1[2] - q0[2])
+    mid = q0[2] + 0.5 * dth
+    return ((q1[0] - q0[0]) * math.cos(mid) + (q1[1] - q0[1]) * math.sin(mid), dth)
 
 
 class _Response:

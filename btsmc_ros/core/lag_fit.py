@@ -66,20 +66,25 @@ class LagFit:
         self._new = np.empty_like(self._acc)
         self._decays = {}  # interval (ns) -> (e^(-dt/T), T (1 - e^(-dt/T))) on the grid
         self.weight = 0.0     # s of data in the sums (after forgetting)
+        self.moving = np.zeros(2, dtype=bool)  # per channel: the last move stepped
         self.restart()
 
     def restart(self):
         """Start again from rest (nothing in flight, no window): the fit so far is kept."""
         self._x = np.zeros((2, self.grid.size))  # each candidate's velocity now
+        self._since = 0.0  # s since the lags were last moved
+        self._new_window()
+
+    def _new_window(self):
         self._ring = []  # (duration, measured (2, 1), predicted (2, K)) per interval
         self._sums = [0.0, np.zeros((2, 1)), np.zeros((2, self.grid.size))]
-        self._since = 0.0  # s since the lags were last moved
 
     def reset(self):
         """Forget everything: back to the configured lags."""
         self._acc[:] = 0.0
         self.weight = 0.0
         self.lag = self.configured.copy()
+        self.moving[:] = False
         self.restart()
 
     def update(self, pieces, measured):
@@ -104,9 +109,7 @@ class LagFit:
             self._x = u + dx * a
             total += dt
         if measured is None or total <= 0.0:
-            x, since = self._x, self._since
-            self.restart()
-            self._x, self._since = x, since
+            self._new_window()
             return self.lag
         y = np.asarray(measured, dtype=float).reshape(2, 1)
         sums = self._sums
@@ -169,6 +172,7 @@ class LagFit:
             now = math.log(max(self.lag[c], self.grid[0]))
             # The residual at the lag modelled now, interpolated in ln T on the grid.
             r_now = float(np.interp(now, logs, r))
+            self.moving[c] = False
             if not r[j] < (1.0 - self.contrast) * r_now:
                 continue  # no clear evidence: keep what is modelled (a robot's property)
             target = self.grid[j]
@@ -182,11 +186,5 @@ class LagFit:
                 if a > 0.0:
                     target = math.exp(min(max(-bq / (2.0 * a), x0), x2))
             step = float(np.clip(math.log(target) - now, -self.pace * dt, self.pace * dt))
+            self.moving[c] = abs(step) > 1e-3  # more than 0.1 %: not yet where it goes
             self.lag[c] = math.exp(now + step)
-
-
-def travelled(q0, q1):
-    """Return (distance along the heading m, heading change rad) from pose q0 to q1."""
-    dth = math.atan2(math.sin(q1[2] - q0[2]), math.cos(q1[2] - q0[2]))
-    mid = q0[2] + 0.5 * dth
-    return ((q1[0] - q0[0]) * math.cos(mid) + (q1[1] - q0[1]) * math.sin(mid), dth)

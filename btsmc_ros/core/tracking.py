@@ -31,7 +31,7 @@ import numpy as np
 from . import factory
 from .goal import ALIGNING, GOAL, GoalKeeper, TURNING
 from .health import ERROR, OK, WARN
-from .lag_fit import travelled
+from .identification import travelled
 from .law import TrackingLaw
 from .observer import NullObserver
 from .pose_jump import moved
@@ -405,11 +405,11 @@ class TrackingLoop:
         m = self.model
         if m.fit is None:
             return
-        before = m.lag.copy()
         m.learn(measured)
         for i, name in enumerate(('v', 'omega')):
-            settled = m.lag[i] == before[i]  # not on its way to a new value
-            if settled and abs(math.log(max(m.lag[i], 1e-3) / self.lag_said[i])) > math.log(1.5):
+            if m.fit.moving[i]:
+                continue  # on its way: say where it settles
+            if abs(math.log(max(m.lag[i], 1e-3) / self.lag_said[i])) > math.log(1.5):
                 self.lag_said[i] = m.lag[i]
                 self.events.append((OK, f'servo lag of {name} fitted at {m.lag[i]:.3f} s '
                                     f'(compensation.lag{"_omega" if i else ""} says '
