@@ -147,6 +147,87 @@ def test_reordered_samples_never_send_zero():
     assert late > 50 and zeros == 0
 
 
+def _driven(loop, n, period=20 * MS, t0=0):
+    """Step a loop on a perfect unicycle for n samples; return (q, the last clock ns)."""
+    q = np.zeros(3)  # on the preset's circle (radius 1 m at 0.2 m/s), facing along it
+    for k in range(n):
+        st = loop.step((t0 + k * period) * 1e-9, q.copy())  # arriving at its stamp
+        q = q + 0.02 * np.array([st.v * math.cos(q[2]), st.v * math.sin(q[2]), st.omega])
+    return q, t0 + (n - 1) * period
+
+
+def test_a_gap_shorter_than_the_time_out_is_coasted_on_the_prediction():
+    p = load_preset('diff_drive_robot', {'expected_rate': 50.0})
+    loop = TrackingLoop(p)
+    q, last = _driven(loop, 250)
+    sent = []
+    for now in range(last + 10 * MS, last + 400 * MS, 10 * MS):  # a node's timer
+        got = loop.tick(now)
+        assert loop.overdue(now) is None
+        if got is not None:
+            sent.append((now, *got))
+    # The first 1.5 periods wait for the sample; then one command a period, each
+    # stamped as a sample arriving then would be, the law's own and within the limits.
+    assert sent[0][0] == last + 30 * MS and len(sent) == 19
+    assert all(b[0] - a[0] == 20 * MS for a, b in zip(sent, sent[1:]))
+    assert [t for _, t, _ in sent] == [now for now, _, _ in sent]
+    lim = loop.ctl.limits
+    assert all(st.status == 'ok' and abs(st.v) <= lim.v_max and abs(st.omega) <= lim.omega_max
+               for _, _, st in sent)
+    assert loop.counts['coasted_steps'] == 19
+    level, message = loop.status()
+    assert level == WARN and 'no odometry for 0.3' in message and 'predicted' in message
+    # The commands follow the reference: the circle's speed and turn, not the last held.
+    assert [st.v for _, _, st in sent] == pytest.approx([0.2] * 19, abs=0.01)
+    assert [st.omega for _, _, st in sent] == pytest.approx([0.2] * 19, abs=0.01)
+    # Past odom_timeout the robot is stopped, and nothing is coasted any more.
+    assert loop.overdue(last + 520 * MS) is not None and loop.tick(last + 530 * MS) is None
+    off = TrackingLoop({**p, 'odom_gap.coast': False})
+    _, last = _driven(off, 250)
+    assert all(off.tick(now) is None for now in range(last, last + 400 * MS, 10 * MS))
+
+
+def test_a_late_sample_after_a_coasted_step_is_taken_and_time_does_not_go_back():
+    loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
+    assert loop.progress is not None  # the preset's progress control: its time is checked
+    q, last = _driven(loop, 100)
+    t_coast, _ = loop.tick(last + 30 * MS)  # the next sample is 10 ms late
+    assert t_coast == last + 30 * MS
+    late = last + 20 * MS  # arrives at +40 ms, stamped before the coasted step
+    a = loop.arrive(late, q, now_ns=last + 40 * MS)
+    assert a.action == 'step'
+    st = loop.step_ns(late, q)
+    assert st.status == 'ok' and math.isfinite(st.v)
+    loop.arrive(last + 40 * MS, q, now_ns=last + 40 * MS)
+    st = loop.step_ns(last + 40 * MS, q)
+    # On schedule: a reference time that went back at the late sample would have come
+    # forward twice (20 ms, 10 mm at this speed, ahead of the clock).
+    assert abs(loop.progress.lag) < 1e-3
+
+
+def test_a_send_after_a_coasted_one_keeps_the_commands_in_order():
+    from btsmc_ros.core.actuation import CommandModel
+    m = CommandModel(delay=0.02)
+    m.advance(20 * MS)
+    m.send_at((0.3, 0.0), 50 * MS)  # coasted at 50 ms
+    m.advance(40 * MS)              # then a late sample stamped 40 ms
+    m.send((0.4, 0.1))              # sent after the coasted one: acts after it
+    assert [t for t, _ in m.in_flight] == [70 * MS, 70 * MS]
+    m.advance(100 * MS)
+    assert list(m.acting) == [0.4, 0.1]
+
+
+def test_a_blackout_is_coasted_closer_than_the_last_command_holds():
+    run = {'rate_hz': 50.0, 'reference': 'lemniscate', 'disturbance': 'none',
+           'controller': 'real_robot', 'seed': 0, 'effect': 'all_blackout'}
+    free = zoo.run_one(dict(run, effect='all'))['max_error_m']
+    coasted = zoo.run_one(run)['max_error_m']
+    held = zoo.run_one(run, overrides={'odom_gap.coast': False})['max_error_m']
+    print(f'0.5 s blackout: {1e3 * coasted:.1f} mm coasted, {1e3 * held:.1f} held, '
+          f'{1e3 * free:.1f} without it')
+    assert coasted <= 2.0 * free and coasted < 0.6 * held
+
+
 @pytest.mark.parametrize('effect', ['all_drop20', 'all_jitter', 'all_duplicate'])
 def test_zoo_faults_stay_within_twice_the_fault_free_run(effect):
     run = {'rate_hz': 50.0, 'reference': 'circle', 'disturbance': 'push',
@@ -168,7 +249,8 @@ def test_sim_robot_faults_over_dds(procs, tmp_path):
                   'faults.drop': 0.2, 'faults.drop_window': [4.0, 7.0],
                   'faults.jitter': 0.04, 'faults.jitter_window': [7.0, 10.0],
                   'faults.duplicate': 1.0, 'faults.duplicate_window': [10.0, 12.0],
-                  'faults.reset_at': 13.0})
+                  'faults.reset_at': 13.0, 'faults.blackout_at': 14.5,
+                  'faults.blackout_for': 0.35})
     cfg = write_params_file(tmp_path / 'robot.yaml', robot)
     bag = tmp_path / 'bag'
     b = VENV / 'bin'
@@ -194,6 +276,8 @@ def test_sim_robot_faults_over_dds(procs, tmp_path):
         'barrier SMC')]
     last = {kv.key: kv.value for kv in diag[-1].values}
     assert int(last['late_dropped']) > 10 and int(last['loop_pose_jumps']) == 1
+    # The blackout (0.35 s, shorter than odom_timeout) coasted: about 16 steps at 50 Hz.
+    assert int(last['loop_coasted_steps']) >= 8, last
     from btsmc_ros.core.controller import STATE_FIELDS
     from btsmc_ros.core.factory import make_reference
     ref = make_reference(p)
@@ -225,6 +309,8 @@ def test_sim_robot_faults_over_dds(procs, tmp_path):
                for _, _, m in msgs['/cmd_vel']]
     under_way = [v for t, v in stamped[100:] if t < 15.9]
     assert len(under_way) > 500 and sum(1 for v in under_way if v == 0.0) == 0
+    dark = [t for t, _ in stamped if 14.55 < t < 14.85]
+    assert len(dark) >= 8, dark  # commands through the blackout, on the prediction
     # The observer node's estimate through the faults and the reset: a jump of about a
     # metre learned as a disturbance would be metres per second.
     est = msgs['/disturbance_estimate']

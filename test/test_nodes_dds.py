@@ -172,15 +172,19 @@ def test_controller_alone_against_a_plain_odom_robot_and_odom_timeout(procs, tmp
     assert len(state) > 300
     s1, s2 = state[-1][1], state[-1][2]
     assert abs(s1) < 0.05 and abs(s2) < 0.05
-    # The answer to the last odometry may arrive just after it; from odom_timeout (0.5 s)
-    # on, only zero velocity.
+    # Until odom_timeout (0.5 s) the law coasts on the predicted pose, once a period;
+    # from then on, only zero velocity.
     last_odom = msgs['/odom'][-1][0]
-    late = [(t, m) for t, _, m in msgs['/cmd_vel'] if t > last_odom + 0.1e9]
-    assert late, 'no command after the odometry stopped'
-    assert all(m.linear.x == 0.0 and m.angular.z == 0.0 for _, m in late)
-    assert late[0][0] <= last_odom + 0.6e9
+    late = [(t, m) for t, _, m in msgs['/cmd_vel'] if t > last_odom]
+    zero = [t for t, m in late if m.linear.x == 0.0 and m.angular.z == 0.0]
+    assert zero, 'no stop after the odometry stopped'
+    assert last_odom + 0.5e9 <= zero[0] <= last_odom + 0.6e9
+    assert all(m.linear.x == 0.0 and m.angular.z == 0.0 for t, m in late if t >= zero[0])
+    coasted = [m for t, m in late if last_odom + 0.05e9 < t < zero[0]]
+    assert len(coasted) >= 10 and all(0.0 < m.linear.x < 5.0 for m in coasted)
     ctl_log = procs.log('controller')
     assert 'internal observer' in ctl_log and 'zero velocity' in ctl_log
+    assert 'driving on the predicted pose' in ctl_log
     assert all(math.isfinite(m.linear.x) for _, _, m in msgs['/cmd_vel'])
 
 

@@ -156,6 +156,7 @@ DYNAMIC_CASES = {
     'reference.goal_tolerance': (0.02, lambda lp: lp.goal.cfg.tolerance),
     'reference.goal_heading_tolerance': (0.2, lambda lp: lp.goal.cfg.heading_tolerance),
     'reference.align_angle': (0.9, lambda lp: lp.goal.cfg.align_angle),
+    'odom_gap.coast': (False, lambda lp: lp.cfg.coast),
     'odom_jump.action': ('stop', lambda lp: lp.cfg.jump_action),
     'odom_jump.distance': (0.25, lambda lp: lp.anchor.distance),
     'odom_jump.angle': (0.5, lambda lp: lp.anchor.angle),

@@ -131,18 +131,28 @@ class CommandModel:
         """Record the command sent now (after the limits: what really went out)."""
         u = np.array([float(u[0]), float(u[1])])
         t = 0 if self.t_ns is None else self.t_ns
+        if self.in_flight and self.in_flight[-1][0] > t + self.delay_ns:
+            # After a coasted send stamped later (send_at): this one went out after it.
+            t = self.in_flight[-1][0] - self.delay_ns
         if self.delay_ns == 0:
             self.in_flight.clear()
             self.acting = u
         else:
             self.in_flight.append((t + self.delay_ns, u))
 
+    def send_at(self, u, t_ns):
+        """Record the command sent at t_ns, after the model's time (a coasted step)."""
+        if self.t_ns is None or t_ns <= self.t_ns:
+            self.send(u)
+            return
+        self.in_flight.append((t_ns + self.delay_ns, np.array([float(u[0]), float(u[1])])))
+
     def hold(self, u):
         """Overwrite everything in flight with u (a stop: zeros went out and will act)."""
         self.in_flight.clear()
         self.acting = np.array([float(u[0]), float(u[1])])
 
-    def predict(self, q, f_hat):
+    def predict(self, q, f_hat, extra_ns=0):
         """
         Predict the pose at the time the next command starts acting, ``delay`` ahead.
 
@@ -150,11 +160,11 @@ class CommandModel:
         (world frame, shape (3,)). Returns q_pred, shape (3,).
         """
         q = np.array(q, dtype=float)
-        if self.delay_ns == 0 or self.t_ns is None:
+        if self.delay_ns + extra_ns == 0 or self.t_ns is None:
             return q
         u_act = self.velocity.copy()
         queue = collections.deque(self.in_flight)
-        for dt, cmd in self._segments(self.t_ns, self.t_ns + self.delay_ns, queue):
+        for dt, cmd in self._segments(self.t_ns, self.t_ns + self.delay_ns + extra_ns, queue):
             u_end, mean = self._evolve(u_act, cmd, dt)
             # Midpoint heading over the step keeps the arc right to second order.
             th_mid = q[2] + 0.5 * dt * (mean[1] + f_hat[2])

@@ -102,7 +102,7 @@ def make_loop_settings(p):
         expected_rate=p['expected_rate'], observer_max_tau=p['observer.max_tau'],
         use_estimate=p['control.state'] == 'estimate', blend=p['control.blend'],
         heading_blend=p['control.heading_blend'], jump_action=p['odom_jump.action'],
-        eps=p['gain.eps'], warn_lag=p['progress.warn_lag'])
+        eps=p['gain.eps'], warn_lag=p['progress.warn_lag'], coast=p['odom_gap.coast'])
 
 
 def make_goal_settings(p):
@@ -139,7 +139,7 @@ def at_rate(p, rate):
 DYNAMIC = ('limits.v_max', 'limits.omega_max', 'limits.a_max', 'limits.alpha_max',
            'diagnostics.band_time', 'diagnostics.limited_share', 'diagnostics.error_limit',
            'progress.warn_lag', 'reference.goal_tolerance', 'reference.goal_heading_tolerance',
-           'reference.align_angle', 'odom_jump.action', 'odom_jump.distance',
+           'reference.align_angle', 'odom_gap.coast', 'odom_jump.action', 'odom_jump.distance',
            'odom_jump.angle', 'odom_timeout', 'frame_id')
 
 

@@ -52,6 +52,7 @@ class Health:
         """Forget the history (a clean start)."""
         self.out_since = None
         self.window = collections.deque()
+        self.n_limited = 0         # of the window's samples, limited (a running count)
         self.level, self.message = OK, 'tracking'
         self.changed = False
         self.position_error = 0.0
@@ -78,13 +79,14 @@ class Health:
         else:
             self.out_since = None
         self.window.append((t, bool(limited)))
+        self.n_limited += bool(limited)
         while self.window and self.window[0][0] <= t - 1.0:
-            self.window.popleft()
+            self.n_limited -= self.window.popleft()[1]
         self.errors.append((t, err))
         while self.errors and self.errors[0][0] <= t - 1.0:
             self.errors.popleft()
         self.converged = self.converged or err <= self.error_limit
-        self.share = sum(c for _, c in self.window) / len(self.window)
+        self.share = self.n_limited / len(self.window)
         capped = [ch for ch, k in zip('xyt', gains) if math.isfinite(gain_cap) and k >= gain_cap]
         self.cap_since = {ch: self.cap_since.get(ch, t) for ch in capped}
         self.at_cap = tuple(ch for ch in capped if t - self.cap_since[ch] > self.band_time)

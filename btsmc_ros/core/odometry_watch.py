@@ -21,6 +21,7 @@ import numpy as np
 
 COUNTS = ('nonfinite_odom', 'wrong_frame', 'stamp_not_advancing', 'late_dropped',
           'time_jumps', 'gaps', 'timeouts')
+INTERVAL_GAIN = 0.05  # of the running mean of the odometry period (about 20 samples)
 LATE = 'late odometry sample (older than the newest): dropped, the last command stands'
 
 
@@ -73,6 +74,7 @@ class OdometryWatch:
         self.last_q = None    # the pose of the last sample stepped
         self.refused = ''     # why the last sample was refused, if none was good since
         self.stale = False    # timed out, and nothing good since
+        self.interval_ns = None  # the odometry period, averaged over recent samples
 
     def _refuse(self, counter, why):
         self.counts[counter] += 1
@@ -122,10 +124,18 @@ class OdometryWatch:
         if self.stale:
             self.stale = False
             clean = clean or 'odometry is back'
+        if kind == 'ok' and self.last_ns is not None:
+            iv = t_ns - self.last_ns
+            self.interval_ns = iv if self.interval_ns is None else (
+                self.interval_ns + INTERVAL_GAIN * (iv - self.interval_ns))
         self.last_rx = now_ns
         self.last_q = np.array(q, dtype=float)
         self.refused = ''
         return Arrival('step', note, clean, restart)
+
+    def coast_stamp(self, now_ns):
+        """Return the stamp (int ns) a sample arriving at now_ns would carry: last's + age."""
+        return self.last_ns + (now_ns - self.last_rx)
 
     def overdue(self, now_ns):
         """
@@ -148,6 +158,7 @@ class OdometryWatch:
         """Carry on from the watch ``old`` (rebuilt for new parameters): stamps, counts."""
         self.counts = old.counts
         self.last_ns, self.last_rx, self.stale = old.last_ns, old.last_rx, old.stale
+        self.interval_ns = old.interval_ns
 
     def clock_jumped(self):
         """Forget what arrived before: the node clock went back."""

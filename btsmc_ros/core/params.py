@@ -327,6 +327,9 @@ SPECS = {p.name: p for p in [
        1e-3, 1e3, default=0.1),
     _p('odom_timeout', 'float', 'odometry older than this (s, node clock) stops the robot',
        1e-3, 60.0, default=0.5),
+    _p('odom_gap.coast', 'bool', 'while an odometry sample is overdue (1.5 periods, up to '
+       'odom_timeout) run the law once a period on the pose predicted from the last sample '
+       'and the commands sent since; false: the last command stands', default=True),
     _p('odom_jump.action', 'str', 'odometry that jumps further than the robot can move (a '
        'reset): reanchor keeps the trajectory on the same physical path, stop sends zero '
        'until ~/reset (an external reference always stops)', choices=('reanchor', 'stop'),

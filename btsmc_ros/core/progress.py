@@ -92,8 +92,9 @@ class Progress:
         ReferenceSample at the current s (for its speed and turn rate), ``limits`` the
         law's Limits.
         """
+        # Never back: a late sample can follow a step coasted ahead of its stamp.
         tau = 0.0 if self.nominal is None else max(nominal - self.nominal, 0.0)
-        self.nominal = nominal
+        self.nominal = nominal if self.nominal is None else self.nominal + tau
         feas = self.feasible(ref, limits)
         track = self.tracking(error)
         # Behind: faster; ahead (after catching up, r comes down at a bounded rate): slower.

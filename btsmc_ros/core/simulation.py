@@ -188,6 +188,11 @@ def simulate(params, progress=None, robot=None):
             f_hat = st.f_hat if st.f_hat is not None else f_hat
         elif loop.overdue(now) is not None:
             u = (0.0, 0.0)
+        else:
+            coasted = loop.tick(now)  # a sample overdue: the law on the prediction
+            if coasted is not None:
+                st = coasted[1]
+                u = (st.v, st.omega)
         out = st.out if st is not None else None
         # On the loop's time base: a path's time starts once the robot faces it.
         r = loop.ref.sample(t - (loop.origin or 0.0))

@@ -9,6 +9,9 @@ both behave alike and the safety behaviour is tested without DDS:
   dropped and the last command stands; far back (more than ``odom_timeout``) is a time
   jump, a clean start (gains, observer, command model reset); odometry back after a
   time-out resumes from rest, keeping what was learned;
+- coasting (:meth:`TrackingLoop.tick`): while a sample is overdue, up to ``odom_timeout``,
+  the law runs once a period on the pose predicted from the last sample and the
+  commands sent since, instead of the last command standing;
 - pose jumps (a reset of the odometry frame, pose_jump.py): re-anchored or a stop;
 - tau from the stamps (the first sample uses 1 / expected_rate); the observer restarts
   its pose estimate over an interval longer than ``observer.max_tau``;
@@ -38,7 +41,10 @@ from .pose_jump import moved
 from .references import ReferenceSample
 
 LATE = 'late sample dropped'
-COUNTERS = ('pose_jumps', 'nonfinite_cmd', 'observer_restarts', 'disabled_steps', 'steps')
+COUNTERS = ('pose_jumps', 'nonfinite_cmd', 'observer_restarts', 'disabled_steps', 'steps',
+            'coasted_steps')
+COAST_AFTER = 1.5  # sample periods of silence before the law runs on the prediction
+COAST_WARN = 0.1   # s of coasting before the status says so
 
 
 @dataclass
@@ -71,6 +77,7 @@ class LoopSettings:
     jump_action: str  # reanchor | stop
     eps: float  # m: the band /diagnostics reports |s| against
     warn_lag: float  # s behind schedule that gives a WARN
+    coast: bool  # run the law on the predicted pose while a sample is overdue
 
 
 def shifted(ref, h):
@@ -117,6 +124,7 @@ class TrackingLoop:
         self.enabled = True
         self.origin = None
         self.last_t = None
+        self._forget_coast()
         self.use_estimate = self.cfg.use_estimate
         # Constant for the loop's life: the cap health compares each gain with.
         self.gain_cap = min((g.K_max for g in self.ctl.gains), default=math.inf)
@@ -126,6 +134,12 @@ class TrackingLoop:
         self.lag_said = np.maximum(self.model.lag.copy(), 1e-3)  # the lags last logged
 
     # -- state -----------------------------------------------------------------------------
+    def _forget_coast(self):
+        self.last_law_t = None     # stamp time (s) the law last ran: a sample or a coast
+        self.law_rx = None         # node-clock time (ns) it did
+        self.coast_from = None     # (q the law saw, f_hat) at the last sample stepped
+        self.coasting = 0.0        # s since that sample, while coasting (0: not)
+
     def clean_start(self, why, restart_reference=False):
         """
         Reset gains, observer, command model and health; optionally restart time.
@@ -138,6 +152,7 @@ class TrackingLoop:
         self.model.reset()
         self.health.reset()
         self.last_t = None
+        self._forget_coast()
         if restart_reference:
             self.origin = None
             self.anchor.reset()
@@ -159,6 +174,7 @@ class TrackingLoop:
         self.model.reset()
         self.health.reset()
         self.last_t = None
+        self._forget_coast()
         self.events.append((OK, f'{why}: resuming from rest (learned disturbance kept)'))
 
     def reset(self, why='reset requested'):
@@ -183,6 +199,7 @@ class TrackingLoop:
         """Tell the loop that zero was sent outside step() (a time-out): nothing in flight."""
         self.model.hold((0.0, 0.0))
         self.ctl.hold(0.0, 0.0)
+        self.coast_from = None
 
     def _refuse(self, status, counter):
         if counter:
@@ -262,6 +279,7 @@ class TrackingLoop:
             self.origin = t
         tau = 1.0 / cfg.expected_rate if self.last_t is None else t - self.last_t
         self.last_t = t
+        coasted, self.coasting = self.coasting > 0.0, 0.0
         if self.jump_stopped is not None:
             return self._refuse(self.jump_stopped, None)
         acted = self.model.advance(t_ns)
@@ -329,7 +347,10 @@ class TrackingLoop:
         else:
             r, now = shifted(ref, horizon), ref
         sent = (self.ctl.v_prev, self.ctl.omega_prev)  # the law's own is sent only if used
-        out = self.ctl.compute(q_pred, r, f_hat, tau)
+        out = self.ctl.compute(q_pred, r, f_hat, self._law_tau(t, tau, coasted))
+        self.last_law_t, self.law_rx = t, self.watch.last_rx
+        # An external reference has no sample for a time the node did not send.
+        self.coast_from = (q_ctl, f_hat) if ref is None else None
         # The goal from the loop's own path, also when a reference node publishes the same
         # path's samples (both follow plan).
         goal = self.goal.check(self.ref, self.elapsed(t), q, tau, sent[1])
@@ -361,6 +382,80 @@ class TrackingLoop:
         self.counts['steps'] += 1
         self.health.update(t, out.s, out.held_back, out.K, self.gain_cap)
         return Step(out.v, out.omega, 'ok', out, f_hat, r, now)
+
+    def _law_tau(self, t, tau, coasted):
+        """
+        Return the law's own interval (s): since it last ran, which a coasted step shortens.
+
+        A late sample may carry a stamp older than the coasted step it follows (the
+        coast's stamp is the last one plus the clock's age): then the clock's interval.
+        """
+        if self.last_law_t is None or not coasted:
+            return tau
+        if t > self.last_law_t:
+            return t - self.last_law_t
+        return max((self.watch.last_rx - self.law_rx) * 1e-9, 1e-3 * tau)
+
+    def tick(self, now_ns):
+        """
+        Between samples, at node-clock time now_ns (int ns): coast when one is overdue.
+
+        When no sample has come for ``COAST_AFTER`` odometry periods (the expected one,
+        or the measured one where longer) and the law has not run for a period, the law
+        runs on the pose predicted from the last sample (:meth:`coast`), stamped as a
+        sample arriving now would be. Returns (that stamp, int ns; the Step), or None
+        (nothing to send: the last command stands). Past ``odom_timeout``
+        :meth:`overdue` stops the robot.
+        """
+        w = self.watch
+        if not self.cfg.coast or w.last_rx is None or self.law_rx is None or w.stale:
+            return None
+        period = max(1e9 / self.cfg.expected_rate, w.interval_ns or 0.0)
+        if now_ns - w.last_rx < COAST_AFTER * period or now_ns - self.law_rx < 0.999 * period:
+            return None
+        t_ns = w.coast_stamp(now_ns)
+        st = self.coast(t_ns)
+        if st is None:
+            return None
+        self.law_rx = now_ns
+        return t_ns, st
+
+    def coast(self, t_ns):
+        """
+        Run the law at stamp time t_ns (int ns) on the predicted pose; the Step, or None.
+
+        The pose the law saw at the last sample is carried over the commands sent since
+        (the command model, with f_hat: CommandModel.predict), and the delay ahead as
+        usual. Only after a step of the law itself (not at a goal, turning, disabled, or
+        with an external reference); the observer learns nothing (nothing was measured).
+        """
+        st = self.last_step
+        if (st is None or st.status != 'ok' or self.coast_from is None or not self.enabled
+                or self.jump_stopped is not None or self.last_law_t is None
+                or t_ns <= self.watch.last_ns or t_ns * 1e-9 <= self.last_law_t):
+            return None
+        t = t_ns * 1e-9
+        tau = t - self.last_law_t
+        q_ctl, f_hat = self.coast_from
+        q_pred = self.model.predict(q_ctl, f_hat, t_ns - self.model.t_ns)
+        r, now = self._reference(t, q_pred, tau, self.model.delay)
+        out = self.ctl.compute(q_pred, r, f_hat, tau)
+        self.last_law_t = t
+        if not (math.isfinite(out.v) and math.isfinite(out.omega)):
+            return None  # the next sample (or the time-out) decides
+        self.model.send_at((out.v, out.omega), t_ns)
+        self.counts['coasted_steps'] += 1
+        said = self.coasting >= COAST_WARN
+        self.coasting = t - self.last_t
+        if self.coasting >= COAST_WARN and not said:  # once a gap
+            self.events.append((WARN, self._coast_message()))
+        st = Step(out.v, out.omega, 'ok', out, f_hat, r, now)
+        self.last_step = st
+        return st
+
+    def _coast_message(self):
+        return (f'no odometry for {self.coasting:.2f} s: driving on the predicted pose until '
+                f'odom_timeout ({self.watch.timeout_ns * 1e-9:g} s)')
 
     @property
     def goal_reached(self):
@@ -481,6 +576,9 @@ class TrackingLoop:
         if self.goal_reached:
             return OK, 'goal reached'
         level, message = self.health.level, self.health.message
+        if self.coasting >= COAST_WARN:
+            gap = self._coast_message()
+            return max(level, WARN), gap if level == OK else f'{message}; {gap}'
         pg = self.progress
         if pg is not None and pg.lag > self.cfg.warn_lag and (
                 pg.why or pg.r < 1.0):

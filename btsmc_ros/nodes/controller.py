@@ -13,8 +13,10 @@ reference.source auto/internal follows the trajectory set by reference.* paramet
 
 Safety: nothing is published before the first valid odometry; invalid odometry
 (non-finite, wrong frame, stamp not advancing) gives zero velocity and a logged reason;
-odometry older than odom_timeout (node clock) gives zero velocity until it comes back,
-and then the controller resumes from a clean state (gains and observer reset); a
+while a sample is overdue (1.5 periods) the law runs once a period on the pose predicted
+from the last sample and the commands since (odom_gap.coast); odometry older than
+odom_timeout (node clock) gives zero velocity until it comes back, and then the
+controller resumes from rest (the learned disturbance kept); a
 non-finite command is never sent. Services ~/reset (std_srvs/Trigger) and ~/enable
 (std_srvs/SetBool). /diagnostics reports phase, gain and |s|/eps per channel, counts and
 the loop rate.
@@ -59,7 +61,8 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
         'observer.source', 'observer.max_tau', 'reference.source', 'odom_timeout',
         'input_wait', 'expected_rate', 'diagnostics_period', 'diagnostics.band_time',
         'diagnostics.limited_share', 'diagnostics.error_limit', 'frame_id', 'child_frame_id',
-        'cmd_vel_stamped', 'publish_state', 'odom_jump.action', 'odom_jump.distance',
+        'cmd_vel_stamped', 'publish_state', 'odom_gap.coast', 'odom_jump.action',
+        'odom_jump.distance',
         'odom_jump.angle', 'managed')
     # The command's type, the diagnostics timer, the matcher's wait: built once.
     START_ONLY = ('cmd_vel_stamped', 'diagnostics_period', 'input_wait', 'managed')
@@ -114,7 +117,9 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
         self.inputs = ControlInputs(self, self.p, self._on_arrival, self._compute)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(SetBool, '~/enable', self._on_enable)
-        self.create_timer(min(0.05, self.p['odom_timeout'] / 2.0), self._check_timeout)
+        # Half an odometry period: a late sample is coasted over within half a period.
+        self.create_timer(min(0.05, self.p['odom_timeout'] / 2.0,
+                              0.5 / self.p['expected_rate']), self._check_timeout)
         self.start_diagnostics(self.p['diagnostics_period'])
         after = self._entities()
         self._made = {k: [e for e in after[k] if all(e is not b for b in before[k])]
@@ -286,8 +291,12 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
         # What this node adds: odometry arrival (or the last awaited input) to cmd_vel sent.
         arrived = max(self.inputs.rx_ns, self.inputs.input_ns)
         self.stats.step((time.perf_counter_ns() - arrived) * 1e-3)
-        self.out = step.out or self.out
         self.counts['steps'] += 1
+        self._answered(step, t_ns)
+
+    def _answered(self, step, t_ns):
+        """Record a command of the law's: the last output, its health, controller_state."""
+        self.out = step.out or self.out
         h = self.loop.health
         if h.changed:
             log_at(self.get_logger(), h.level, f'tracking {LEVEL_NAMES[h.level]}: {h.message}'
@@ -323,6 +332,13 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
                 self.get_logger().warn(f'{what} (odom_timeout {self.p["odom_timeout"]} s): '
                                        'zero velocity')
             self._publish_cmd(0.0, 0.0, self.get_clock().now().nanoseconds)
+            return
+        coasted = self.loop.tick(self.get_clock().now().nanoseconds)
+        if coasted is not None:  # a sample overdue: the law on the predicted pose
+            t_ns, step = coasted
+            self._publish_cmd(step.v, step.omega, t_ns)
+            self._answered(step, t_ns)
+            self._log_events()
 
     # -- services and diagnostics ---------------------------------------------------------
     def _on_reset(self, request, response):
