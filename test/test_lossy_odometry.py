@@ -187,6 +187,20 @@ def test_a_gap_shorter_than_the_time_out_is_coasted_on_the_prediction():
     assert all(off.tick(now) is None for now in range(last, last + 400 * MS, 10 * MS))
 
 
+def test_a_sample_taken_before_its_clock_message_is_not_coasted_over():
+    """On /clock a sample may be taken while the node clock still reads the period before."""
+    loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
+    q = np.zeros(3)
+    for k in range(50):  # each taken 20 ms early on the node clock, as lockstep can
+        stamp = k * 20 * MS
+        assert loop.arrive(stamp, q, now_ns=stamp - 20 * MS).action == 'step'
+        loop.step_ns(stamp, q)
+        # The next /clock tick: 40 ms after arrival, 20 ms after the stamp; no coast.
+        assert loop.tick(stamp + 20 * MS) is None
+    assert loop.counts['coasted_steps'] == 0
+    assert loop.tick(49 * 20 * MS + 30 * MS) is not None  # 1.5 periods by the stamp
+
+
 def test_a_late_sample_after_a_coasted_step_is_taken_and_time_does_not_go_back():
     loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
     assert loop.progress is not None  # the preset's progress control: its time is checked

@@ -133,9 +133,20 @@ class OdometryWatch:
         self.refused = ''
         return Arrival('step', note, clean, restart)
 
+    def age(self, now_ns):
+        """
+        Return how long (int ns) the last sample stepped is old at node-clock time now_ns.
+
+        Since it arrived, but never more than its stamp says: on a simulated clock the
+        sample can be taken before the /clock message of its own time, which would make it
+        look older than it is (a robot whose clock runs ahead of the node's gets the
+        arrival's figure).
+        """
+        return min(now_ns - self.last_rx, now_ns - self.last_ns)
+
     def coast_stamp(self, now_ns):
         """Return the stamp (int ns) a sample arriving at now_ns would carry: last's + age."""
-        return self.last_ns + (now_ns - self.last_rx)
+        return self.last_ns + self.age(now_ns)
 
     def overdue(self, now_ns):
         """

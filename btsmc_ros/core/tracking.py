@@ -26,6 +26,7 @@ both behave alike and the safety behaviour is tested without DDS:
 - health (health.py) and per-reason counters.
 """
 
+import collections
 from dataclasses import dataclass
 import math
 
@@ -43,6 +44,7 @@ from .references import ReferenceSample
 LATE = 'late sample dropped'
 COUNTERS = ('pose_jumps', 'nonfinite_cmd', 'observer_restarts', 'disabled_steps', 'steps',
             'coasted_steps')
+JUMP_WINDOW = 10  # samples back a command may act (a loaded machine's latency)
 COAST_AFTER = 1.5  # sample periods of silence before the law runs on the prediction
 COAST_WARN = 0.1   # s of coasting before the status says so
 
@@ -114,7 +116,8 @@ class TrackingLoop:
         self.watch = factory.make_odometry_watch(p)
         self.anchor = factory.make_anchor(p)
         self.q_prev = None         # the last pose stepped, in the loop's frame
-        self.acted_prev = np.zeros(2)  # the velocity modelled over the interval before
+        # |v|, |omega| modelled or sent over the last samples (the jump check's margin)
+        self.recent = collections.deque([np.zeros(2)], maxlen=JUMP_WINDOW)
         self.f_last = np.zeros(3)  # the f_hat of that step
         self.jump_stopped = None   # why, while stopped after a pose jump
         self.last_step = None
@@ -294,11 +297,10 @@ class TrackingLoop:
             # command allow (a gap after a time-out, a command it did not follow).
             expected = moved(self.q_prev, acted, tau, self.f_last)
             lim = self.ctl.limits
-            # A command acting a sample early or late (a robot on another clock) moves the
-            # robot by a neighbouring command instead, |a - b| <= |a| + |b| off the model:
-            # without limits that can be metres a second.
-            near = np.abs(acted) + np.maximum(np.abs(self.acted_prev),
-                                              np.abs([self.ctl.v_prev, self.ctl.omega_prev]))
+            # A command acting some samples early or late (a robot on another clock, a
+            # loaded machine) moves the robot by a recent command instead, |a - b| <= |a| +
+            # |b| off the model: without limits that can be metres a second.
+            near = np.abs(acted) + np.max(self.recent, axis=0)
             jump = self.anchor.jump(q, expected, max(lim.v_max, near[0]) * tau,
                                     max(lim.omega_max, near[1]) * tau)
             if jump[0] or jump[1]:
@@ -313,7 +315,9 @@ class TrackingLoop:
                 q = expected
                 jumped = True
         self._learn_lag(None if self.q_prev is None or jumped else travelled(self.q_prev, q))
-        self.q_prev, self.acted_prev = q, np.asarray(acted, dtype=float)
+        self.q_prev = q
+        self.recent.append(np.maximum(np.abs(acted), np.abs([self.ctl.v_prev,
+                                                             self.ctl.omega_prev])))
         if tau > cfg.observer_max_tau and self.obs.samples:
             self.counts['observer_restarts'] += 1
             self.obs.restart()
@@ -411,7 +415,9 @@ class TrackingLoop:
         if not self.cfg.coast or w.last_rx is None or self.law_rx is None or w.stale:
             return None
         period = max(1e9 / self.cfg.expected_rate, w.interval_ns or 0.0)
-        if now_ns - w.last_rx < COAST_AFTER * period or now_ns - self.law_rx < 0.999 * period:
+        if (w.age(now_ns) < COAST_AFTER * period
+                or now_ns - self.law_rx < 0.999 * period
+                or now_ns - self.last_law_t * 1e9 < 0.999 * period):
             return None
         t_ns = w.coast_stamp(now_ns)
         st = self.coast(t_ns)

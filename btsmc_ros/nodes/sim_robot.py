@@ -11,7 +11,11 @@ send odometry through a lossy link (core/faults.py: lost, late and reordered, tw
 blackout, a pose reset), in realtime and scaled modes.
 
 Time (clock.mode):
-- realtime: steps on a wall timer, stamps from the system clock, no /clock;
+- realtime: steps on a wall timer, stamps from the system clock, no /clock; a tick that
+  comes late steps the robot through every period due since (holding the latest
+  command) and publishes the pose of the last, so that the motion always matches the
+  stamps, as a real robot's odometry does (a late timer otherwise moved the robot one
+  period over a longer stamped interval);
 - scaled: steps on a wall timer at rate * rate_factor and publishes simulated /clock;
 - lockstep: publishes /clock and odom for step k, then waits for the command for it
   (the next cmd_vel) before stepping: a 60 s scenario runs as fast as the node set
@@ -79,6 +83,7 @@ class SimRobot(BtsmcNode):
         self.start_warned = False
         self.done = False
         self.t0_ns = 0
+        self.started_ns = 0  # realtime: the system clock at the first step
         msg_type = cmd_vel_type(p['cmd_vel_stamped'])
         subscribe(self, msg_type, 'cmd_vel', self._on_cmd, CONTROL_QOS)
         self.odom_pub = self.create_publisher(Odometry, 'odom', PUBLISH_QOS)
@@ -158,7 +163,9 @@ class SimRobot(BtsmcNode):
         """Publish /clock (simulated modes), odom and disturbance for the current step."""
         t_ns = self._sim_ns()
         if self.mode == 'realtime':
-            stamp = self.get_clock().now().nanoseconds
+            if not self.started_ns:
+                self.started_ns = self.get_clock().now().nanoseconds
+            stamp = self.started_ns + t_ns  # the time of this pose (see _timed_tick)
         else:
             stamp = self.t0_ns + t_ns
             self.clock_pub.publish(ClockMsg(clock=ns_to_stamp(stamp)))
@@ -264,6 +271,14 @@ class SimRobot(BtsmcNode):
             self.started = True
             self._publish_step()
             return
+        if self.mode == 'realtime':
+            # Every period due by now; the robot moves for each (the command held).
+            due = (self.get_clock().now().nanoseconds - self.started_ns) // self.period_ns
+            for _ in range(int(due) - self.k - 1):
+                if self.n_steps and self.k + 1 > self.n_steps:
+                    break
+                self.robot.step(self._sim_ns() * 1e-9, self.u, self.period_ns * 1e-9)
+                self.k += 1
         self._advance_and_publish()
 
 
