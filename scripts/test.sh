@@ -4,9 +4,10 @@
 #
 # Two pytest runs side by side: the tests that start DDS (marked dds, test/conftest.py),
 # which mostly wait on real time, one after the other as before; and the rest, CPU-bound,
-# under nice, so that they take only what the DDS tests leave (a starved node set would
-# miss its timing). Their output follows when both are done; the status fails if either
-# fails.
+# at idle priority (SCHED_IDLE where chrt exists, else nice 19), so that they take only
+# what the DDS tests leave (a starved node set misses its timing: under nice 15 a lockstep
+# recorder fell 0.3 s behind). Their output follows when both are done; the status fails
+# if either fails.
 set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$root/scripts/setup.sh" || exit $?
@@ -14,7 +15,9 @@ cd "$root"
 py="$root/.venv/bin/python"
 log="$(mktemp "${TMPDIR:-/tmp}/btsmc-test.XXXXXX")"
 trap 'rm -f "$log"' EXIT
-nice -n 15 "$py" -m pytest -q -p no:cacheprovider -m "not dds" "$@" >"$log" 2>&1 &
+idle=(nice -n 19)
+if command -v chrt >/dev/null && chrt --idle 0 true 2>/dev/null; then idle=(chrt --idle 0); fi
+"${idle[@]}" "$py" -m pytest -q -p no:cacheprovider -m "not dds" "$@" >"$log" 2>&1 &
 cpu=$!
 trap 'kill "$cpu" 2>/dev/null; rm -f "$log"' INT TERM
 echo "== tests that start DDS"

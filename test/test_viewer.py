@@ -60,9 +60,9 @@ def test_viewer_serves_odometry_as_published(tmp_path):
             end = time.monotonic() + 30.0
             sub = None
             seen = None
-            while time.monotonic() < end and (
-                    len(got) < 100 or ref_path is None or len(ref_path.poses) < 5
-                    or len(tfs) < 50):
+            # Until the run ends (its server closes): the recorder may match late, and
+            # what is served from its first sample on is compared with the bag below.
+            while time.monotonic() < end:
                 # Subscribe a moment after the advertisement: a subscription that arrives
                 # with it can reach the SDK's server before the channel does ("attempted to
                 # subscribe to unknown channel"), as a client clicking in the app never does.
