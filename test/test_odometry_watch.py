@@ -93,3 +93,18 @@ def test_stamps_that_never_advance_are_named_not_taken_for_resends():
     a = w.arrive(0, [0.01, 0.0, 0.0], 'odom', 40 * MS)  # zero stamps on a moving robot
     assert a.action == 'refuse' and 'header.stamp filled in' in a.why
     assert w.overdue(600 * MS) is not None and 'did not advance' in w.refused
+
+
+def test_a_standing_robot_with_stamps_that_never_advance_is_named_at_the_time_out():
+    from btsmc_ros.core.params import load_preset
+    from btsmc_ros.core.tracking import TrackingLoop
+    loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
+    assert loop.arrive(0, Q, now_ns=0).action == 'step'
+    loop.step_ns(0, Q)
+    for k in range(1, 30):  # 50 Hz, every one stamped 0 with the same pose
+        assert loop.arrive(0, Q, now_ns=k * 20 * MS).action == 'same'
+        # Samples keep coming, so no gap to coast over: the last answer stands.
+        assert loop.tick(k * 20 * MS + 10 * MS) is None
+    assert loop.overdue(600 * MS) is not None
+    why = loop.watch.refused
+    assert 'stamp does not advance' in why and '29 times' in why and 'header.stamp' in why

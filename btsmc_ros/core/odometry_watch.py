@@ -75,6 +75,7 @@ class OdometryWatch:
         self.refused = ''     # why the last sample was refused, if none was good since
         self.stale = False    # timed out, and nothing good since
         self.interval_ns = None  # the odometry period, averaged over recent samples
+        self.repeats = 0      # the last stepped stamp arrived again, this many times
 
     def _refuse(self, counter, why):
         self.counts[counter] += 1
@@ -95,6 +96,12 @@ class OdometryWatch:
                                 f'{self.frame_id!r}')
         if t_ns == self.last_ns and answered:
             if self.last_q is None or np.allclose(q, self.last_q, rtol=0.0, atol=1e-9):
+                # A resend (lockstep), or a robot whose stamps do not advance while it
+                # stands still: said if the silence lasts until the time-out.
+                self.repeats += 1
+                self.refused = (f'its stamp does not advance ({t_ns * 1e-9:.3f} s again, '
+                                f'{self.repeats} times, the same pose): is header.stamp '
+                                'filled in?')
                 return Arrival('same')
             # Not a resend: the pose moved under the same stamp.
             return self._refuse('stamp_not_advancing', 'odometry stamp did not advance '
@@ -131,6 +138,7 @@ class OdometryWatch:
         self.last_rx = now_ns
         self.last_q = np.array(q, dtype=float)
         self.refused = ''
+        self.repeats = 0
         return Arrival('step', note, clean, restart)
 
     def age(self, now_ns):

@@ -412,7 +412,9 @@ class TrackingLoop:
         :meth:`overdue` stops the robot.
         """
         w = self.watch
-        if not self.cfg.coast or w.last_rx is None or self.law_rx is None or w.stale:
+        # A stamp that comes again and again is no gap: nothing to predict over.
+        if (not self.cfg.coast or w.last_rx is None or self.law_rx is None or w.stale
+                or w.repeats):
             return None
         period = max(1e9 / self.cfg.expected_rate, w.interval_ns or 0.0)
         if (w.age(now_ns) < COAST_AFTER * period
