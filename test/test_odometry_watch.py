@@ -104,7 +104,14 @@ def test_a_standing_robot_with_stamps_that_never_advance_is_named_at_the_time_ou
     for k in range(1, 30):  # 50 Hz, every one stamped 0 with the same pose
         assert loop.arrive(0, Q, now_ns=k * 20 * MS).action == 'same'
         # Samples keep coming, so no gap to coast over: the last answer stands.
-        assert loop.tick(k * 20 * MS + 10 * MS) is None
+        assert loop.tick(k * 20 * MS + 10 * MS) is None or k == 1
+    # A sample sent twice (a doubling link), then lost: coasted over all the same.
+    twice = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
+    for k in range(20):
+        for _ in range(2):
+            if twice.arrive(k * 20 * MS, Q, now_ns=k * 20 * MS).action == 'step':
+                twice.step_ns(k * 20 * MS, Q)
+    assert twice.tick(19 * 20 * MS + 30 * MS) is not None
     assert loop.overdue(600 * MS) is not None
     why = loop.watch.refused
     assert 'stamp does not advance' in why and '29 times' in why and 'header.stamp' in why

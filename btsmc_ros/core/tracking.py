@@ -412,9 +412,10 @@ class TrackingLoop:
         :meth:`overdue` stops the robot.
         """
         w = self.watch
-        # A stamp that comes again and again is no gap: nothing to predict over.
+        # A stamp that comes again and again is no gap: nothing to predict over. (Once
+        # again is a resend or a doubling link, and a sample lost after it is still one.)
         if (not self.cfg.coast or w.last_rx is None or self.law_rx is None or w.stale
-                or w.repeats):
+                or w.repeats >= 2):
             return None
         period = max(1e9 / self.cfg.expected_rate, w.interval_ns or 0.0)
         if (w.age(now_ns) < COAST_AFTER * period
