@@ -10,6 +10,7 @@ The loop's own frame is the odometry frame as it was at the first sample; ``Anch
 the rigid transform (SE(2)) from the odometry frame now into it, identity until a jump.
 """
 
+import collections
 import math
 
 import numpy as np
@@ -17,6 +18,7 @@ import numpy as np
 from .model import wrap
 
 REFINE = 25  # samples over which a jump's transform is averaged
+JUMP_WINDOW = 10  # samples back a command may act (a loaded machine's latency)
 
 
 def compose(a, b):
@@ -43,6 +45,27 @@ def moved(q_prev, mean_velocity, tau, f=(0.0, 0.0, 0.0)):
     return np.array([q_prev[0] + tau * (v * math.cos(th) + f[0]),
                      q_prev[1] + tau * (v * math.sin(th) + f[1]),
                      wrap(q_prev[2] + tau * (w + f[2]))])
+
+
+class RecentSpeeds:
+    """
+    The |v|, |omega| of the last ``JUMP_WINDOW`` samples: the jump check's margin.
+
+    A command acting some samples early or late (a robot on another clock, a loaded
+    machine, a replay) moves the robot by a recent command instead, |a - b| <= |a| + |b|
+    off the model: without limits that can be metres a second.
+    """
+
+    def __init__(self, n=JUMP_WINDOW):
+        self._last = collections.deque([np.zeros(2)], maxlen=n)
+
+    def margin(self, now):
+        """Return |now| + the largest recent speeds, shape (2,) (m/s, rad/s)."""
+        return np.abs(now) + np.max(self._last, axis=0)
+
+    def add(self, speeds):
+        """Remember one sample's (v, omega)."""
+        self._last.append(np.abs(np.asarray(speeds, dtype=float)))
 
 
 class Anchor:

@@ -26,7 +26,6 @@ both behave alike and the safety behaviour is tested without DDS:
 - health (health.py) and per-reason counters.
 """
 
-import collections
 from dataclasses import dataclass
 import math
 
@@ -38,13 +37,12 @@ from .health import ERROR, OK, WARN
 from .identification import travelled
 from .law import TrackingLaw
 from .observer import NullObserver
-from .pose_jump import moved
+from .pose_jump import moved, RecentSpeeds
 from .references import ReferenceSample
 
 LATE = 'late sample dropped'
 COUNTERS = ('pose_jumps', 'nonfinite_cmd', 'observer_restarts', 'disabled_steps', 'steps',
             'coasted_steps')
-JUMP_WINDOW = 10  # samples back a command may act (a loaded machine's latency)
 COAST_AFTER = 1.5  # sample periods of silence before the law runs on the prediction
 COAST_WARN = 0.1   # s of coasting before the status says so
 
@@ -116,8 +114,7 @@ class TrackingLoop:
         self.watch = factory.make_odometry_watch(p)
         self.anchor = factory.make_anchor(p)
         self.q_prev = None         # the last pose stepped, in the loop's frame
-        # |v|, |omega| modelled or sent over the last samples (the jump check's margin)
-        self.recent = collections.deque([np.zeros(2)], maxlen=JUMP_WINDOW)
+        self.recent = RecentSpeeds()  # modelled or sent: the jump check's margin
         self.f_last = np.zeros(3)  # the f_hat of that step
         self.jump_stopped = None   # why, while stopped after a pose jump
         self.last_step = None
@@ -297,10 +294,7 @@ class TrackingLoop:
             # command allow (a gap after a time-out, a command it did not follow).
             expected = moved(self.q_prev, acted, tau, self.f_last)
             lim = self.ctl.limits
-            # A command acting some samples early or late (a robot on another clock, a
-            # loaded machine) moves the robot by a recent command instead, |a - b| <= |a| +
-            # |b| off the model: without limits that can be metres a second.
-            near = np.abs(acted) + np.max(self.recent, axis=0)
+            near = self.recent.margin(acted)
             jump = self.anchor.jump(q, expected, max(lim.v_max, near[0]) * tau,
                                     max(lim.omega_max, near[1]) * tau)
             if jump[0] or jump[1]:
@@ -316,8 +310,8 @@ class TrackingLoop:
                 jumped = True
         self._learn_lag(None if self.q_prev is None or jumped else travelled(self.q_prev, q))
         self.q_prev = q
-        self.recent.append(np.maximum(np.abs(acted), np.abs([self.ctl.v_prev,
-                                                             self.ctl.omega_prev])))
+        self.recent.add(np.maximum(np.abs(acted), np.abs([self.ctl.v_prev,
+                                                          self.ctl.omega_prev])))
         if tau > cfg.observer_max_tau and self.obs.samples:
             self.counts['observer_restarts'] += 1
             self.obs.restart()

@@ -62,8 +62,7 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
         'input_wait', 'expected_rate', 'diagnostics_period', 'diagnostics.band_time',
         'diagnostics.limited_share', 'diagnostics.error_limit', 'frame_id', 'child_frame_id',
         'cmd_vel_stamped', 'publish_state', 'odom_gap.coast', 'odom_jump.action',
-        'odom_jump.distance',
-        'odom_jump.angle', 'managed')
+        'odom_jump.distance', 'odom_jump.angle', 'managed')
     # The command's type, the diagnostics timer, the matcher's wait: built once.
     START_ONLY = ('cmd_vel_stamped', 'diagnostics_period', 'input_wait', 'managed')
     DIAGNOSTIC_NAME = topics.CONTROLLER_DIAGNOSTIC

@@ -19,13 +19,11 @@ cmd_vel_stamped the command is matched by its stamp (the controller stamps it wi
 odometry stamp it answers), which holds whatever order odom and cmd_vel arrive in.
 """
 
-import collections
 import math
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
-import numpy as np
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run, STEADY
@@ -35,8 +33,7 @@ from ..core import factory
 from ..core.matching import Held, StampStore
 from ..core.odometry_watch import OdometryWatch
 from ..core.params import OBSERVER_TUNING
-from ..core.pose_jump import Anchor
-from ..core.tracking import JUMP_WINDOW
+from ..core.pose_jump import Anchor, RecentSpeeds
 
 
 class ObserverNode(BtsmcNode):
@@ -56,7 +53,7 @@ class ObserverNode(BtsmcNode):
         self.last_ns = None
         self.watch = OdometryWatch(self.p['frame_id'], self.p['observer.max_tau'])
         self.jumps = Anchor(self.p['odom_jump.distance'], self.p['odom_jump.angle'])
-        self.recent = collections.deque([np.zeros(2)], maxlen=JUMP_WINDOW)
+        self.recent = RecentSpeeds()
         self.cmds = StampStore()
         self.last_estimate = None
         self.dropped = 0
@@ -166,10 +163,8 @@ class ObserverNode(BtsmcNode):
         # The command held since the previous sample: the one stamped with it, if stamped.
         u = self.cmds.take(prev, self.u) if self.p['cmd_vel_stamped'] else self.u
         expected = self.obs.predict(u, tau)
-        # As the tracking loop's check: a command taken some samples late or early (a
-        # loaded machine, a replay) moves the robot by a recent one instead.
-        near = np.abs(u) + np.max(self.recent, axis=0)
-        self.recent.append(np.abs(np.asarray(u, dtype=float)))
+        near = self.recent.margin(u)  # as the tracking loop's check
+        self.recent.add(u)
         if expected is not None and any(self.jumps.jump(q, expected, near[0] * tau,
                                                         near[1] * tau)):
             # The odometry frame was reset: that is not a disturbance to learn.
