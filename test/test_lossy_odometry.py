@@ -7,7 +7,7 @@ from btsmc_ros.core import factory
 from btsmc_ros.core.health import ERROR, WARN
 from btsmc_ros.core.observer import LearningObserver
 from btsmc_ros.core.params import load_preset
-from btsmc_ros.core.pose_jump import compose, inverse
+from btsmc_ros.core.pose_jump import Anchor, compose, inverse, REFINE
 from btsmc_ros.core.tracking import LATE, TrackingLoop
 from dds import read_bag, ROOT, VENV, write_params_file
 import numpy as np
@@ -86,6 +86,29 @@ def test_an_odometry_reset_keeps_the_robot_on_the_same_physical_path():
     assert loop.events[-1][0] == WARN and 're-anchored' in loop.events[-1][1]
     before, after = err[500:750].max(), err[750:].max()
     assert after < 2.0 * before + 2e-3, (before, after)
+
+
+def test_a_reset_anchor_averages_the_samples_after_the_jump():
+    # A robot driving straight at 0.2 m/s, its odometry (2 mm, 2 mrad of noise) restarted
+    # at zero; the jump anchored on its true pose. Each sample after the jump carries its
+    # own noise into the transform, so their mean is about 5x closer than the first alone.
+    rng = np.random.default_rng(3)
+    worst_first, worst_mean = 0.0, 0.0
+    for _ in range(20):
+        true = [np.array([1.0 + 0.004 * k * math.cos(0.3), 0.5 + 0.004 * k * math.sin(0.3),
+                          0.3]) for k in range(REFINE)]
+        noisy = [q + rng.normal(0.0, 0.002, 3) for q in true]
+        origin = noisy[0]
+        odom = [compose(inverse(origin), q) for q in noisy]
+        a = Anchor(0.1, 0.2)
+        a.take_up(odom[0], true[0])
+        first = np.abs(compose(inverse(origin), a.T)).max()
+        for q in odom[1:]:
+            a.refine(q, (0.2, 0.0), 0.02)
+        assert not a.refining
+        worst_first = max(worst_first, first)
+        worst_mean = max(worst_mean, np.abs(compose(inverse(origin), a.T)).max())
+    assert worst_mean < 0.4 * worst_first and worst_mean < 2e-3, (worst_first, worst_mean)
 
 
 def test_an_odometry_reset_can_stop_the_robot_until_reset():

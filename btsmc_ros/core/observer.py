@@ -148,6 +148,15 @@ class LearningObserver:
         q_hat[2] = wrap(q_hat[2])
         return q_hat
 
+    def steady_drift(self):
+        """
+        Return f_hat + L times the innovation's recent mean, shape (3,) (m/s, m/s, rad/s).
+
+        The velocity beyond the commanded one that the prediction adds in steady state:
+        with k1 < 1, f_hat alone is short of f and L e makes up the rest.
+        """
+        return self.f_hat + self.L * self.e_mean
+
     def predict_unbiased(self, u_prev, tau):
         """Return :meth:`predict` plus the innovation's recent mean (its lag under a load)."""
         q_hat = self.predict(u_prev, tau)
@@ -187,6 +196,10 @@ class NullObserver:
         return None
 
     predict_unbiased = predict
+
+    def steady_drift(self):
+        """No estimate: zeros, shape (3,)."""
+        return np.zeros(3)
 
     def update(self, q, u_prev, tau):
         """Return zeros, shape (3,)."""

@@ -98,14 +98,20 @@ class Anchor:
         """Tell whether the last jump's transform is still being averaged."""
         return 0 < len(self.estimates) < self.refine_samples
 
-    def refine(self, q_odom, expected):
+    def refine(self, q_odom, acted, tau):
         """
         Average one more estimate of the transform in (the next samples after a jump).
 
-        Each sample gives expected * q_odom^-1; their mean takes the odometry noise of a
-        single sample out of the transform (its heading turns the whole trajectory).
+        The pose the jump was anchored on is carried forward by the motion the command
+        model says acted (``moved``: mean body velocity acted (2,) over tau s, plus the
+        drift given to ``take_up``), apart from the re-anchored poses; each sample then gives
+        carried * q_odom^-1, an estimate with that sample's own noise, and their mean
+        takes the noise out of the transform (its heading turns the whole trajectory).
+        Anchored on the observer's prediction instead, every estimate after the first
+        would follow the first one's noise (2-3 mm, 1-2 mrad in the zoo).
         """
-        est = compose(np.asarray(expected, dtype=float), inverse(q_odom))
+        self.carried = moved(self.carried, acted, tau, self.drift)
+        est = compose(self.carried, inverse(q_odom))
         first = self.estimates[0]
         est[2] = first[2] + wrap(est[2] - first[2])
         self.estimates.append(est)
@@ -142,8 +148,15 @@ class Anchor:
             return d, (a if a > self.angle + extra_angle else 0.0)
         return 0.0, 0.0
 
-    def take_up(self, q_odom, expected):
-        """Re-anchor so that the odometry pose q_odom maps onto the expected pose (loop frame)."""
-        self.T = compose(np.asarray(expected, dtype=float), inverse(q_odom))
+    def take_up(self, q_odom, expected, drift=(0.0, 0.0, 0.0)):
+        """
+        Re-anchor so that the odometry pose q_odom maps onto the expected pose (loop frame).
+
+        ``drift`` (3,): the world-frame velocity beyond the command (m/s, m/s, rad/s) with
+        which ``refine`` carries the expected pose on (the observer's, as it was at the jump).
+        """
+        self.drift = np.array(drift, dtype=float)
+        self.carried = np.array(expected, dtype=float)
+        self.T = compose(self.carried, inverse(q_odom))
         self.estimates = [self.T.copy()]
         self.jumps += 1

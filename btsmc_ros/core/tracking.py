@@ -284,9 +284,7 @@ class TrackingLoop:
             return self._refuse(self.jump_stopped, None)
         acted = self.model.advance(t_ns)
         if self.anchor.refining:
-            pred = self._filtered(acted, tau)
-            if pred is not None:
-                self.anchor.refine(q_odom, pred)
+            self.anchor.refine(q_odom, acted, tau)
         q = self.anchor.into(q_odom)
         jumped = False
         if self.q_prev is not None:
@@ -538,7 +536,7 @@ class TrackingLoop:
         # odometry (or a model) gone wrong: re-anchoring again could run away.
         again = self.anchor.refining
         if action == 'reanchor' and not external and not again:
-            self.anchor.take_up(q_odom, expected)
+            self.anchor.take_up(q_odom, expected, self.obs.steady_drift())
             self.events.append((WARN, f'{size} (an odometry reset?): trajectory '
                                 're-anchored, the same physical path'))
             return None
