@@ -1,0 +1,141 @@
+"""
+The README's recipes run as written, each checked for what the README says it does.
+
+Each recipe is a README code block, run line by line in a folder of its own: a
+``ros2 run`` line is a node of its own (a terminal of its own for a user: started and
+left running), every other line runs to its end. ``ros2`` is test/ros2_cli.py, which does
+what the real command line does for the subcommands the recipes use (ros2cli is not among
+the PyPI wheels); every other word of the recipe is the README's.
+"""
+
+import re
+import shlex
+import subprocess
+import sys
+import time
+
+from dds import ROOT, VENV
+import pytest
+
+
+def readme_block(marker):
+    """Return the README code block holding marker, as its shell commands."""
+    text = (ROOT / 'README.md').read_text()
+    blocks = [b for b in re.findall(r'```(?:bash|sh)?\n(.*?)```', text, re.S) if marker in b]
+    assert len(blocks) == 1, f'one README block with {marker!r}, found {len(blocks)}'
+    commands, pending = [], ''
+    for line in blocks[0].split('\n'):
+        if not pending and (not line.strip() or line.lstrip().startswith('#')):
+            continue
+        pending += line + '\n'
+        if pending.rstrip().endswith('\\'):
+            continue
+        try:
+            shlex.split(pending, comments=True)
+        except ValueError:  # an open quote: the command goes on on the next line
+            continue
+        commands.append(pending.strip())
+        pending = ''
+    return commands
+
+
+@pytest.fixture
+def shell(procs, tmp_path):
+    """Run recipe lines in tmp_path with the stand-in ros2 first on PATH."""
+    bindir = tmp_path / 'bin'
+    bindir.mkdir()
+    ros2 = bindir / 'ros2'
+    ros2.write_text(f'#!/bin/sh\nexec {VENV / "bin" / "python"} {ROOT / "test" / "ros2_cli.py"}'
+                    ' "$@"\n')
+    ros2.chmod(0o755)
+    procs.env['PATH'] = f'{bindir}:{procs.env["PATH"]}'
+    for name in ('config',):
+        (tmp_path / name).symlink_to(ROOT / name)
+
+    class Shell:
+        nodes = []
+
+        def run(self, line, timeout=60.0, to_the_end=False):
+            """
+            Run one recipe line; a `ros2 run` one is left running. Return its output.
+
+            to_the_end: a `ros2 run` line that ends by itself (identify) is waited for.
+            """
+            line = re.sub(r'\s*&\s*(#.*)?$', '', line)
+            name = f'{len(self.nodes)}-' + (shlex.split(line)[3] if line.startswith('ros2 run')
+                                            else 'x')
+            if line.startswith('ros2 run') and not to_the_end:
+                self.nodes.append(procs.start(name, 'bash', '-c', f'cd {tmp_path} && exec {line}'))
+                time.sleep(1.0)
+                return ''
+            r = subprocess.run(['bash', '-c', line], cwd=tmp_path, env=procs.env,
+                               capture_output=True, text=True, timeout=timeout)
+            assert r.returncode == 0, f'{line}\n{r.stdout}{r.stderr}'
+            return r.stdout
+
+        def alive(self):
+            return [p.poll() is None for p in self.nodes]
+
+    return Shell()
+
+
+def test_the_path_recipe_reaches_its_goal(shell, procs):
+    lines = readme_block('/plan nav_msgs/msg/Path')
+    assert [ln.split()[:3] for ln in lines if ln.startswith('ros2')] == [
+        ['ros2', 'run', 'btsmc_ros'], ['ros2', 'run', 'btsmc_ros'],
+        ['ros2', 'topic', 'pub'], ['ros2', 'topic', 'echo']]
+    out = ''
+    t0 = None
+    for line in lines:
+        if line.startswith('ros2 topic echo'):
+            t0 = time.monotonic()
+        out = shell.run(line, timeout=90.0)
+        assert all(shell.alive()), procs.log('0-controller')
+    took = time.monotonic() - t0
+    # README: true once at the goal; the L of 2 m + 2 m at 0.3 m/s takes about 14 s.
+    assert out.split('\n')[:2] == ['data: true', '---'], out
+    assert 8.0 < took < 60.0, took
+    log = procs.log('0-controller')
+    assert 'goal reached' in log.lower(), log[-2000:]
+
+
+def test_the_identify_recipe_writes_a_file_the_controller_runs_with(shell, procs, tmp_path):
+    from btsmc_ros.core.params import load_preset, read_params_file
+    lines = readme_block('ros2 run btsmc_ros identify')
+    # The robot the recipe expects at /diff_drive_controller: sim_robot's differential drive
+    # with 100 ms servos, speaking TwistStamped, calm and without end.
+    (tmp_path / 'sim.yaml').write_text(
+        '/**:\n  ros__parameters:\n    cmd_vel_stamped: true\n    disturbance: {type: none}\n'
+        '    sim: {initial_pose: [0.0, 0.0, 0.0], duration: 0.0}\n'
+        '    robot: {model: diff_drive, servo_time_constant: 0.1}\n')
+    shell.run('ros2 run btsmc_ros sim_robot --ros-args --params-file config/diff_drive_robot.yaml'
+              ' --params-file sim.yaml -r odom:=/diff_drive_controller/odom'
+              ' -r cmd_vel:=/diff_drive_controller/cmd_vel')
+    ident, ctl, offline = lines
+    assert 'identify.output:=my_robot.yaml' in ident and offline.startswith('btsmc-identify')
+    out = shell.run(ident, timeout=120.0, to_the_end=True)
+    params = read_params_file(tmp_path / 'my_robot.yaml')
+    assert {'expected_rate', 'compensation.delay', 'compensation.lag'} <= set(params), params
+    assert 0.07 < params['compensation.lag'] < 0.13, (params, out[-2000:])
+    load_preset('diff_drive_robot', params)
+    shell.run(ctl)
+    time.sleep(5.0)
+    assert all(shell.alive()), procs.log('1-controller')[-2000:]
+    # (The recipe's last line reads the user's own recording: not run here.)
+
+
+def test_the_lifecycle_recipe_configures_and_activates(shell, procs):
+    lines = readme_block('ros2 lifecycle set /controller activate')
+    outs = [shell.run(line) for line in lines]
+    assert outs[1:] == ['Transitioning successful\n'] * 2, outs
+    assert all(shell.alive())
+
+
+def test_a_recipe_line_the_stand_in_does_not_know_fails():
+    r = subprocess.run([sys.executable, str(ROOT / 'test' / 'ros2_cli.py'), 'bag', 'record',
+                        '/odom'], capture_output=True, text=True)
+    assert r.returncode == 2 and 'not supported' in r.stderr
+    # and the lines of a block are whole commands: continuations and open quotes joined
+    lines = readme_block('/plan nav_msgs/msg/Path')
+    assert any(ln.startswith('ros2 topic pub') and ln.rstrip().endswith(']}"')
+               for ln in lines), lines
