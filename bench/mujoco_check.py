@@ -94,6 +94,69 @@ def one(job):
     return rec
 
 
+# Rows whose robot differs (faults and the push's direction do not change the robot).
+IDENTIFY_ROWS = ('spec', 'servo40', 'servo130', 'servo250', 'servo300', 'pi', 'pi_servo150',
+                 'delay3', 'noise5mm')
+
+
+def identify_row(job):
+    """Identify a row's engine robot from the identify node's excitation (no push)."""
+    from btsmc_ros.core.excitation import Excitation
+    from btsmc_ros.core.identification import identify
+    from btsmc_ros.core.simulation import simulate_excitation
+    row, seed = job
+    p = zoo.excitation_params(ROWS[row][0], 50.0, seed)
+    p.update(ROWS[row][1])
+    ex = Excitation(zoo.IDENTIFY_DURATION, p['limits.v_max'], p['limits.omega_max'])
+    return identify(simulate_excitation(p, ex, robot=make_robot(p)))
+
+
+def identify_main(rows, seeds, jobs, references):
+    """
+    Identify each row's robot in the engine, then track with the preset and with its file.
+
+    The check a user makes on a robot of their own: the identified file layered on the
+    preset must track at least as well as the preset as shipped (hand-set).
+    """
+    rows = [r for r in rows if r in IDENTIFY_ROWS]
+    t0 = time.perf_counter()
+    keys = [(r, s) for r in rows for s in range(seeds)]
+    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+        found = dict(zip(keys, pool.map(identify_row, keys)))
+        runs = plan(rows, seeds, ('real_robot', 'identified'), references)
+        for row, run in runs:
+            if run['controller'] == 'identified':
+                run['identification'] = found[(row, run['seed'])]
+        records = list(pool.map(one, runs, chunksize=2))
+    for r in records:
+        r.pop('identification', None)
+    wall = time.perf_counter() - t0
+    print(f'MuJoCo differential drive, identified: {len(keys)} excitations, {len(runs)} '
+          f'runs, {wall:.0f} s on {platform.machine()} ({os.cpu_count()} cores), Python '
+          f'{platform.python_version()}\n')
+    print('| robot | delay ms | v lag ms | omega lag ms | R^2 v / omega | warnings |')
+    print('|---|---|---|---|---|---|')
+    for row in rows:
+        ids = [found[(row, s)] for s in range(seeds)]
+
+        def span(vals):
+            lo, hi = min(vals), max(vals)
+            return f'{lo:.0f}' if hi - lo < 0.5 else f'{lo:.0f}-{hi:.0f}'
+        warn = sum(len(i.warnings) for i in ids)
+        print(f'| {row} | {span([1e3 * i.delay for i in ids])} | '
+              f'{span([1e3 * i.v.lag for i in ids])} | {span([1e3 * i.omega.lag for i in ids])} | '
+              f'{min(i.v.r2 for i in ids):.3f} / {min(i.omega.r2 for i in ids):.3f} | {warn} |')
+    print()
+    print(table(records, rows, ('identified', 'real_robot'), references))
+    by = zoo.aggregate(records)
+    worse = [(row, ref, dist) for row in rows for ref in references for dist in ('push', 'none')
+             if by[(row, 50.0, ref, dist, 'identified')]['worst_m'] >
+             1.1 * by[(row, 50.0, ref, dist, 'real_robot')]['worst_m']]
+    print(f'\nidentified more than 10 % worse than hand-set on {len(worse)} of '
+          f'{len(rows) * len(references) * 2} cells' + (f': {worse}' if worse else ''))
+    return records
+
+
 def plan(rows, seeds, controllers=CONTROLLERS, references=REFERENCES):
     jobs = []
     for row in rows:
@@ -160,6 +223,8 @@ def main(argv=None):
     ap.add_argument('--references', default=','.join(REFERENCES))
     ap.add_argument('--json', help='write the run records to this file')
     ap.add_argument('--from-json', help='render the tables of records written before')
+    ap.add_argument('--identify', action='store_true',
+                    help="identify each row's robot, then track with the preset and its file")
     a = ap.parse_args(argv)
     rows = [r for r in a.rows.split(',') if r]
     bad = [r for r in rows if r not in ROWS]
@@ -167,6 +232,12 @@ def main(argv=None):
         ap.error(f'unknown rows {bad}; known: {", ".join(ROWS)}')
     ctls = [c.replace(';', ',') for c in a.controllers.split(',') if c]
     refs = [r for r in a.references.split(',') if r]
+    if a.identify:
+        records = identify_main(rows, a.seeds, a.jobs, refs)
+        if a.json:
+            with open(a.json, 'w') as f:
+                json.dump(records, f, indent=1)
+        return
     if a.from_json:
         with open(a.from_json) as f:
             records = json.load(f)

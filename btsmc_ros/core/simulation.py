@@ -223,20 +223,21 @@ def simulate(params, progress=None, robot=None):
                      ref_time[:m], ref_rate[:m], cfg)
 
 
-def simulate_excitation(params, excitation):
+def simulate_excitation(params, excitation, robot=None):
     """
     Drive the simulated robot open loop with an excitation (excitation.py); no controller.
 
     The robot, its delay, the odometry rate and noise come from ``params`` as in
-    simulate(); each sample's command is the excitation's through the limits, sent at
-    that sample's stamp (as the identify node sends it). Runs for the excitation and one
-    second at rest after it. Returns an identification.Recording.
+    simulate() (``robot``: a plant to drive instead, as there); each sample's command is
+    the excitation's through the limits, sent at that sample's stamp (as the identify node
+    sends it). Runs for the excitation and one second at rest after it. Returns an
+    identification.Recording.
     """
     from .identification import Recording
     cfg = factory.make_run_settings(params)
     tau = 1.0 / cfg.rate
     n = int(round((excitation.duration + 1.0) / tau)) + 1
-    robot = factory.make_robot(params)
+    robot = factory.make_robot(params) if robot is None else robot
     limits = factory.make_limits(params)
     noise_std = np.asarray(cfg.noise_std, dtype=float)
     rng = np.random.default_rng(cfg.seed)
