@@ -265,7 +265,7 @@ def test_a_blackout_is_coasted_closer_than_the_last_command_holds():
     assert coasted <= 2.0 * free and coasted < 0.6 * held
 
 
-@pytest.mark.parametrize('effect', ['all_drop20', 'all_jitter', 'all_duplicate'])
+@pytest.mark.parametrize('effect', ['all_drop20', 'all_jitter', 'all_duplicate', 'all_blackout'])
 def test_zoo_faults_stay_within_twice_the_fault_free_run(effect):
     run = {'rate_hz': 50.0, 'reference': 'circle', 'disturbance': 'push',
            'controller': 'real_robot', 'seed': 1}

@@ -148,14 +148,17 @@ class LearningObserver:
         q_hat[2] = wrap(q_hat[2])
         return q_hat
 
-    def steady_drift(self):
+    def steady_drift(self, f_hat=None):
         """
         Return f_hat + L times the innovation's recent mean, shape (3,) (m/s, m/s, rad/s).
 
         The velocity beyond the commanded one that the prediction adds in steady state:
-        with k1 < 1, f_hat alone is short of f and L e makes up the rest.
+        with k1 < 1, or a load that turns in the robot's frame faster than f_hat learns,
+        f_hat alone is short of it and L e makes up the rest. ``f_hat``: the estimate in
+        use (another node's; None: this observer's).
         """
-        return self.f_hat + self.L * self.e_mean
+        return (self.f_hat if f_hat is None else np.asarray(f_hat, dtype=float)) + \
+            self.L * self.e_mean
 
     def predict_unbiased(self, u_prev, tau):
         """Return :meth:`predict` plus the innovation's recent mean (its lag under a load)."""
@@ -197,9 +200,9 @@ class NullObserver:
 
     predict_unbiased = predict
 
-    def steady_drift(self):
-        """No estimate: zeros, shape (3,)."""
-        return np.zeros(3)
+    def steady_drift(self, f_hat=None):
+        """No estimate: f_hat as given, else zeros; shape (3,)."""
+        return np.zeros(3) if f_hat is None else np.asarray(f_hat, dtype=float)
 
     def update(self, q, u_prev, tau):
         """Return zeros, shape (3,)."""

@@ -346,7 +346,9 @@ class TrackingLoop:
         out = self.ctl.compute(q_pred, r, f_hat, self._law_tau(t, tau, coasted))
         self.last_law_t, self.law_rx = t, self.watch.last_rx
         # An external reference has no sample for a time the node did not send.
-        self.coast_from = (q_ctl, f_hat) if ref is None else None
+        # Carried over a gap with the drift the observer's prediction has in steady state
+        # (f_hat alone lags a push that turns in the robot's frame round a circle).
+        self.coast_from = (q_ctl, f_hat, self.obs.steady_drift(f_hat)) if ref is None else None
         # The goal from the loop's own path, also when a reference node publishes the same
         # path's samples (both follow plan).
         goal = self.goal.check(self.ref, self.elapsed(t), q, tau, sent[1])
@@ -426,8 +428,8 @@ class TrackingLoop:
         Run the law at stamp time t_ns (int ns) on the predicted pose; the Step, or None.
 
         The pose the law saw at the last sample is carried over the commands sent since
-        (the command model, with f_hat: CommandModel.predict), and the delay ahead as
-        usual. Only after a step of the law itself (not at a goal, turning, disabled, or
+        (the command model, with f_hat + L e_mean: CommandModel.predict), and the delay
+        ahead as usual. Only after a step of the law itself (not at a goal, turning, disabled, or
         with an external reference); the observer learns nothing (nothing was measured).
         """
         st = self.last_step
@@ -437,8 +439,8 @@ class TrackingLoop:
             return None
         t = t_ns * 1e-9
         tau = t - self.last_law_t
-        q_ctl, f_hat = self.coast_from
-        q_pred = self.model.predict(q_ctl, f_hat, t_ns - self.model.t_ns)
+        q_ctl, f_hat, drift = self.coast_from
+        q_pred = self.model.predict(q_ctl, drift, t_ns - self.model.t_ns)
         r, now = self._reference(t, q_pred, tau, self.model.delay)
         out = self.ctl.compute(q_pred, r, f_hat, tau)
         self.last_law_t = t
@@ -536,7 +538,7 @@ class TrackingLoop:
         # odometry (or a model) gone wrong: re-anchoring again could run away.
         again = self.anchor.refining
         if action == 'reanchor' and not external and not again:
-            self.anchor.take_up(q_odom, expected, self.obs.steady_drift())
+            self.anchor.take_up(q_odom, expected, self.obs.steady_drift(self.f_last))
             self.events.append((WARN, f'{size} (an odometry reset?): trajectory '
                                 're-anchored, the same physical path'))
             return None
