@@ -41,6 +41,7 @@ FINE_STEP = 0.001       # s, over two coarse steps either side of the coarse bes
 MIN_DURATION = 5.0      # s of recording
 MIN_STEPS = 4           # excursions of a command beyond half its largest value
 MIN_R2 = 0.9
+GAIN_EXPONENT = 0.25  # observer gains x (tuned rate / rate) ** this (controller_params)
 MIN_TRUST_R2 = 0.7  # below this on a channel no file: the model does not hold (zoo >= 0.89)
 CHANNELS = ('v', 'omega')
 
@@ -372,12 +373,15 @@ def controller_params(ident, base):
 
     ``base`` is the parameter set the file will be layered on (the real-robot preset).
     Its observer gains K2 and K3 are per sample, tuned at its ``expected_rate``; at another
-    rate they are scaled by sqrt(tuned rate / rate). Odometry noise of the same size per
-    sample weighs less per second at a higher rate: kept per sample, the gains would
-    spend all of that on learning faster (the estimate's noise as tuned); scaled by the
-    full ratio, all of it on less noise (learning as fast as tuned); the square root
-    shares it (both better by the fourth root of the ratio). Measured at 100 Hz on the
-    zoo: the full ratio cost up to 1.8x under the push, keeping them up to 1.4x calm. The
+    rate they are scaled by (tuned rate / rate) ** GAIN_EXPONENT. Odometry noise of the
+    same size per sample weighs less per second at a higher rate: kept per sample (0), the
+    gains spend all of that on learning faster (the estimate's noise as tuned); scaled by
+    the full ratio (1), all of it on less noise (learning as fast as tuned). Measured at
+    100 Hz on the zoo against the preset as shipped (which keeps them): the full ratio cost
+    up to 1.8x under the push; the square root up to 1.4x under the push (1.14-1.42x on
+    the pushed lemniscates) for 0.8x calm; the fourth root, on the ideal, all, servo and
+    100 and 150 ms servo robots, 1.03-1.13x on the pushed lemniscates (1.29x on the servo
+    robot without delay) for 0.8-1.0x calm. The
     speed limits are narrowed to what the robot was seen to reach when that is less than
     90 % of them (the fit says nothing beyond). Returns (params, notes): notes say what
     was narrowed.
@@ -387,7 +391,7 @@ def controller_params(ident, base):
            'compensation.delay': round(ident.delay, 4),
            'compensation.lag': round(ident.v.lag, 4),
            'compensation.lag_omega': round(ident.omega.lag, 4)}
-    scale = math.sqrt(float(base['expected_rate']) / rate)
+    scale = (float(base['expected_rate']) / rate) ** GAIN_EXPONENT
     for name in ('observer.K2', 'observer.K3'):
         out[name] = [round(float(x) * scale, 6) for x in base[name]]
     notes = []
