@@ -55,6 +55,10 @@ def _to_plain(msg):
         return {k: _to_plain(getattr(msg, k)) for k in msg.get_fields_and_field_types()}
     if isinstance(msg, (list, tuple)):
         return [_to_plain(m) for m in msg]
+    if hasattr(msg, 'tolist'):  # numpy and array.array fields (covariances)
+        return msg.tolist()
+    if isinstance(msg, bytes):  # byte and char fields
+        return list(msg)
     return msg
 
 

@@ -102,15 +102,8 @@ def test_the_path_recipe_reaches_its_goal(shell, procs):
 def test_the_identify_recipe_writes_a_file_the_controller_runs_with(shell, procs, tmp_path):
     from btsmc_ros.core.params import load_preset, read_params_file
     lines = readme_block('ros2 run btsmc_ros identify')
-    # The robot the recipe expects at /diff_drive_controller: sim_robot's differential drive
-    # with 100 ms servos, speaking TwistStamped, calm and without end.
-    (tmp_path / 'sim.yaml').write_text(
-        '/**:\n  ros__parameters:\n    cmd_vel_stamped: true\n    disturbance: {type: none}\n'
-        '    sim: {initial_pose: [0.0, 0.0, 0.0], duration: 0.0}\n'
-        '    robot: {model: diff_drive, servo_time_constant: 0.1}\n')
-    shell.run('ros2 run btsmc_ros sim_robot --ros-args --params-file config/diff_drive_robot.yaml'
-              ' --params-file sim.yaml -r odom:=/diff_drive_controller/odom'
-              ' -r cmd_vel:=/diff_drive_controller/cmd_vel')
+    _sim_yaml(tmp_path, servo=0.1)  # 100 ms servos, twice the preset's model
+    shell.run(SIM_AT_DIFF_DRIVE)
     ident, ctl, offline = lines
     assert 'identify.output:=my_robot.yaml' in ident and offline.startswith('btsmc-identify')
     out = shell.run(ident, timeout=120.0, to_the_end=True)
@@ -122,6 +115,39 @@ def test_the_identify_recipe_writes_a_file_the_controller_runs_with(shell, procs
     time.sleep(5.0)
     assert all(shell.alive()), procs.log('1-controller')[-2000:]
     # (The recipe's last line reads the user's own recording: not run here.)
+
+
+SIM_AT_DIFF_DRIVE = ('ros2 run btsmc_ros sim_robot --ros-args --params-file '
+                     'config/diff_drive_robot.yaml --params-file sim.yaml '
+                     '-r odom:=/diff_drive_controller/odom '
+                     '-r cmd_vel:=/diff_drive_controller/cmd_vel')
+
+
+def _sim_yaml(tmp_path, servo=0.05):
+    """sim_robot as the robot the recipes expect at /diff_drive_controller: TwistStamped."""
+    (tmp_path / 'sim.yaml').write_text(
+        '/**:\n  ros__parameters:\n    cmd_vel_stamped: true\n    disturbance: {type: none}\n'
+        '    sim: {initial_pose: [0.0, 0.0, 0.0], duration: 0.0}\n'
+        f'    robot: {{model: diff_drive, servo_time_constant: {servo}}}\n')
+
+
+@pytest.mark.parametrize('marker', ['diff_drive_robot.yaml \\\n  -r odom:=',
+                                    'reliability:=best_effort'])
+def test_the_real_robot_recipes_drive_a_diff_drive_controller(shell, procs, tmp_path, marker):
+    import yaml
+    (line,) = readme_block(marker)
+    _sim_yaml(tmp_path)
+    shell.run(SIM_AT_DIFF_DRIVE)
+    shell.run(line)
+    cmd = yaml.safe_load(shell.run('ros2 topic echo /diff_drive_controller/cmd_vel --once')
+                         .split('---')[0])
+    assert set(cmd) == {'header', 'twist'}, cmd  # TwistStamped, as Jazzy's controller takes
+    time.sleep(6.0)
+    odom = yaml.safe_load(shell.run('ros2 topic echo /diff_drive_controller/odom --once')
+                          .split('---')[0])
+    # README: a 1 m circle from the start pose at 0.2 m/s.
+    assert 0.15 < odom['twist']['twist']['linear']['x'] < 0.25, odom['twist']
+    assert all(shell.alive()), procs.log('1-controller')[-2000:]
 
 
 def test_the_lifecycle_recipe_configures_and_activates(shell, procs):
