@@ -102,7 +102,7 @@ def test_the_path_recipe_reaches_its_goal(shell, procs):
 def test_the_identify_recipe_writes_a_file_the_controller_runs_with(shell, procs, tmp_path):
     from btsmc_ros.core.params import load_preset, read_params_file
     lines = readme_block('ros2 run btsmc_ros identify')
-    _sim_yaml(tmp_path, servo=0.1)  # 100 ms servos, twice the preset's model
+    _sim_yaml(tmp_path, servo=0.1, lockstep=True)  # 100 ms servos, twice the preset's model
     shell.run(SIM_AT_DIFF_DRIVE)
     ident, ctl, offline = lines
     assert 'identify.output:=my_robot.yaml' in ident and offline.startswith('btsmc-identify')
@@ -112,7 +112,7 @@ def test_the_identify_recipe_writes_a_file_the_controller_runs_with(shell, procs
     assert 0.07 < params['compensation.lag'] < 0.13, (params, out[-2000:])
     load_preset('diff_drive_robot', params)
     shell.run(ctl)
-    time.sleep(5.0)
+    time.sleep(3.0)
     assert all(shell.alive()), procs.log('1-controller')[-2000:]
     # (The recipe's last line reads the user's own recording: not run here.)
 
@@ -123,12 +123,19 @@ SIM_AT_DIFF_DRIVE = ('ros2 run btsmc_ros sim_robot --ros-args --params-file '
                      '-r cmd_vel:=/diff_drive_controller/cmd_vel')
 
 
-def _sim_yaml(tmp_path, servo=0.05):
-    """sim_robot as the robot the recipes expect at /diff_drive_controller: TwistStamped."""
+def _sim_yaml(tmp_path, servo=0.05, lockstep=False):
+    """
+    sim_robot as the robot the recipes expect at /diff_drive_controller: TwistStamped.
+
+    lockstep: each step waits for its command, so that identify's 30 s of odometry time
+    pass as fast as the machine allows (it counts odometry time, not the wall clock).
+    """
+    clock = '    clock: {mode: lockstep}\n    lockstep: {min_odom_subscribers: 1}\n' \
+        if lockstep else ''
     (tmp_path / 'sim.yaml').write_text(
         '/**:\n  ros__parameters:\n    cmd_vel_stamped: true\n    disturbance: {type: none}\n'
         '    sim: {initial_pose: [0.0, 0.0, 0.0], duration: 0.0}\n'
-        f'    robot: {{model: diff_drive, servo_time_constant: {servo}}}\n')
+        f'    robot: {{model: diff_drive, servo_time_constant: {servo}}}\n' + clock)
 
 
 @pytest.mark.parametrize('marker', ['diff_drive_robot.yaml \\\n  -r odom:=',
@@ -142,10 +149,10 @@ def test_the_real_robot_recipes_drive_a_diff_drive_controller(shell, procs, tmp_
     cmd = yaml.safe_load(shell.run('ros2 topic echo /diff_drive_controller/cmd_vel --once')
                          .split('---')[0])
     assert set(cmd) == {'header', 'twist'}, cmd  # TwistStamped, as Jazzy's controller takes
-    time.sleep(6.0)
+    time.sleep(4.0)
     odom = yaml.safe_load(shell.run('ros2 topic echo /diff_drive_controller/odom --once')
                           .split('---')[0])
-    # README: a 1 m circle from the start pose at 0.2 m/s.
+    # README: a 1 m circle from the start pose at 0.2 m/s (4 s after the first command).
     assert 0.15 < odom['twist']['twist']['linear']['x'] < 0.25, odom['twist']
     assert all(shell.alive()), procs.log('1-controller')[-2000:]
 
