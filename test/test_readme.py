@@ -12,11 +12,15 @@ import yaml
 ROS_PARAMS = ('use_sim_time',)
 
 
+def readme_blocks():
+    """Return the text of each of the README's shell code blocks."""
+    return re.findall(r'```(?:bash|sh)?\n(.*?)```', (ROOT / 'README.md').read_text(), re.S)
+
+
 def readme_commands():
     """Return the README's shell command lines (continuations joined, comments cut)."""
-    text = (ROOT / 'README.md').read_text()
     lines = []
-    for block in re.findall(r'```(?:bash|sh)?\n(.*?)```', text, re.S):
+    for block in readme_blocks():
         block = block.replace('\\\n', ' ')
         for line in block.split('\n'):
             line = line.strip()

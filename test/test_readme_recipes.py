@@ -16,12 +16,12 @@ import time
 
 from dds import ROOT, VENV
 import pytest
+from test_readme import readme_blocks
 
 
 def readme_block(marker):
     """Return the README code block holding marker, as its shell commands."""
-    text = (ROOT / 'README.md').read_text()
-    blocks = [b for b in re.findall(r'```(?:bash|sh)?\n(.*?)```', text, re.S) if marker in b]
+    blocks = [b for b in readme_blocks() if marker in b]
     assert len(blocks) == 1, f'one README block with {marker!r}, found {len(blocks)}'
     commands, pending = [], ''
     for line in blocks[0].split('\n'):
@@ -49,11 +49,11 @@ def shell(procs, tmp_path):
                     ' "$@"\n')
     ros2.chmod(0o755)
     procs.env['PATH'] = f'{bindir}:{procs.env["PATH"]}'
-    for name in ('config',):
-        (tmp_path / name).symlink_to(ROOT / name)
+    (tmp_path / 'config').symlink_to(ROOT / 'config')
 
     class Shell:
-        nodes = []
+        def __init__(self):
+            self.nodes = []
 
         def run(self, line, timeout=60.0, to_the_end=False):
             """
@@ -62,9 +62,8 @@ def shell(procs, tmp_path):
             to_the_end: a `ros2 run` line that ends by itself (identify) is waited for.
             """
             line = re.sub(r'\s*&\s*(#.*)?$', '', line)
-            name = f'{len(self.nodes)}-' + (shlex.split(line)[3] if line.startswith('ros2 run')
-                                            else 'x')
             if line.startswith('ros2 run') and not to_the_end:
+                name = f'{len(self.nodes)}-{shlex.split(line)[3]}'
                 self.nodes.append(procs.start(name, 'bash', '-c', f'cd {tmp_path} && exec {line}'))
                 time.sleep(1.0)
                 return ''

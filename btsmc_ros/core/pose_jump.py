@@ -108,7 +108,8 @@ class Anchor:
         carried * q_odom^-1, an estimate with that sample's own noise, and their mean
         takes the noise out of the transform (its heading turns the whole trajectory).
         Anchored on the observer's prediction instead, every estimate after the first
-        would follow the first one's noise (2-3 mm, 1-2 mrad in the zoo).
+        would follow the first one's noise (0.4-3.2 mm, 0.3-1.6 mrad on the zoo's pushed
+        circle).
         """
         self.carried = moved(self.carried, acted, tau, self.drift)
         est = compose(self.carried, inverse(q_odom))

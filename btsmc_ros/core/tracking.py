@@ -137,7 +137,7 @@ class TrackingLoop:
     def _forget_coast(self):
         self.last_law_t = None     # stamp time (s) the law last ran: a sample or a coast
         self.law_rx = None         # node-clock time (ns) it did
-        self.coast_from = None     # (q the law saw, f_hat) at the last sample stepped
+        self.coast_from = None     # (q the law saw, f_hat, drift) at the last sample stepped
         self.coasting = 0.0        # s since that sample, while coasting (0: not)
 
     def clean_start(self, why, restart_reference=False):
