@@ -71,6 +71,9 @@ def controller_overrides(name):
     over = {}
     for item in filter(None, rest.split(',')):
         k, _, v = item.partition('=')
+        if v in ('true', 'false'):  # a switch: odom_gap.coast=false
+            over[k] = v == 'true'
+            continue
         try:
             over[k] = float(v)
         except ValueError:  # a choice: reference.goal_hold=heading

@@ -35,7 +35,11 @@ DDS_WORDS = ('ros_env(', 'Procs(', 'nodes.sh', 'demo.sh', 'rclpy.init(')
 
 
 def pytest_collection_modifyitems(config, items):
-    """Mark every test that starts DDS `dds`, so that `-m "not dds"` runs none of them."""
+    """
+    Mark every test that starts DDS `dds`, so that `-m "not dds"` runs none of them.
+
+    Then keep this shard's part (scripts/test.sh runs shards side by side).
+    """
     import inspect
     for item in items:
         fn = getattr(item, 'function', None)
@@ -46,3 +50,56 @@ def pytest_collection_modifyitems(config, items):
         if DDS_FIXTURES & set(getattr(item, 'fixturenames', ())) or any(
                 w in body for w in DDS_WORDS):
             item.add_marker(pytest.mark.dds)
+    _keep_this_shard(config, items)
+
+
+# Seconds the files' tests that do not start DDS take alone on 2 cores (x86_64): only to
+# balance the shards that scripts/test.sh runs side by side (a wrong figure unbalances
+# them, nothing more). Files not listed count 3 s.
+COST = {
+    'test_closed_loop.py': 62, 'test_identification.py': 39, 'test_lossy_odometry.py': 23,
+    'test_path_reference.py': 20, 'test_rosbag2_bags.py': 17, 'test_bags.py': 14,
+    'test_real_robot_law.py': 13, 'test_progress.py': 12, 'test_flake8.py': 7,
+    'test_robustness.py': 7, 'test_observer.py': 6,
+}
+
+
+def shard_of(items, n):
+    """
+    Return {item: shard} for n shards.
+
+    DDS tests: those marked load_free in the last shard, the others in the first (the
+    last runs at a lower priority: what must keep to the wall clock is not starved by
+    lockstep runs). The others: by file, the costliest first to the least loaded shard.
+    """
+    out, load, where = {}, [0.0] * n, {}
+    files = sorted({it.path.name for it in items if not it.get_closest_marker('dds')},
+                   key=lambda f: (-COST.get(f, 3), f))
+    for f in files:
+        k = load.index(min(load))
+        where[f] = k
+        load[k] += COST.get(f, 3)
+    for it in items:
+        if it.get_closest_marker('dds'):
+            out[it] = n - 1 if it.get_closest_marker('load_free') else 0
+        else:
+            out[it] = where[it.path.name]
+    return out
+
+
+def _keep_this_shard(config, items):
+    """Keep this shard's tests only (BTSMC_TEST_SHARD=k/n or quiet, test/dds.py)."""
+    from dds import shard
+    k, n = shard()
+    if (k, n) == (0, 1):
+        return  # unsharded: everything
+    if k < 0:
+        where = {it: -1 if it.get_closest_marker('quiet') else None for it in items}
+    else:
+        where = {it: None if it.get_closest_marker('quiet') else s
+                 for it, s in shard_of(items, n).items()}
+    keep = [it for it in items if where[it] == k]
+    drop = [it for it in items if where[it] != k]
+    if drop:
+        config.hook.pytest_deselected(items=drop)
+        items[:] = keep

@@ -17,10 +17,34 @@ VENV = ROOT / '.venv'
 _counter = itertools.count()
 
 
+def shard():
+    """
+    Return (k, n): this pytest run is shard k of n (BTSMC_TEST_SHARD=k/n; 0/1 when unset).
+
+    BTSMC_TEST_SHARD=quiet gives (-1, 1): the tests marked quiet, run on their own.
+    Raises ValueError for anything but quiet or 0 <= k < n <= 4.
+    """
+    text = os.environ.get('BTSMC_TEST_SHARD', '0/1')
+    if text == 'quiet':
+        return -1, 1
+    try:
+        k, n = (int(v) for v in text.split('/'))
+    except ValueError:
+        raise ValueError(f'BTSMC_TEST_SHARD={text!r}: expected k/n (e.g. 0/2) or quiet') \
+            from None
+    if not 0 <= k < n <= 4:
+        raise ValueError(f'BTSMC_TEST_SHARD={text!r}: 0 <= k < n <= 4')
+    return k, n
+
+
 def ros_env(**extra):
     """Environment for child processes: own domain, localhost discovery, venv on PATH."""
     env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(1 + (os.getpid() * 7 + next(_counter) * 13) % 100)
+    # Shards run side by side (test/conftest.py): each draws from its own range of ids.
+    k, n = shard()
+    width = 200 // n
+    env['ROS_DOMAIN_ID'] = str(1 + max(k, 0) * width
+                               + (os.getpid() * 7 + next(_counter) * 13) % width)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'
     env['PATH'] = f'{VENV / "bin"}:{env["PATH"]}'
@@ -132,11 +156,20 @@ class RosClient:
         while time.monotonic() < end:
             self.ex.spin_once(timeout_sec=0.01)
 
-    def call(self, client, request, timeout=10.0):
-        """Call a service and return its response (None if it did not answer in time)."""
-        fut = client.call_async(request)
-        self.ex.spin_until_future_complete(fut, timeout_sec=timeout)
-        return fut.result()
+    def call(self, client, request, timeout=10.0, tries=1):
+        """
+        Call a service and return its response (None if it did not answer in time).
+
+        tries > 1 asks again after each time-out: only for a request that may be repeated
+        (a query), since a loaded machine's middleware has lost one now and then.
+        """
+        for _ in range(tries):
+            fut = client.call_async(request)
+            self.ex.spin_until_future_complete(fut, timeout_sec=timeout)
+            if fut.done():
+                return fut.result()
+            client.remove_pending_request(fut)
+        return None
 
     def close(self):
         import rclpy

@@ -8,7 +8,7 @@ import time
 
 from btsmc_ros.bags import tool as bagtool
 from btsmc_ros.bags.writer import BagWriter
-from dds import Procs, read_bag, ROOT, ros_env, RosClient, VENV, wait_for
+from dds import Procs, read_bag, ROOT, ros_env, VENV, wait_for
 from mcap.reader import make_reader
 import numpy as np
 import pytest
@@ -72,6 +72,7 @@ def test_check_finds_a_doctored_metadata(lockstep_bag, tmp_path):
     assert r.returncode == 1 and 'MISMATCH' in r.stdout
 
 
+@pytest.mark.load_free
 def test_killed_recorder_leaves_a_bag_that_repair_restores(tmp_path):
     procs = Procs(ros_env(), tmp_path / 'logs')
     try:
@@ -126,6 +127,7 @@ def _replay_and_record(src, tmp_path, name, rate, stamped=True):
     return read_bag(out)
 
 
+@pytest.mark.quiet
 @pytest.mark.parametrize('rate', [1.0, 4.0])
 def test_replay_round_trip_same_bytes_same_order(lockstep_bag, tmp_path, rate):
     orig = read_bag(lockstep_bag)
@@ -145,9 +147,9 @@ def test_replay_round_trip_same_bytes_same_order(lockstep_bag, tmp_path, rate):
     # Time offsets from the first message, in bag time, within 50 ms of wall time for 99 %
     # of the messages and 100 ms for all (the recorder stamps arrivals with a /clock-driven
     # clock, which lags by a few ms; on two busy cores one arrival in a few hundred came
-    # 32 ms late, and with the suite's other half running beside it (scripts/test.sh) a
-    # late /clock message held 2 % of them 42-48 ms of wall time behind at 4x). A replay
-    # that ignored the recorded timing would be seconds off.
+    # 32 ms late). The Python recorder takes 2000 messages a second at 4x: beside other
+    # tests it fell 0.3 s behind, so this test is marked quiet and runs alone
+    # (scripts/test.sh). A replay that ignored the recorded timing would be seconds off.
     t0a = min(v[0][0] for v in orig.values())
     t0b = min(v[0][0] for v in again.values())
     dev = np.array([abs((tb - t0b) - (ta - t0a)) for topic in orig if topic != '/diagnostics'
@@ -179,58 +181,6 @@ def test_replay_reads_rosbags_written_sqlite3_and_mcap(tmp_path):
         got = _replay_and_record(src, tmp_path, storage.name, 1.0)
         assert [raw for _, raw, _ in got['/odom']] == raws
         assert bagtool.check(tmp_path / storage.name / 'bag') == []
-
-
-def test_closing_the_loop_on_a_recording(tmp_path):
-    """Replay odom and cmd_vel into a live observer and record what it publishes."""
-    # Stamped commands, so the observer matches each command to its odometry by stamp
-    # (the replay's order among equal arrival times is not the original order).
-    stamped = tmp_path / 'stamped.yaml'
-    stamped.write_text('/**:\n  ros__parameters:\n    cmd_vel_stamped: true\n')
-    lockstep_bag = tmp_path / 'orig' / 'bag'
-    r = subprocess.run(['bash', str(ROOT / 'scripts' / 'nodes.sh'), '--mode', 'lockstep',
-                        '--duration', '5', '--params', str(stamped), '--record',
-                        str(lockstep_bag), '--logs', str(tmp_path / 'orig' / 'logs')],
-                       env=ros_env(), capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr[-3000:]
-    procs = Procs(ros_env(), tmp_path / 'logs')
-    out = tmp_path / 'loop'
-    client = None
-    try:
-        rec = procs.start('recorder', B / 'recorder', '--ros-args', '-p', 'use_sim_time:=true',
-                          '-p', f'bag.path:={out}', '-p', 'bag.topics:=[disturbance_estimate]')
-        obs = procs.start('observer', B / 'observer', '--ros-args', '--params-file',
-                          ROOT / 'config' / 'recommended.yaml', '--params-file', stamped,
-                          '-p', 'use_sim_time:=true', '-r', 'cmd_vel:=recorded/cmd_vel',
-                          # Reprocessing: queues deep enough to drop nothing while it warms up.
-                          '-p', 'qos_overrides./odom.subscription.depth:=1000', '-p',
-                          'qos_overrides./recorded/cmd_vel.subscription.depth:=1000')
-        # The replay waits for the observer; the observer's estimates reach the recorder
-        # only once those two have discovered each other (seconds on a loaded machine).
-        client = RosClient(procs.env)
-        g = client.node
-        assert wait_for(lambda: (client.spin(0.1), g.count_publishers('/disturbance_estimate')
-                                 and g.count_subscribers('/disturbance_estimate'))[1], 30)
-        time.sleep(1.0)
-        rep = procs.start('replay', B / 'replay', '--ros-args', '-p',
-                          f'replay.bag:={lockstep_bag}', '-p', 'replay.topics:=[/odom,/cmd_vel]',
-                          '-r', '/cmd_vel:=/recorded/cmd_vel', '-p', 'replay.wait_subscribers:=1')
-        rep.wait(120)
-        time.sleep(0.5)
-        for p in (obs, rec):
-            procs.stop(p)
-    finally:
-        if client is not None:
-            client.close()
-        procs.stop_all()
-    orig = {stamp_of(m): m for _, _, m in read_bag(lockstep_bag)['/disturbance_estimate']}
-    new = {stamp_of(m): m for _, _, m in read_bag(out)['/disturbance_estimate']}
-    missing = sorted(set(orig) - set(new))
-    assert len(new) >= 0.98 * len(orig), (f'{len(missing)} missing, stamps (s) '
-                                          f'{[k * 1e-9 for k in missing[:5]]}...',
-                                          procs.log('observer')[-2000:])
-    worst = max(abs(new[k].twist.linear.y - orig[k].twist.linear.y) for k in new if k in orig)
-    assert worst < 1e-3
 
 
 def test_report_reestimates_and_names_missing_topics(lockstep_bag, tmp_path):

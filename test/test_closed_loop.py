@@ -87,8 +87,14 @@ def test_paper_sign_switching_at_100hz_diverges_through_theta_d():
 
 @pytest.fixture(scope='module')
 def smooth_sgn():
-    """Run the paper's sgn law (gains, no cap) with theta_d from the smooth part, 1 kHz."""
-    return {law: simulate(load_preset('paper_smooth', {'gain.law': law})).metrics()
+    """
+    Run the paper's sgn law (gains, no cap) with theta_d from the smooth part, 1 kHz.
+
+    36 s: the disturbance from 30 s and 6 s of it (every figure asserted below is the same
+    as over the scenario's 60 s but the fixed gain's f_tilde, 0.108 against 0.139).
+    """
+    return {law: simulate(load_preset('paper_smooth', {'gain.law': law,
+                                                       'sim.duration': 36.0})).metrics()
             for law in ('barrier', 'classic', 'fixed')}
 
 

@@ -28,11 +28,13 @@ def test_managed_controller_follows_the_lifecycle(procs):
                                  lambda m: got.append((time.monotonic(), m)), 100)
         change = node.create_client(ChangeState, '/controller/change_state')
         get = node.create_client(GetState, '/controller/get_state')
+        # Both matched before the first call: a request sent earlier may be lost.
         assert change.wait_for_service(timeout_sec=30.0)
+        assert get.wait_for_service(timeout_sec=30.0)
         call, spin = client.call, client.spin
 
         def state():
-            return call(get, GetState.Request()).current_state.id
+            return call(get, GetState.Request(), timeout=5.0, tries=3).current_state.id
 
         def transition(tid):
             assert call(change, ChangeState.Request(transition=Transition(id=tid))).success
@@ -62,7 +64,10 @@ def test_managed_controller_follows_the_lifecycle(procs):
         spin(1.5)
         after = [m for t, m in got[n:] if t >= done - 0.05]
         assert after and after[-1].twist.linear.x == 0.0 and after[-1].twist.angular.z == 0.0
-        assert len(got) - n <= 3, len(got) - n  # the answers in flight and the zero
+        # After the transition's answer: the commands in flight and the zero (the ones
+        # that came while the call waited for its answer were sent while active).
+        late = [t for t, _ in got[n:] if t >= done]
+        assert len(late) <= 3, len(late)
         k = len(got)
         spin(1.0)
         assert len(got) == k

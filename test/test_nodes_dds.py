@@ -8,20 +8,36 @@ import time
 
 from btsmc_ros.core.params import load_preset
 from btsmc_ros.core.simulation import simulate
-from dds import read_bag, ROOT, ros_env, VENV
+from dds import proc_table, read_bag, ROOT, ros_env, VENV
+import numpy as np
 import pytest
+import yaml
 
 pytestmark = pytest.mark.dds
 CFG = ROOT / 'config' / 'recommended.yaml'
+NODE_SET = ('sim_robot', 'reference', 'observer', 'controller', 'recorder')
 
 
+@pytest.mark.load_free
 def test_demo_runs_the_paper_scenario_through_the_node_set(tmp_path):
+    """
+    The demo as README runs it: its files, the paper's figures, and a soak of its node set.
+
+    The soak (the full one: bench/node_set.py --duration 1800) is read off the same 60
+    simulated seconds: memory, period and deadlines.
+    """
     out = tmp_path / 'demo'
     t0 = time.monotonic()
-    r = subprocess.run(['bash', str(ROOT / 'scripts' / 'demo.sh'), '--out', str(out)],
-                       env=ros_env(), capture_output=True, text=True, timeout=300)
+    p = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'demo.sh'), '--out', str(out)],
+                         env=ros_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                         text=True, start_new_session=True)
+    rss = {}
+    while p.poll() is None:
+        for _, (name, _, mb) in proc_table(p.pid).items():
+            rss.setdefault(name, []).append(mb)
+        time.sleep(0.5)
     wall = time.monotonic() - t0
-    assert r.returncode == 0, r.stderr[-3000:]
+    assert p.returncode == 0, p.stderr.read()[-3000:]
     m = json.loads((out / 'metrics.json').read_text())
     for f in ('report.md', 'trajectory.png', 'errors.png', 'disturbance.png',
               'commands.png', 'bag/metadata.yaml'):
@@ -40,8 +56,32 @@ def test_demo_runs_the_paper_scenario_through_the_node_set(tmp_path):
     for key in ('max_abs_e_pre', 'max_abs_e_post', 'max_abs_f_tilde', 'rms_f_tilde'):
         assert m[key] == pytest.approx(off[key], abs=1e-4), key
     print(f'demo wall time {wall:.1f} s')
+    # The soak: every node seen, memory settled, every step taken on time.
+    assert set(rss) == set(NODE_SET), rss
+    for name, series in rss.items():
+        # Bound: 8 MB from the first quarter to the end (the bag's index grows in the
+        # recorder; Python allocators settle in the others).
+        early = series[len(series) // 4]
+        assert series[-1] - early < 8.0, (name, early, series[-1])
+    msgs = read_bag(out / 'bag')
+    t = np.array(sorted({m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                         for _, _, m in msgs['/odom']}))
+    assert t.size == 6001
+    assert np.all(np.diff(t) == 10_000_000)  # no drift, no missed step
+    assert '(0 command time-outs)' in (out / 'logs' / 'sim_robot.log').read_text()
+    meta = yaml.safe_load((out / 'bag' / 'metadata.yaml').read_text())
+    assert meta['rosbag2_bagfile_information']['custom_data']['dropped_messages'] == '0'
+    diag = {}
+    for _, _, arr in msgs['/diagnostics']:
+        for st in arr.status:
+            if st.name.endswith('barrier SMC'):
+                diag = {kv.key: kv.value for kv in st.values}
+    assert diag['input_waits'] == '0' and diag['timeouts'] == '0'
+    # The last report may precede the last step by one diagnostics period (100 steps).
+    assert 5901 <= int(diag['steps']) <= 6001
 
 
+@pytest.mark.load_free
 def test_node_set_stops_when_a_node_dies(tmp_path):
     """A node that exits (here: a refused parameter) ends nodes.sh at once, naming its log."""
     bad = tmp_path / 'bad.yaml'
@@ -65,6 +105,7 @@ def _lockstep_run(tmp_path, name, seconds=5, one_process=False):
     return read_bag(bag)
 
 
+@pytest.mark.load_free
 def test_lockstep_is_deterministic_to_the_last_bit(tmp_path):
     """Two runs agree to the bit, and the one-process node set agrees with both."""
     runs = [_lockstep_run(tmp_path, 'a'), _lockstep_run(tmp_path, 'b'),
@@ -157,7 +198,15 @@ def test_runtime_parameter_set_is_validated(procs):
     assert "['frame_id'] applied (nothing reset)" in log, log[-2000:]
 
 
+@pytest.mark.quiet
 def test_controller_alone_against_a_plain_odom_robot_and_odom_timeout(procs, tmp_path):
+    """
+    The controller with its own reference and observer; coasting, then zero at the time-out.
+
+    Quiet (run alone): in real time the recommended preset (the paper's gains, no limits)
+    answers a stall of the node with a large command (|omega| 100 rad/s once beside the
+    suite's other shards), which is not what this test is about.
+    """
     bag = tmp_path / 'bag'
     b = VENV / 'bin'
     rec = procs.start('recorder', b / 'recorder', '--ros-args', '-p', f'bag.path:={bag}')
@@ -223,6 +272,7 @@ def test_diff_drive_example_on_a_twiststamped_robot(procs, tmp_path):
     assert max(max(abs(s[1]), abs(s[2])) for s in late) < 0.05
 
 
+@pytest.mark.load_free
 def test_four_robots_in_four_namespaces_do_not_cross_talk(tmp_path):
     env = ros_env()  # one domain for both: isolation must come from the namespaces
     runs = {}

@@ -1,11 +1,13 @@
 """Following a planner's path over DDS: nav_msgs/Path on plan, goal_reached, a stop."""
 
+import bisect
 import math
 import subprocess
 import sys
 import time
 
 from dds import read_bag, ROOT, VENV
+import pytest
 
 CFG = ROOT / 'config' / 'recommended.yaml'
 B = VENV / 'bin'
@@ -47,6 +49,7 @@ def _publish(procs, *args):
     return r.stdout
 
 
+@pytest.mark.load_free
 def test_l_shaped_plan_then_a_u_turn_with_a_goal_heading(procs, tmp_path):
     """
     Follow an L to rest, then from there a U-turn whose last pose sets a heading.
@@ -113,12 +116,26 @@ def test_a_plan_replaced_half_way_then_an_empty_plan(procs, tmp_path):
     # The second goal reached (and not the first's), and the robot at rest at the end.
     x, y, v = odom[-1][1:]
     assert math.hypot(x - 0.6, y + 0.6) <= 0.05 and abs(v) < 1e-6
-    # No jump when the path was replaced: the new reference starts where the robot is, so
-    # the reference position the controller tracked (controller_state t, x_d, y_d) moves
-    # no faster than the path speed (0.5 m/s) between samples, give or take 1 cm (the
-    # tracking error when the path is replaced). A loaded machine may drop samples: the
-    # bound is per elapsed time, not per sample.
-    ref = [(m.data[0], m.data[17], m.data[18]) for _, _, m in msgs['/controller_state']]
+    # No jump when the path was replaced: the new reference starts where the robot is.
+    # The reference position the controller tracked (controller_state t, x_d, y_d), in
+    # stamp order (on a loaded machine a step coasted over a late sample, at the clock's
+    # time, comes before that sample's), moves no faster than the path speed (0.5 m/s)
+    # between rows, except where the path is replaced: there it moves to the robot, to
+    # within 1 cm of the odometry at that row's stamp (a coasted row: the last sample
+    # before it, and the path speed since). A loaded machine may drop samples: the
+    # bounds are per elapsed time, not per sample.
+    ref = sorted((m.data[0], m.data[17], m.data[18]) for _, _, m in msgs['/controller_state'])
     jumps = [math.hypot(b[1] - a[1], b[2] - a[2]) - 0.5 * (b[0] - a[0])
              for a, b in zip(ref, ref[1:])]
-    assert max(jumps) < 0.01
+    stamps = sorted((m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec,
+                     m.pose.pose.position.x, m.pose.pose.position.y)
+                    for _, _, m in msgs['/odom'])
+    times = [s[0] for s in stamps]
+    for i, j in enumerate(jumps):
+        if j < 0.01:
+            continue
+        t, xd, yd = ref[i + 1]
+        k = max(bisect.bisect_right(times, t + 1e-6) - 1, 0)
+        to_robot = math.hypot(xd - stamps[k][1], yd - stamps[k][2]) - 0.5 * (t - times[k])
+        assert to_robot < 0.01, (ref[i], ref[i + 1], stamps[k], j)
+    assert sum(j >= 0.01 for j in jumps) <= 1, [r for r, j in zip(ref[1:], jumps) if j >= 0.01]

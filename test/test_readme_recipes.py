@@ -98,6 +98,7 @@ def test_the_path_recipe_reaches_its_goal(shell, procs):
     assert 'goal reached' in log.lower(), log[-2000:]
 
 
+@pytest.mark.load_free
 def test_the_identify_recipe_writes_a_file_the_controller_runs_with(shell, procs, tmp_path):
     from btsmc_ros.core.params import load_preset, read_params_file
     lines = readme_block('ros2 run btsmc_ros identify')
@@ -171,3 +172,68 @@ def test_a_recipe_line_the_stand_in_does_not_know_fails():
     lines = readme_block('/plan nav_msgs/msg/Path')
     assert any(ln.startswith('ros2 topic pub') and ln.rstrip().endswith(']}"')
                for ln in lines), lines
+
+
+def test_the_bag_recipes_replay_at_4x_and_reprocess(shell, procs, tmp_path):
+    """
+    Play the demo's bag at 4x to a listener; reprocess it into an observer, as recorded.
+
+    The bag is a 5 s lockstep run of the node set (as the demo's, with the recommended
+    preset), where the recipes expect the demo's.
+    """
+    import json
+    from btsmc_ros.bags.reader import open_bag
+    from dds import read_bag, RosClient, wait_for
+    play, obs, rec, again = readme_block('reprocess: a recording')
+    bag = tmp_path / 'runs' / 'demo' / 'bag'
+    r = subprocess.run(['bash', str(ROOT / 'scripts' / 'nodes.sh'), '--mode', 'lockstep',
+                        '--duration', '5', '--record', str(bag), '--logs',
+                        str(tmp_path / 'demo-logs')], env=procs.env, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    topics = {n: t.msgtype for n, t in open_bag(bag).topics.items()}
+    recorded = read_bag(bag)
+    # "waiting until each topic has a subscriber": a listener on every topic.
+    got = tmp_path / 'got.json'
+    counter = procs.start('counter', sys.executable, ROOT / 'test' / 'raw_counter.py', got,
+                          *(f'{n}={t}' for n, t in topics.items()))
+    assert wait_for(lambda: 'subscribed' in procs.log('counter'), 30), procs.log('counter')
+    t0 = time.monotonic()
+    shell.run(play, timeout=120.0, to_the_end=True)
+    took = time.monotonic() - t0
+    procs.stop(counter)
+    heard = json.loads(got.read_text())
+    # Every message, in a quarter of the recording's 5 s plus start-up (not after the
+    # 30 s a replay waits for a topic nobody subscribes to).
+    assert {n: len(v) for n, v in heard.items()} == {n: len(v) for n, v in recorded.items()}
+    assert took < 5.0 / 4.0 + 10.0, took
+    # The reprocess: the recorded estimate again, sample for sample (the same preset on
+    # the same odometry and commands), none lost while the observer warms up.
+    shell.run(obs)
+    shell.run(rec)
+    # The replay waits for the observer, not for the recorder: the next line once the
+    # recorder hears the observer (seconds on a loaded machine), as a user would.
+    client = RosClient(procs.env)
+    try:
+        g = client.node
+        assert wait_for(lambda: (client.spin(0.1), g.count_publishers('/disturbance_estimate')
+                                 and g.count_subscribers('/disturbance_estimate'))[1], 30)
+    finally:
+        client.close()
+    time.sleep(1.0)
+    t0 = time.monotonic()
+    shell.run(again, timeout=120.0, to_the_end=True)
+    took = time.monotonic() - t0
+    time.sleep(1.0)
+    for p in shell.nodes:
+        procs.stop(p)
+    assert took < 5.0 + 10.0, took
+    orig = {_stamp(m): m for _, _, m in recorded['/disturbance_estimate']}
+    new = {_stamp(m): m for _, _, m in read_bag(tmp_path / 'reprocessed')['/disturbance_estimate']}
+    assert len(orig) == 501 and len(new) >= 0.98 * len(orig), (len(new), procs.log('0-observer'))
+    worst = max(abs(new[k].twist.linear.y - orig[k].twist.linear.y) for k in new if k in orig)
+    assert worst < 1e-3
+
+
+def _stamp(m):
+    return m.header.stamp.sec * 10**9 + m.header.stamp.nanosec

@@ -52,6 +52,7 @@ def test_observer_stays_finite_for_any_finite_input(qs, u, tau):
     ('recorder', 'bag.compression', 'rar', "one of ('zstd', 'lz4', 'none')"),
     ('replay', 'replay.rate', '0.0', 'replay.rate'),
 ])
+@pytest.mark.load_free
 def test_every_node_refuses_a_bad_parameter_at_start_up(node, param, value, fragment):
     r = subprocess.run([B / node, '--ros-args', '-p', f'{param}:={value}'], env=ros_env(),
                        capture_output=True, text=True, timeout=60)

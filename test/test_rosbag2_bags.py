@@ -134,6 +134,7 @@ def _replay(bag, tmp_path, extra=()):
     return json.loads(out.read_text()), procs.log('replay')
 
 
+@pytest.mark.load_free
 @pytest.mark.dds
 @pytest.mark.parametrize('bag', _folders(), ids=_name)
 def test_replay_delivers_every_message(bag, tmp_path):
@@ -157,6 +158,7 @@ def test_replay_delivers_every_message(bag, tmp_path):
     assert services or 'service' not in bag.name
 
 
+@pytest.mark.load_free
 @pytest.mark.dds
 def test_replay_leaves_service_events_out_by_default(tmp_path):
     bag = BAGS / 'mcap' / 'bag_with_topics_and_service_events'
