@@ -7,7 +7,6 @@ import sys
 import time
 
 from dds import read_bag, ROOT, VENV
-import pytest
 
 CFG = ROOT / 'config' / 'recommended.yaml'
 B = VENV / 'bin'
@@ -49,7 +48,6 @@ def _publish(procs, *args):
     return r.stdout
 
 
-@pytest.mark.load_free
 def test_l_shaped_plan_then_a_u_turn_with_a_goal_heading(procs, tmp_path):
     """
     Follow an L to rest, then from there a U-turn whose last pose sets a heading.
@@ -62,7 +60,9 @@ def test_l_shaped_plan_then_a_u_turn_with_a_goal_heading(procs, tmp_path):
     bag, nodes = _start(procs, tmp_path, lockstep=True)
     _publish(procs, '1.0,0.0', '1.0,1.0', '--next', '2.0,1.0', '2.0,1.6',
              f'1.0,1.6,{-math.pi / 2}')
-    time.sleep(1.0)
+    # The recorder is not in the lockstep: time for it to take what came after the goal
+    # (at nice 10 beside the suite's other shards it had not, once).
+    time.sleep(2.0)
     for p in nodes:
         procs.stop(p)
     log = procs.log('controller')
