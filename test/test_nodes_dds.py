@@ -77,8 +77,10 @@ def test_demo_runs_the_paper_scenario_through_the_node_set(tmp_path):
             if st.name.endswith('barrier SMC'):
                 diag = {kv.key: kv.value for kv in st.values}
     assert diag['input_waits'] == '0' and diag['timeouts'] == '0'
-    # The last report may precede the last step by one diagnostics period (100 steps).
-    assert 5901 <= int(diag['steps']) <= 6001
+    # The last report may precede the last step by up to two diagnostics periods (100
+    # steps each): the one due at the end can be lost to the shutdown (5900 once, at nice
+    # 10 beside the suite's other shards).
+    assert 5801 <= int(diag['steps']) <= 6001
 
 
 @pytest.mark.load_free
