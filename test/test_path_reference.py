@@ -135,6 +135,43 @@ def test_a_new_path_starts_where_the_robot_is_without_a_jump():
     assert not loop.goal_reached
 
 
+def test_the_law_takes_over_from_a_turn_in_place_without_a_spin():
+    """
+    An L to rest, then a path turned to in place first: no omega spike at the handover.
+
+    The law does not run while the robot turns to a new path's first heading; its theta_d
+    differentiator kept the last theta_d from before (here pi/2, up the L's last leg), so
+    the first step of the law took the turn for a jump of theta_d: |omega| 62 rad/s, then
+    the paper's gains spun the robot (221 rad/s) before they settled.
+    """
+    from btsmc_ros.core import factory
+    from btsmc_ros.core.robots import UnicycleRobot
+    from btsmc_ros.core.disturbances import NoDisturbance
+    p = factory.at_rate(load_preset('recommended', {
+        'reference.type': 'path', 'reference.speed': 0.5, 'reference.accel': 1.0,
+        'reference.lateral_accel': 1.0, 'disturbance.type': 'none'}), 100.0)
+    loop = factory.make_tracking_loop(p)
+    lim = factory.path_limits(p)
+    loop.set_reference(PathReference([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]], **lim))
+    robot = UnicycleRobot([0.0, 0.0, 0.0], NoDisturbance(), 0.01, 0)
+    q, second, law = robot.q.copy(), None, []
+    for k in range(1500):
+        t = 0.01 * k
+        st = loop.step(t, q.copy())
+        if second is None and loop.goal_reached:
+            second = k + 20
+        if k == second:  # from where the L ended: its first leg along +x, a turn first
+            loop.set_reference(PathReference([[q[0], q[1]], [2.0, 1.0], [2.0, 1.6]], **lim), t)
+        if second is not None and k > second and st.status == 'ok':
+            law.append(abs(st.omega))
+        q = robot.step(t, (st.v, st.omega), 0.01)
+    assert len(law) > 200
+    # What is left is the law's own heading feedback on what the turn left, at the
+    # recommended preset's gains: 9.9 rad/s at the first step, 6.4 at the next.
+    assert max(law) < 15.0, max(law)
+    assert math.hypot(q[0] - 2.0, q[1] - 1.6) < 0.05
+
+
 def test_empty_path_stops_the_robot():
     from btsmc_ros.core.tracking import TrackingLoop
     loop = TrackingLoop(load_preset('recommended'))

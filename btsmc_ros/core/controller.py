@@ -160,9 +160,17 @@ class BarrierSMC:
         self.limited = False
 
     def hold(self, v=0.0, omega=0.0):
-        """Record a command sent by someone else (a stop): the rate limits start from it."""
+        """
+        Record a command sent by someone else (a stop, a turn): the rate limits start from it.
+
+        The theta_d differentiator starts again: its last theta_d is from before the law
+        stopped running, and a turn in place since would be taken for a jump of theta_d.
+        """
         self.v_prev, self.omega_prev = float(v), float(omega)
         self.limited = False
+        if self.rate is not None:
+            self.rate.reset()
+        self.theta_d_prev = None
 
     @property
     def gain_caps(self):
