@@ -243,7 +243,9 @@ def test_controller_alone_against_a_plain_odom_robot_and_odom_timeout(procs, tmp
     assert all(math.isfinite(m.linear.x) for _, _, m in msgs['/cmd_vel'])
 
 
+@pytest.mark.quiet
 def test_diff_drive_example_on_a_twiststamped_robot(procs, tmp_path):
+    """The real-robot file in real time; quiet: beside the other shards |s| reached 0.11 m once."""
     # The README's real-robot example file, against sim_robot speaking TwistStamped at
     # 50 Hz with no disturbance, remapped as for diff_drive_controller.
     bag = tmp_path / 'bag'
