@@ -7,6 +7,7 @@ import sys
 import time
 
 from dds import read_bag, ROOT, VENV
+import pytest
 
 CFG = ROOT / 'config' / 'recommended.yaml'
 B = VENV / 'bin'
@@ -99,8 +100,15 @@ def test_l_shaped_plan_then_a_u_turn_with_a_goal_heading(procs, tmp_path):
         assert after and all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in after)
 
 
+@pytest.mark.quiet
 def test_a_plan_replaced_half_way_then_an_empty_plan(procs, tmp_path):
-    """A second path replaces the first mid-way; its goal is reached; an empty one stops."""
+    """
+    A second path replaces the first mid-way; its goal is reached; an empty one stops.
+
+    Quiet (run alone): in real time beside the other shards a 0.11 s odometry gap once
+    let the recommended preset (no limits) move 0.42 m further than expected, which the
+    loop took for an odometry reset.
+    """
     bag, nodes = _start(procs, tmp_path)
     out = _publish(procs, '2.0,0.0', '--then', '0.6,-0.6', '--then')
     time.sleep(1.0)
