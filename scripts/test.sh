@@ -5,8 +5,8 @@
 # Four pytest runs side by side, each a shard (BTSMC_TEST_SHARD, test/conftest.py), each
 # with ROS domain ids of its own. The tests that start DDS (marked dds) mostly wait on
 # real time: those that keep to the wall clock in the first shard, at normal priority;
-# those whose outcome does not hang on the load (marked load_free: lockstep runs, counts)
-# in the second, at nice 10. The rest, CPU-bound, in two shards by file at idle priority
+# then those whose outcome does not hang on the load (marked load_free: lockstep runs,
+# counts) in the second, at nice 10. The rest, CPU-bound, in two shards by file at idle priority
 # (SCHED_IDLE where chrt exists, else nice 19), so that they take only what the DDS tests
 # leave (a starved node set misses its timing: under nice 15 a lockstep recorder fell
 # 0.3 s behind). Then the tests that measure wall-clock timing (marked quiet), alone.
@@ -29,11 +29,15 @@ run() {  # run NAME SHARD [prefix...] -- pytest args
 }
 run cpu0 0/2 "${idle[@]}" "$py" -m pytest -q -p no:cacheprovider -m "not dds" "$@"
 run cpu1 1/2 "${idle[@]}" "$py" -m pytest -q -p no:cacheprovider -m "not dds" "$@"
-run dds1 1/2 nice -n 10 "$py" -m pytest -q -p no:cacheprovider -m dds "$@"
 trap 'kill "${pids[@]}" 2>/dev/null; rm -rf "$logs"' INT TERM
 echo "== tests that start DDS (shard 1 of 2)"
 BTSMC_TEST_SHARD=0/2 "$py" -m pytest -q -p no:cacheprovider -m dds "$@"
 rcs=($?)
+# The load_free DDS shard after it, not beside it: run side by side (at nice 10) the
+# wall-clock shard's real-time tests failed on their timing bounds in most runs.
+BTSMC_TEST_SHARD=1/2 nice -n 10 "$py" -m pytest -q -p no:cacheprovider -m dds "$@" \
+  >"$logs/dds1" 2>&1
+rcs+=($?)
 for p in "${pids[@]}"; do wait "$p"; rcs+=($?); done
 # What measures wall-clock timing (marked quiet), alone once the others are done.
 BTSMC_TEST_SHARD=quiet "$py" -m pytest -q -p no:cacheprovider "$@" >"$logs/quiet" 2>&1
