@@ -2,11 +2,11 @@
 # The test command: sets up (or reuses) .venv, then runs the whole suite, linters included.
 # Extra arguments go to pytest, e.g. scripts/test.sh -k observer
 #
-# Four pytest runs side by side, each a shard (BTSMC_TEST_SHARD, test/conftest.py), each
-# with ROS domain ids of its own. The tests that start DDS (marked dds) mostly wait on
-# real time: those that keep to the wall clock in the first shard, at normal priority;
-# then those whose outcome does not hang on the load (marked load_free: lockstep runs,
-# counts) in the second, at nice 10. The rest, CPU-bound, in two shards by file at idle priority
+# The suite in shards (BTSMC_TEST_SHARD, test/conftest.py), each with ROS domain ids of
+# its own. The tests that start DDS (marked dds) mostly wait on real time: those that
+# keep to the wall clock in the first shard, at normal priority; after it those whose
+# outcome does not hang on the load (marked load_free: lockstep runs, counts), at nice
+# 10. Beside both, the rest, CPU-bound, in two shards by file at idle priority
 # (SCHED_IDLE where chrt exists, else nice 19), so that they take only what the DDS tests
 # leave (a starved node set misses its timing: under nice 15 a lockstep recorder fell
 # 0.3 s behind). Then the tests that measure wall-clock timing (marked quiet), alone.
@@ -22,7 +22,7 @@ trap 'rm -rf "$logs"' EXIT
 idle=(nice -n 19)
 if command -v chrt >/dev/null && chrt --idle 0 true 2>/dev/null; then idle=(chrt --idle 0); fi
 pids=()
-run() {  # run NAME SHARD [prefix...] -- pytest args
+run() {  # run NAME SHARD COMMAND...: in the background, its output to $logs/NAME
   local name="$1" shard="$2"; shift 2
   BTSMC_TEST_SHARD="$shard" "$@" >"$logs/$name" 2>&1 &
   pids+=($!)

@@ -8,6 +8,7 @@ import time
 
 from btsmc_ros.core.params import load_preset
 from btsmc_ros.core.simulation import simulate
+from btsmc_ros.nodes.convert import stamp_ns
 from dds import proc_table, read_bag, ROOT, ros_env, VENV
 import numpy as np
 import pytest
@@ -64,8 +65,7 @@ def test_demo_runs_the_paper_scenario_through_the_node_set(tmp_path):
         early = series[len(series) // 4]
         assert series[-1] - early < 8.0, (name, early, series[-1])
     msgs = read_bag(out / 'bag')
-    t = np.array(sorted({m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
-                         for _, _, m in msgs['/odom']}))
+    t = np.array(sorted({stamp_ns(m.header.stamp) for _, _, m in msgs['/odom']}))
     assert t.size == 6001
     assert np.all(np.diff(t) == 10_000_000)  # no drift, no missed step
     assert '(0 command time-outs)' in (out / 'logs' / 'sim_robot.log').read_text()

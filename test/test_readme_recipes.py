@@ -183,6 +183,7 @@ def test_the_bag_recipes_replay_at_4x_and_reprocess(shell, procs, tmp_path):
     """
     import json
     from btsmc_ros.bags.reader import open_bag
+    from btsmc_ros.nodes.convert import stamp_ns
     from dds import read_bag, RosClient, wait_for
     play, obs, rec, again = readme_block('reprocess: a recording')
     bag = tmp_path / 'runs' / 'demo' / 'bag'
@@ -228,12 +229,9 @@ def test_the_bag_recipes_replay_at_4x_and_reprocess(shell, procs, tmp_path):
     for p in shell.nodes:
         procs.stop(p)
     assert took < 5.0 + 10.0, took
-    orig = {_stamp(m): m for _, _, m in recorded['/disturbance_estimate']}
-    new = {_stamp(m): m for _, _, m in read_bag(tmp_path / 'reprocessed')['/disturbance_estimate']}
+    orig = {stamp_ns(m.header.stamp): m for _, _, m in recorded['/disturbance_estimate']}
+    new = {stamp_ns(m.header.stamp): m
+           for _, _, m in read_bag(tmp_path / 'reprocessed')['/disturbance_estimate']}
     assert len(orig) == 501 and len(new) >= 0.98 * len(orig), (len(new), procs.log('0-observer'))
     worst = max(abs(new[k].twist.linear.y - orig[k].twist.linear.y) for k in new if k in orig)
     assert worst < 1e-3
-
-
-def _stamp(m):
-    return m.header.stamp.sec * 10**9 + m.header.stamp.nanosec

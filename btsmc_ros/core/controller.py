@@ -150,14 +150,9 @@ class BarrierSMC:
 
     def restart(self):
         """From rest, keeping what was adapted (the gains): after a gap in the odometry."""
-        if self.rate is not None:
-            self.rate.reset()
-        self.v_prev = 0.0
-        self.omega_prev = 0.0
-        self.theta_d_prev = None
+        self.hold(0.0, 0.0)  # zero as the last command, the differentiator started again
         self.sigma = 1.0
         self.floored = None  # the path tangent while the along-track floor holds w
-        self.limited = False
 
     def hold(self, v=0.0, omega=0.0):
         """
