@@ -192,15 +192,20 @@ def table(records, rows, controllers=CONTROLLERS, references=REFERENCES):
 
 
 def targets(records, rows, controllers=CONTROLLERS, references=REFERENCES):
-    """Count the rows within 0.5x (push) / 1.0x (calm) of the strongest other column."""
+    """
+    Count the rows within 0.5x (push) / 1.0x (calm) of the strongest other column.
+
+    Rows beyond the limits (zoo.beyond_limits) are left to the contour-error check.
+    """
     by = zoo.aggregate(records)
+    beyond = set(zoo.beyond_limits(records))
     lines = []
     for kind, refs in (('circle and lemniscate', ('circle', 'lemniscate')), ('path', ('path',))):
         for dist, bound in (('push', 0.5), ('none', 1.0)):
             met, total = [], 0
             for row in rows:
                 for ref in refs:
-                    if ref not in references:
+                    if ref not in references or (row, 50.0, ref, dist) in beyond:
                         continue
                     cells = [by.get((row, 50.0, ref, dist, c)) for c in controllers]
                     if not cells[0] or any(a is None or a['diverged'] for a in cells):
@@ -212,6 +217,9 @@ def targets(records, rows, controllers=CONTROLLERS, references=REFERENCES):
             if total:
                 lines.append(f'- {kind}, {"pushed" if dist == "push" else "calm"}: within '
                              f'{bound:g}x on {len(met)} of {total} rows')
+    n = sum(1 for c in beyond if c[0] in rows and c[2] in references)
+    if n:
+        lines.append(f'- beyond the limits, judged by the contour error (below): {n} rows')
     return '\n'.join(lines)
 
 
@@ -262,6 +270,11 @@ def main(argv=None):
     print()
     print(f'{ctls[0]} against the strongest of the other columns, worst of the seeds:')
     print(targets(records, rows, ctls, refs))
+    beyond = zoo.markdown_progress(records)
+    if beyond:  # rows no law on the clock tracks: judged by the distance from the curve
+        print(beyond)
+        print()
+        print('\n'.join(zoo.progress_targets(records)))
     if a.json:
         with open(a.json, 'w') as f:
             json.dump(records, f, indent=1)

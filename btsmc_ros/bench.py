@@ -235,7 +235,11 @@ def zoo_main(a, ap):
     print(zoo.markdown_quality(records))
     print('\n### Real-robot preset against the strongest baseline, "all" and stress rows\n')
     print('\n'.join(zoo.targets(records, effects=('all', *zoo.STRESS, *zoo.PLANT))))
-    print(zoo.markdown_progress(records))
+    progress = zoo.markdown_progress(records)
+    if progress:
+        print(progress)
+        print("\n### Beyond the limits: the preset's contour error against eps\n")
+        print('\n'.join(zoo.progress_targets(records)))
     faults = zoo.fault_targets(records)
     if faults:
         print('\n### Under odometry faults: against the fault-free run and the baselines\n')

@@ -203,6 +203,8 @@ ABLATIONS = {
 IDENTIFIED = {'identified': ('diff_drive_robot', {})}
 ALL_CONTROLLERS = {**CONTROLLERS, **ABLATIONS, **IDENTIFIED}
 BASELINES = ('kanayama', 'kanayama_i')  # the targets compare with the stronger per row
+CONTOUR_FROM = 0.05  # m: a run further off than this records its contour error too
+BEYOND = 0.3  # m: a row every law ends this far off on the clock is beyond the limits
 RATES = (50.0, 100.0)
 ROBOT = {'robot.model': 'diff_drive', 'sim.duration': DURATION}
 
@@ -316,7 +318,9 @@ def run_one(run, robot=None, overrides=None):
     if p['progress.enable'] or run['effect'] in FAST:
         rec.update(lag_s=float(t[-1] - res.ref_time[-1]),
                    mean_rate=float(res.ref_rate[win].mean()))
-    if run['effect'] in FAST:  # the distance from the curve: what those rows are judged by
+    # The distance from the curve: what a row beyond the limits is judged by (issue 20's
+    # rows: the robot leaves eps on the clock, or is followed late on purpose).
+    if run['effect'] in FAST or e.max() > CONTOUR_FROM or rec.get('lag_s', 0.0) > 0.5:
         rec['contour_error_m'] = float(res.contour_error(win).max())
     rec.update(max_error_m=float(e.max()), rms_error_m=float(np.sqrt(np.mean(e * e))),
                tv_v=float(np.abs(np.diff(res.v[win])).sum() / span),
@@ -425,9 +429,10 @@ def targets(records, effects=('all',)):
 
     Per row (worst seed of each law), the baseline is the better of BASELINES there. The
     bound is 0.5x with a disturbance and 1.0x without; a row that no law can track within
-    the limits says so.
+    the limits says so, and a row beyond them (beyond_limits) is left to progress_targets.
     """
     by = aggregate(records)
+    beyond = set(beyond_limits(records))
     lines = []
     for (e, rate, ref, d, c), r in sorted(by.items()):
         if c != 'real_robot' or e not in effects:
@@ -435,6 +440,10 @@ def targets(records, effects=('all',)):
         base = _baselines(by, (e, rate, ref, d))
         row = f'- {e}/{int(rate)} Hz/{ref}/{d}'
         if not base:
+            continue
+        if (e, rate, ref, d) in beyond:
+            lines.append(f'{row}: beyond the limits (every law on the clock ends '
+                         f'{1000 * BEYOND:.0f} mm or more off): judged by the contour error')
             continue
         strongest = _strongest(base)
         if r['diverged'] or strongest is None:
@@ -491,35 +500,89 @@ def fault_targets(records):
     return lines
 
 
+def beyond_limits(records):
+    """
+    Return the (effect, rate, reference, disturbance) rows beyond the robot's limits.
+
+    Every row on which each law on the clock (the baselines, and the preset with progress
+    control off) ends BEYOND or more off: a trajectory faster than the robot, a
+    disturbance beyond what its wheels can take.
+    """
+    by = aggregate(records)
+    rows = set()
+    clock = BASELINES + ('no_progress',)
+    for cell in {k[:4] for k in by}:
+        on_clock = [by.get((*cell, c)) for c in clock]
+        on_clock = [a for a in on_clock if a is not None]
+        if on_clock and all(a['diverged'] or a['worst_m'] >= BEYOND for a in on_clock):
+            rows.add(cell)
+    return sorted(rows)
+
+
 def markdown_progress(records):
     """
-    Render the rows faster than the robot: contour and time-indexed error, lag, per law.
+    Render the rows beyond the limits: contour and time-indexed error, lag, per law.
 
     Cells: worst over the seeds of the max distance from the reference's curve over the
     last 10 s, mm / the max time-indexed error, mm / the lag behind schedule at the end, s.
     """
-    rows = [r for r in records if r['effect'] in FAST and not r['diverged']]
-    if not rows:
+    rows = [r for r in records if not r['diverged'] and 'contour_error_m' in r]
+    cells = beyond_limits(records)
+    if not rows or not cells:
         return ''
-    cols = [c for c in ALL_CONTROLLERS if any(r['controller'] == c for r in rows)]
-    out = ['\n### Faster than the robot: contour error mm / time-indexed error mm / lag s, '
+    seen = list(dict.fromkeys(r['controller'] for r in rows))
+    cols = [c for c in ALL_CONTROLLERS if c in seen] + [c for c in seen
+                                                        if c not in ALL_CONTROLLERS]
+    out = ['\n### Beyond the limits: contour error mm / time-indexed error mm / lag s, '
            'worst of the seeds\n',
-           '| effect | reference | disturbance | ' + ' | '.join(cols) + ' |',
-           '|' + '---|' * (3 + len(cols))]
-    keys = sorted({(r['effect'], r['reference'], r['disturbance']) for r in rows})
-    for e, ref, d in keys:
-        cells = []
+           '| effect | rate | reference | disturbance | ' + ' | '.join(cols) + ' |',
+           '|' + '---|' * (4 + len(cols))]
+    for cell in cells:
+        line = []
         for c in cols:
-            rs = [r for r in rows if (r['effect'], r['reference'], r['disturbance'],
-                                      r['controller']) == (e, ref, d, c)]
+            rs = [r for r in rows if _key(r) == (*cell, c)]
             if not rs:
-                cells.append('-')
+                line.append('-')
                 continue
-            cells.append(f"{1000 * max(r['contour_error_m'] for r in rs):.1f} / "
-                         f"{1000 * max(r['max_error_m'] for r in rs):.0f} / "
-                         f"{max(r['lag_s'] for r in rs):.1f}")
-        out.append(f'| {e} | {ref} | {d} | ' + ' | '.join(cells) + ' |')
+            line.append(f"{1000 * max(r['contour_error_m'] for r in rs):.1f} / "
+                        f"{1000 * max(r['max_error_m'] for r in rs):.0f} / "
+                        f"{max(r.get('lag_s', 0.0) for r in rs):.1f}")
+        e, rate, ref, d = cell
+        out.append(f'| {e} | {int(rate)} | {ref} | {d} | ' + ' | '.join(line) + ' |')
     return '\n'.join(out)
+
+
+def progress_targets(records, eps=0.05):
+    """
+    Check the real-robot preset on the rows beyond the limits; return lines of text.
+
+    Per row, worst seed: the contour error within eps, and against the law on the clock
+    that ends closest to the curve.
+    """
+    by_run = {}
+    for r in records:
+        by_run.setdefault(_key(r), []).append(r)
+    lines = []
+    for cell in beyond_limits(records):
+        rs = by_run.get((*cell, 'real_robot'))
+        row = f'- {cell[0]}/{int(cell[1])} Hz/{cell[2]}/{cell[3]}'
+        if not rs:
+            continue
+        if any(r['diverged'] or 'contour_error_m' not in r for r in rs):
+            lines.append(f'{row}: diverged or no contour error: MISSED')
+            continue
+        mine = max(r['contour_error_m'] for r in rs)
+        rate = min(r.get('mean_rate', 1.0) for r in rs)
+        others = []
+        for c in BASELINES + ('no_progress',):
+            o = by_run.get((*cell, c))
+            if o and all(not r['diverged'] and 'contour_error_m' in r for r in o):
+                others.append((max(r['contour_error_m'] for r in o), c))
+        best = f', the closest law on the clock {min(others)[1]} {1000 * min(others)[0]:.0f} mm' \
+            if others else ''
+        lines.append(f'{row}: contour {1000 * mine:.1f} mm at rate {rate:.2f}{best} '
+                     f'(target <= {1000 * eps:.0f} mm): {"met" if mine <= eps else "MISSED"}')
+    return lines
 
 
 # -- identification against the robots' known values -------------------------------------

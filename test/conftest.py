@@ -20,13 +20,33 @@ def _at_package_root(request):
         yield
 
 
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """Keep each phase's report on the item, for fixtures that report a failure."""
+    outcome = yield
+    rep = outcome.get_result()
+    setattr(item, f'rep_{rep.when}', rep)
+
+
 @pytest.fixture
-def procs(tmp_path):
-    """Child processes of one DDS test, each ended by its pid (test/dds.py)."""
+def procs(tmp_path, request):
+    """
+    Child processes of one DDS test, each ended by its pid (test/dds.py).
+
+    When the test fails, the end of each child's log is printed with the failure: the
+    temporary folder that holds the logs does not outlive a CI run.
+    """
     from dds import Procs, ros_env
     p = Procs(ros_env(), tmp_path / 'logs')
     yield p
     p.stop_all()
+    rep = getattr(request.node, 'rep_call', None)
+    if rep is not None and rep.failed:
+        for name, child, _ in p.children:
+            tail = p.log(name).splitlines()[-40:]
+            print(f'--- {name} (pid {child.pid}, exit {child.returncode}), last '
+                  f'{len(tail)} lines of its log:')
+            print('\n'.join(tail))
 
 
 # What starts ROS 2 processes over DDS: these fixtures, or these words in a test's body.
@@ -59,7 +79,7 @@ def pytest_collection_modifyitems(config, items):
 COST = {
     'test_closed_loop.py': 62, 'test_identification.py': 39, 'test_lossy_odometry.py': 23,
     'test_path_reference.py': 20, 'test_rosbag2_bags.py': 17, 'test_bags.py': 14,
-    'test_real_robot_law.py': 13, 'test_progress.py': 12, 'test_flake8.py': 7,
+    'test_real_robot_law.py': 13, 'test_progress.py': 17, 'test_flake8.py': 7,
     'test_robustness.py': 7, 'test_observer.py': 6,
 }
 

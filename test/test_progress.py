@@ -50,7 +50,7 @@ def _zoo(effect, ref, dist, ctl, seed=0):
 def test_too_fast_a_trajectory_is_followed_on_the_curve(ref):
     ours = _zoo('all_fast', ref, 'push', 'real_robot')
     base = _zoo('all_fast', ref, 'push', 'kanayama_i')
-    # docs/robustness.md "Faster than the robot": every law on the clock cuts across.
+    # docs/robustness.md "Beyond the limits": every law on the clock cuts across.
     assert ours['contour_error_m'] <= 0.05 < 0.2 <= base['contour_error_m']
     # Still under way: at least 60 % of what v_max allows (0.25 m/s; nominal 1.75x).
     nominal = {'circle': 0.35, 'lemniscate': None}[ref]
@@ -80,3 +80,45 @@ def test_lagging_is_reported():
     from btsmc_ros.nodes.loop_report import diagnostic_values
     vals = diagnostic_values(loop)
     assert float(vals['progress_rate']) < 0.7 and vals['progress_slowed_by'] == 'limits'
+
+
+def test_a_push_beyond_a_slow_servo_is_followed_late_on_the_curve():
+    # 40 N on a 250 ms P servo costs 0.44 m/s (docs/robustness.md "Beyond the limits"):
+    # on the clock every law ends about 1 m off; slowed, the preset keeps to the curve.
+    ours = _zoo('all_servo250', 'circle', 'push', 'real_robot')
+    base = _zoo('all_servo250', 'circle', 'push', 'kanayama_i')
+    assert ours['contour_error_m'] <= 0.05 and ours['lag_s'] > 5.0
+    assert base['max_error_m'] >= zoo.BEYOND and base['contour_error_m'] >= 0.3
+    # Judged by the time-indexed error alone it would look 1.7x worse than the baseline.
+    assert ours['max_error_m'] > base['max_error_m']
+
+
+def _rec(effect, ctl, err, contour=None, seed=0, rate=1.0):
+    r = {'effect': effect, 'rate_hz': 50.0, 'reference': 'circle', 'disturbance': 'push',
+         'controller': ctl, 'seed': seed, 'diverged': False, 'max_error_m': err,
+         'rms_error_m': err, 'mean_rate': rate, 'lag_s': 0.0}
+    if contour is not None:
+        r['contour_error_m'] = contour
+    return r
+
+
+def test_rows_beyond_the_limits_are_judged_by_the_contour_error():
+    recs = [_rec('all_servo250', 'real_robot', 1.9, 0.012, rate=0.36),
+            _rec('all_servo250', 'kanayama_i', 1.1, 0.55),
+            _rec('all_servo250', 'kanayama', 1.0, 0.48),
+            _rec('all_servo250', 'no_progress', 1.1, 0.58),
+            # one law within 0.3 m on the clock: not beyond the limits
+            _rec('all', 'real_robot', 0.003), _rec('all', 'kanayama_i', 0.002),
+            _rec('all', 'kanayama', 0.4, 0.35),
+            # the preset off the curve by more than eps
+            _rec('all_torque2', 'real_robot', 1.6, 0.41, rate=0.5),
+            _rec('all_torque2', 'kanayama_i', 1.0, 0.79)]
+    assert zoo.beyond_limits(recs) == [('all_servo250', 50.0, 'circle', 'push'),
+                                       ('all_torque2', 50.0, 'circle', 'push')]
+    lines = zoo.progress_targets(recs)
+    assert len(lines) == 2
+    assert 'contour 12.0 mm at rate 0.36' in lines[0] and 'kanayama 480 mm' in lines[0]
+    assert lines[0].endswith('met') and lines[1].endswith('MISSED')
+    table = zoo.markdown_progress(recs)
+    assert '| all_servo250 | 50 | circle | push | 12.0 / 1900 / 0.0 |' in table
+    assert '| all |' not in table
