@@ -129,6 +129,13 @@ def test_health_converging_start_and_held_changes():
     assert h.level == WARN and 'converging: position error' in h.message
     h.update(2.0, [2.0, 1.0, 0.0], False, [1.0] * 3, 2.0)  # growing again: ERROR
     assert h.level == ERROR and h.changed
+    # From rest a robot answers late (delay, servo lag, a_max): not judged for a second.
+    h = Health(eps=0.05, band_time=1.0, limited_share=0.5, error_limit=0.5)
+    levels = []
+    for k in range(80):  # 1.1 m away and not closing at all
+        h.update(0.02 * k, [1.1, 0.0, 0.0], False, [1.0] * 3, 2.0)
+        levels.append(h.level)
+    assert set(levels[:50]) == {WARN} and levels[50:] == [ERROR] * 30
     # A reason that comes and goes faster than HOLD is not logged each time.
     h = Health(eps=0.05, band_time=1.0, limited_share=0.5, error_limit=0.5)
     changes = 0

@@ -12,7 +12,8 @@ tracking fails even though every message is valid:
   for a few samples is the adaptive gain at work, not a failure).
 
 Until the error has first come within ``error_limit`` (a start away from the trajectory)
-a large error that is shrinking is WARN 'converging', not ERROR. The message names every
+a large error that is shrinking over the last second, or has had less than a second since
+the start to shrink, is WARN 'converging', not ERROR. The message names every
 reason; :attr:`Health.changed` tells the caller to log a change once it has held for
 ``HOLD`` seconds (an ERROR at once), so a reason that comes and goes several times a second
 is not logged each time.
@@ -63,6 +64,7 @@ class Health:
         self._pending = None       # (key, since) of a state not yet held for HOLD
         self.converged = False     # the error has been within error_limit once
         self.errors = collections.deque()  # (t, position error) over the last second
+        self.started = None        # time of the first sample since the reset
 
     def update(self, t, s, limited, gains, gain_cap):
         """
@@ -83,6 +85,8 @@ class Health:
         while self.window and self.window[0][0] <= t - 1.0:
             self.n_limited -= self.window.popleft()[1]
         self.errors.append((t, err))
+        if self.started is None:
+            self.started = t
         while self.errors and self.errors[0][0] <= t - 1.0:
             self.errors.popleft()
         self.converged = self.converged or err <= self.error_limit
@@ -93,8 +97,10 @@ class Health:
         reasons = []
         level = OK
         if err > self.error_limit:
-            # One sample tells nothing yet (a clean start away from the trajectory).
-            shrinking = len(self.errors) == 1 or err < self.errors[0][1]
+            # Before a second of history the trend tells nothing: from rest a robot
+            # answers only after its delay, servo lag and acceleration limit.
+            young = t - self.started < 1.0
+            shrinking = young or err < self.errors[0][1]
             if not self.converged and shrinking:
                 level = WARN
                 reasons.append(('converging', f'converging: position error {err:.3f} m'))
