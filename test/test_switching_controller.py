@@ -4,7 +4,7 @@ import math
 
 from btsmc_ros.core.barrier_gain import AdaptiveBarrierGain
 from btsmc_ros.core.baselines import kanayama_law
-from btsmc_ros.core.controller import BarrierSMC
+from btsmc_ros.core.controller import BarrierSMC, SPEED_FLOOR
 from btsmc_ros.core.differentiator import FilteredDifference, LevantDifferentiator, ZeroRate
 from btsmc_ros.core.limits import Limits
 from btsmc_ros.core.references import ReferenceSample
@@ -60,11 +60,31 @@ def test_v_is_hypot_of_u_and_theta_d_its_angle(px, py, vx, vy, fx, fy, th):
     assert out.K[0] == pytest.approx(k1) and out.K[1] == pytest.approx(k2)
     u1 = vx - fx - w1
     u2 = vy - fy - w2
-    assert out.v == pytest.approx(math.hypot(u1, u2), abs=1e-9)
-    assert out.theta_d == pytest.approx(math.atan2(u2, u1), abs=1e-12)
+    n = math.hypot(u1, u2)
+    if n >= SPEED_FLOOR:  # the paper's law as written
+        assert out.v == pytest.approx(n, abs=1e-9)
+        assert out.theta_d == pytest.approx(math.atan2(u2, u1), abs=1e-12)
+    else:  # u vanishing: the reference's direction (at rest: the heading) blended in
+        sp = math.hypot(vx, vy)
+        t1, t2 = (vx / sp, vy / sp) if sp > 1e-6 else (math.cos(th), math.sin(th))
+        beta = SPEED_FLOOR - n
+        assert out.theta_d == pytest.approx(math.atan2(u2 + beta * t2, u1 + beta * t1),
+                                            abs=1e-9)
+        assert out.v == pytest.approx(u1 * math.cos(out.theta_d) + u2 * math.sin(out.theta_d),
+                                      abs=1e-9)
+        assert abs(out.v) <= n + 1e-12
     assert -math.pi < out.s[2] <= math.pi
     assert math.remainder(out.s[2] - (th - out.theta_d), 2 * math.pi) == pytest.approx(
         0.0, abs=1e-9)
+
+
+def test_a_robot_just_ahead_of_a_reference_at_rest_is_not_turned_round():
+    # A path's goal: the reference at rest, the robot 0.1 mm past it. u points back; the
+    # paper's atan2(u) says theta_d = pi, and the heading gains spun the robot at 417 rad/s.
+    c = make_smc()
+    out = c.compute(np.array([1e-4, 0.0, 0.0]), ref(0.0, 0.0, 0.0, 0.0), np.zeros(3), 0.01)
+    assert abs(out.theta_d) < 1e-9 and abs(out.s[2]) < 1e-9
+    assert -0.011 < out.v < 0.0  # backs up the 0.1 mm instead (implicit switching: s / tau)
 
 
 def test_hypot_is_regular_where_u1_is_zero():

@@ -10,6 +10,10 @@ Sliding variables and position channels, with f_hat from the learning observer:
 
     theta_d = atan2(u2, u1),  v = hypot(u1, u2)
 
+except where |u| falls below SPEED_FLOOR (a path's start and goal, at rest): there the
+reference's direction t_r is blended in, theta_d = atan2(u + beta t_r), beta = SPEED_FLOOR -
+|u|, and v = u along theta_d, so that a vanishing u does not turn the robot round.
+
 ``theta_d = 'smooth'`` forms the desired heading from the smooth part only, so that the
 switching terms never turn it, and puts the whole (u1, u2) into a signed speed along
 the heading (a robot that overshoots backs up instead of turning round):
@@ -202,8 +206,18 @@ class BarrierSMC:
         if self.theta_d_form == 'full':
             u1 = ref.vel[0] - f_hat[0] - self.k_p * s1 - w1
             u2 = ref.vel[1] - f_hat[1] - self.k_p * s2 - w2
-            theta_d = math.atan2(u2, u1)
             v = math.hypot(u1, u2)
+            beta = SPEED_FLOOR - v
+            if beta > 0.0:
+                # Where u vanishes (a path's start and its goal, at rest) its direction is
+                # the noise's: a robot 0.1 mm ahead would be turned round at the gains'
+                # cap. The reference's direction is blended in, and v is u along theta_d
+                # (backwards when ahead).
+                t1, t2 = self._tangent(q, ref)
+                theta_d = math.atan2(u2 + beta * t2, u1 + beta * t1)
+                v = u1 * math.cos(theta_d) + u2 * math.sin(theta_d)
+            else:
+                theta_d = math.atan2(u2, u1)
             a1 = a2 = 0.0
         else:
             c, s = math.cos(q[2]), math.sin(q[2])
@@ -269,11 +283,7 @@ class BarrierSMC:
         w1 = ref.vel[0] - f_hat[0] - self.k_p * s1
         w2 = ref.vel[1] - f_hat[1] - self.k_p * s2
         sp = math.hypot(ref.vel[0], ref.vel[1])
-        if sp > 1e-6:
-            t1, t2 = ref.vel[0] / sp, ref.vel[1] / sp
-        else:
-            th = q[2] if self.theta_d_prev is None else self.theta_d_prev
-            t1, t2 = math.cos(th), math.sin(th)
+        t1, t2 = self._tangent(q, ref)
         along = w1 * t1 + w2 * t2
         # Ahead of the reference: the along-track error slows the robot through v but may
         # take no more than (1 - along_floor) of the feed-forward's along-track part from
@@ -294,6 +304,14 @@ class BarrierSMC:
             self.sigma = -self.sigma
         beta = max(0.0, SPEED_FLOOR - math.hypot(w1, w2))
         return self.sigma * w1 + beta * t1, self.sigma * w2 + beta * t2
+
+    def _tangent(self, q, ref):
+        """Return the reference's direction of travel; at rest, the last theta_d's."""
+        sp = math.hypot(ref.vel[0], ref.vel[1])
+        if sp > 1e-6:
+            return ref.vel[0] / sp, ref.vel[1] / sp
+        th = q[2] if self.theta_d_prev is None else self.theta_d_prev
+        return math.cos(th), math.sin(th)
 
     def _analytic_rate(self, q, ref, f_hat, a1, a2):
         n2 = a1 * a1 + a2 * a2
