@@ -335,6 +335,14 @@ def _key(r):
     return r['effect'], r['rate_hz'], r['reference'], r['disturbance'], r['controller']
 
 
+def _groups(records):
+    """Return {cell key (_key): [its runs, one per seed]}."""
+    groups = {}
+    for r in records:
+        groups.setdefault(_key(r), []).append(r)
+    return groups
+
+
 def aggregate(records):
     """
     Group the runs of each cell over its seeds; return {cell key: summary}.
@@ -342,11 +350,8 @@ def aggregate(records):
     A summary has the number of seeds and whether any diverged; if none did, also the
     worst and the median max error over the seeds (m) and the RMS error of the worst seed.
     """
-    groups = {}
-    for r in records:
-        groups.setdefault(_key(r), []).append(r)
     out = {}
-    for k, rs in groups.items():
+    for k, rs in _groups(records).items():
         ok = [r for r in rs if not r['diverged']]
         if len(ok) < len(rs):
             out[k] = {'diverged': True, 'seeds': len(rs)}
@@ -530,6 +535,7 @@ def markdown_progress(records):
     cells = beyond_limits(records)
     if not rows or not cells:
         return ''
+    groups = _groups(rows)
     seen = list(dict.fromkeys(r['controller'] for r in rows))
     cols = [c for c in ALL_CONTROLLERS if c in seen] + [c for c in seen
                                                         if c not in ALL_CONTROLLERS]
@@ -540,7 +546,7 @@ def markdown_progress(records):
     for cell in cells:
         line = []
         for c in cols:
-            rs = [r for r in rows if _key(r) == (*cell, c)]
+            rs = groups.get((*cell, c))
             if not rs:
                 line.append('-')
                 continue
@@ -559,9 +565,7 @@ def progress_targets(records, eps=0.05):
     Per row, worst seed: the contour error within eps, and against the law on the clock
     that ends closest to the curve.
     """
-    by_run = {}
-    for r in records:
-        by_run.setdefault(_key(r), []).append(r)
+    by_run = _groups(records)
     lines = []
     for cell in beyond_limits(records):
         rs = by_run.get((*cell, 'real_robot'))
@@ -578,8 +582,10 @@ def progress_targets(records, eps=0.05):
             o = by_run.get((*cell, c))
             if o and all(not r['diverged'] and 'contour_error_m' in r for r in o):
                 others.append((max(r['contour_error_m'] for r in o), c))
-        best = f', the closest law on the clock {min(others)[1]} {1000 * min(others)[0]:.0f} mm' \
-            if others else ''
+        best = ''
+        if others:
+            closest, name = min(others)
+            best = f', the closest law on the clock {name} {1000 * closest:.0f} mm'
         lines.append(f'{row}: contour {1000 * mine:.1f} mm at rate {rate:.2f}{best} '
                      f'(target <= {1000 * eps:.0f} mm): {"met" if mine <= eps else "MISSED"}')
     return lines
