@@ -390,3 +390,20 @@ def test_end_heading_is_the_direction_of_the_last_leg():
     # The Hermite segment's velocity as u -> 1, over (1 - u): 6 (p1 - p0) - 2 m0 with
     # m0 = h (p2 - p0) / (t2 - t0) = (0.5, -0.5) and m1 = 0, i.e. the direction (-1, -5).
     assert timed.end_heading == pytest.approx(math.atan2(-5.0, -1.0), abs=0.01)
+
+
+def test_the_position_is_where_the_velocity_takes_it():
+    # From rest a 1 cm geometry step takes 0.14 s: a position interpolated linearly in
+    # time there ran at 0.07 m/s while the velocity rose from 0, and the paper's gains
+    # chased the difference into a spin (the L-path DDS test, under load).
+    from btsmc_ros.core.path_reference import PathReference
+    r = PathReference([[0, 0], [1.0, 0.0], [1.0, 1.0]], speed=0.5, accel=1.0,
+                      lateral_accel=1.0, start_speed=0.0)
+    for t in (0.02, 0.1, 0.14):
+        assert r.sample(t).pos[0] == pytest.approx(0.5 * t * t, abs=1e-9)
+    dt = 0.001
+    ts = np.arange(0.0, r.duration, dt)
+    pos = np.array([r.sample(t).pos for t in ts])
+    vel = np.array([r.sample(t).vel for t in ts])
+    mismatch = np.abs(np.diff(pos, axis=0) / dt - 0.5 * (vel[1:] + vel[:-1])).max()
+    assert mismatch < 0.01  # m/s; the corners' chords against their tangents

@@ -160,10 +160,19 @@ class PathReference(Reference):
         i = int(np.searchsorted(self.times, t, side='right')) - 1
         i = min(max(i, 0), len(self.times) - 2)
         span = self.times[i + 1] - self.times[i]
-        u = (t - self.times[i]) / span if span > 0 else 0.0
-        pos = self.points[i] + u * (self.points[i + 1] - self.points[i])
-        v = self.v[i] + u * (self.v[i + 1] - self.v[i])
-        dvdt = (self.v[i + 1] - self.v[i]) / span if span > 0 else 0.0
+        tau = t - self.times[i]
+        u = tau / span if span > 0 else 0.0
+        v0, v1 = self.v[i], self.v[i + 1]
+        dvdt = (v1 - v0) / span if span > 0 else 0.0
+        v = v0 + dvdt * tau
+        # The distance the speed gives (constant acceleration over the segment), not a
+        # share of the segment linear in time: from rest a 1 cm segment takes 0.14 s, and
+        # a position that ran ahead of its velocity let the law chase a jump.
+        if span > 0 and v0 + v1 > 1e-9:
+            along = (v0 * tau + 0.5 * dvdt * tau * tau) * 2.0 / ((v0 + v1) * span)
+        else:
+            along = u
+        pos = self.points[i] + along * (self.points[i + 1] - self.points[i])
         # The direction turns smoothly between points, so the velocity has no steps.
         tang = (1.0 - u) * self.tangent[i] + u * self.tangent[i + 1]
         tang = tang / max(np.hypot(*tang), 1e-12)
