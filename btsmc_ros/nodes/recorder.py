@@ -71,8 +71,11 @@ class Recorder(BtsmcNode):
     def _subscribe(self, name, msgtype):
         latched = name.rsplit('/', 1)[-1] in topics.LATCHED
         dur = DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE
-        # Deep history: the recorder must keep up with bursts, not drop.
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1 if latched else 1000,
+        # Keep all: the middleware's threads take every sample at once while this
+        # process's executor may lag a loaded machine by seconds; a bounded queue would
+        # overwrite the oldest without any lost-message event.
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST if latched else HistoryPolicy.KEEP_ALL,
+                         depth=1 if latched else 1000,
                          reliability=ReliabilityPolicy.RELIABLE, durability=dur)
         self.types[name] = msgtype
         if has_header(msgtype):
