@@ -12,6 +12,8 @@ import signal
 import subprocess
 import time
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 VENV = ROOT / '.venv'
 _counter = itertools.count()
@@ -122,6 +124,29 @@ def read_bag(path):
         for c, t, raw in rd.messages():
             out.setdefault(c.topic, []).append((t, bytes(raw), rd.deserialize(raw, c.msgtype)))
     return out
+
+
+def bag_story(path):
+    """
+    Say what a bag holds, for a failed assertion.
+
+    Per topic the count and, for stamped messages, the distinct stamps, the first and
+    last and the widest gap (s). A recorder that lost samples under load shows where: at
+    the start (late discovery), at the end (shutdown) or spread out (a queue overflowed).
+    """
+    lines = []
+    for topic, msgs in sorted(read_bag(path).items()):
+        line = f'{topic}: {len(msgs)}'
+        header = getattr(msgs[0][2], 'header', None)
+        if header is not None:
+            t = np.array(sorted({m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                                 for _, _, m in msgs})) * 1e-9
+            gap = np.diff(t)
+            where = f' at {t[int(np.argmax(gap))]:.2f} s' if gap.size else ''
+            line += (f', {t.size} stamps {t[0]:.2f}-{t[-1]:.2f} s, widest gap '
+                     f'{gap.max() if gap.size else 0.0:.3f} s{where}')
+        lines.append(line)
+    return '\n'.join(lines)
 
 
 def wait_for(predicate, timeout, period=0.1):

@@ -8,7 +8,7 @@ import time
 
 from btsmc_ros.bags import tool as bagtool
 from btsmc_ros.bags.writer import BagWriter
-from dds import Procs, read_bag, ROOT, ros_env, VENV, wait_for
+from dds import bag_story, Procs, read_bag, ROOT, ros_env, VENV, wait_for
 from mcap.reader import make_reader
 import numpy as np
 import pytest
@@ -54,7 +54,7 @@ def test_every_bag_reads_with_both_readers_and_matches_v9(lockstep_bag):
     counts = {t['topic_metadata']['name']: t['message_count']
               for t in meta['rosbag2_bagfile_information']['topics_with_message_count']}
     assert counts == {t: len(v) for t, v in a.items()}
-    assert len({stamp_of(m) for _, _, m in a['/odom']}) == 501
+    assert len({stamp_of(m) for _, _, m in a['/odom']}) == 501, bag_story(lockstep_bag)
 
 
 def test_check_finds_a_doctored_metadata(lockstep_bag, tmp_path):
@@ -189,7 +189,8 @@ def test_report_reestimates_and_names_missing_topics(lockstep_bag, tmp_path):
     assert r.returncode == 0, r.stderr
     m = json.loads((tmp_path / 'rep' / 'metrics.json').read_text())
     # Same gains over the same inputs: the recorded estimate, reproduced.
-    assert max(m['reestimate']['proposed']['max_abs_vs_recorded']) < 1e-9
+    assert max(m['reestimate']['proposed']['max_abs_vs_recorded']) < 1e-9, \
+        bag_story(lockstep_bag)
     assert max(m['reestimate']['tlo']['max_abs_vs_recorded']) > 1e-6
     assert (tmp_path / 'rep' / 'reestimate.png').is_file()
     bag = tmp_path / 'odom_only'

@@ -9,7 +9,7 @@ import time
 from btsmc_ros.core.params import load_preset
 from btsmc_ros.core.simulation import simulate
 from btsmc_ros.nodes.convert import stamp_ns
-from dds import proc_table, read_bag, ROOT, ros_env, VENV
+from dds import bag_story, proc_table, read_bag, ROOT, ros_env, VENV
 import numpy as np
 import pytest
 import yaml
@@ -48,7 +48,7 @@ def test_demo_runs_the_paper_scenario_through_the_node_set(tmp_path):
     assert max(m['max_abs_e_pre'][:2]) <= 0.05 and max(m['max_abs_e_post'][:2]) <= 0.05
     assert m['recovery_s'] is not None and m['recovery_s'] <= 1.0
     assert max(m['max_abs_f_tilde']) <= 0.05
-    assert m['samples'] == 6001 and m['input_waits'] == 0
+    assert m['samples'] == 6001 and m['input_waits'] == 0, bag_story(out / 'bag')
     # The same figures as the offline core, within a stated tolerance: 1e-4 m (rad, m/s)
     # on every maximum, one sample on the times.
     off = simulate(load_preset('recommended')).metrics()
