@@ -65,35 +65,15 @@ def make_robot(p):
         delay=p['robot.delay'])
 
 
-def controller_overrides(name):
-    """Split 'kanayama_i@kanayama.k_i=4,...' into the zoo column and its overrides."""
-    base, _, rest = name.partition('@')
-    over = {}
-    for item in filter(None, rest.split(',')):
-        k, _, v = item.partition('=')
-        if v in ('true', 'false'):  # a switch: odom_gap.coast=false
-            over[k] = v == 'true'
-            continue
-        try:
-            over[k] = float(v)
-        except ValueError:  # a choice: reference.goal_hold=heading
-            over[k] = v
-    return base, over
-
-
 def one(job):
     row, run = job
-    name = run['controller']
-    run = dict(run)
-    run['controller'], over = controller_overrides(name)
-    over.update(ROWS[row][1])
+    over = dict(ROWS[row][1])
     if run['disturbance'] == 'push':
         over.update(PUSH)
         if row == 'push_x':
             over['push.force'] = [40.0, 0.0, 0.0]
     rec = zoo.run_one(run, robot=make_robot, overrides=over)
     rec['effect'] = row  # the table's row, not the zoo effect it starts from
-    rec['controller'] = name
     return rec
 
 

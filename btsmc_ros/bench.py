@@ -219,9 +219,11 @@ def zoo_main(a, ap):
     ctl = rates = None
     if a.controllers != ','.join(CONTROLLERS):
         ctl = _parse_list(a.controllers)
-        bad = [c for c in ctl if c not in zoo.ALL_CONTROLLERS]
-        if bad:
-            ap.error(f'--controllers: {bad} not in {tuple(zoo.ALL_CONTROLLERS)}')
+        for c in ctl:
+            try:
+                zoo.column(c)
+            except ValueError as exc:
+                ap.error(f'--controllers: {exc}')
     if a.rates != ','.join(str(int(r)) for r in RATES):
         rates = _parse_list(a.rates, float)
     if a.identify:
@@ -260,7 +262,9 @@ def _parse_list(text, cast=str):
 def main(argv=None):
     """Entry point of btsmc-bench."""
     ap = argparse.ArgumentParser(prog='btsmc-bench', description=__doc__.splitlines()[0])
-    ap.add_argument('--controllers', default=','.join(CONTROLLERS))
+    ap.add_argument('--controllers', default=','.join(CONTROLLERS),
+                    help="laws, comma separated; a zoo column 'real_robot@control.k_p=2;"
+                    "control.k_i=0' is a law with those parameters")
     ap.add_argument('--observers', default=','.join(OBSERVERS))
     ap.add_argument('--presets', default=','.join(PRESETS))
     ap.add_argument('--switching', default=','.join(SWITCHING))

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from .core.params import config_dir, load_preset
+from .core.params import config_dir, load_preset, SPECS
 from .core.reference_spec import from_spec
 from .core.simulation import simulate
 
@@ -258,6 +258,32 @@ def plan(effects=None, rates=None, references=None, disturbances=None, controlle
     return runs
 
 
+def column(name):
+    """
+    Split a zoo column into its law and parameter overrides.
+
+    'real_robot@control.k_p=2;control.k_i=0' is the real-robot preset with those two
+    values ('true' / 'false' for switches, numbers, else text); ',' also separates them.
+    Raises ValueError for an unknown law or parameter name.
+    """
+    base, _, rest = name.partition('@')
+    if base not in ALL_CONTROLLERS:
+        raise ValueError(f'{base}: not a zoo law {tuple(ALL_CONTROLLERS)}')
+    over = {}
+    for item in filter(None, rest.replace(';', ',').split(',')):
+        k, _, v = item.partition('=')
+        if k not in SPECS:
+            raise ValueError(f'{name}: no parameter {k}')
+        if v in ('true', 'false'):
+            over[k] = v == 'true'
+            continue
+        try:
+            over[k] = float(v)
+        except ValueError:
+            over[k] = v
+    return base, over
+
+
 def run_params(run):
     """Return the full parameter set of one planned run."""
     preset, ctl_over = ALL_CONTROLLERS[run['controller']]
@@ -299,14 +325,16 @@ def run_one(run, robot=None, overrides=None):
     ``overrides`` (a parameter dict) is applied over the run's parameters; ``robot``, a
     callable of those parameters, builds the plant to run on instead of the zoo's.
     """
-    p = run_params(run)
+    base, col = column(run['controller'])
+    p = run_params({**run, 'controller': base})
+    p.update(col)  # a column's law settings, then the caller's (a row's robot)
     p.update(overrides or {})
     res = simulate(p, robot=None if robot is None else robot(p))
     t = res.t
     rec = dict(run)
     rec['theta_d'] = p['control.theta_d']
     rec['switching'] = p['switching.mode']
-    rec['preset'] = ALL_CONTROLLERS[run['controller']][0]
+    rec['preset'] = ALL_CONTROLLERS[base][0]
     win = t >= DURATION - WINDOW
     if res.diverged or not win.any():
         rec.update(max_error_m=None, rms_error_m=None, tv_v=None, tv_omega=None,

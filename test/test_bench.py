@@ -3,6 +3,7 @@
 import json
 
 from btsmc_ros import bench
+import pytest
 
 
 def test_plan_covers_sensible_combinations_only():
@@ -37,3 +38,22 @@ def test_bench_writes_table_and_json(tmp_path, capsys):
     by = {r['name']: r for r in doc['runs']}
     assert by['barrier_smc/proposed/paper/sign/100Hz']['diverged'] is True
     assert by['barrier_smc/proposed/recommended/implicit/100Hz']['diverged'] is False
+
+
+def test_a_zoo_column_sets_the_law_s_parameters(capsys):
+    from btsmc_ros import zoo
+    assert zoo.column('real_robot@control.k_p=2;progress.enable=false') == (
+        'real_robot', {'control.k_p': 2.0, 'progress.enable': False})
+    for bad in ('nope', 'real_robot@control.nope=1'):
+        with pytest.raises(ValueError):
+            zoo.column(bad)
+    run = {'name': 'x', 'effect': 'all', 'rate_hz': 50.0, 'reference': 'circle',
+           'disturbance': 'push', 'seed': 0}
+    err = {c: zoo.run_one({**run, 'controller': c})['max_error_m']
+           for c in ('real_robot', 'real_robot@control.k_p=1.5', 'real_robot@control.k_p=3')}
+    assert err['real_robot@control.k_p=1.5'] == err['real_robot']  # the preset's own value
+    assert err['real_robot@control.k_p=3'] != err['real_robot']
+    # btsmc-bench refuses an unknown one with its name, before running anything.
+    with pytest.raises(SystemExit):
+        bench.main(['--zoo', '--controllers', 'real_robot@control.k_q=2'])
+    assert 'no parameter control.k_q' in capsys.readouterr().err
