@@ -14,7 +14,7 @@
 # --one-process: the same nodes in one process on one executor (node_set), log node_set.log.
 # --view: also the viewer (Foxglove WebSocket on ws://localhost:8765, viewer.port to change).
 set -euo pipefail
-root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+root="$(cd -P "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"  # the clone, also through a link
 params=() ns="" mode=realtime duration=0 rate="" record="" logs="" sim=1 one=0 view=0
 while [ $# -gt 0 ]; do
   case "$1" in

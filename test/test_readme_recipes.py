@@ -49,7 +49,8 @@ def shell(procs, tmp_path):
                     ' "$@"\n')
     ros2.chmod(0o755)
     procs.env['PATH'] = f'{bindir}:{procs.env["PATH"]}'
-    (tmp_path / 'config').symlink_to(ROOT / 'config')
+    for d in ('config', 'scripts'):
+        (tmp_path / d).symlink_to(ROOT / d)
 
     class Shell:
         def __init__(self):
@@ -57,13 +58,17 @@ def shell(procs, tmp_path):
 
         def run(self, line, timeout=60.0, to_the_end=False):
             """
-            Run one recipe line; a `ros2 run` one is left running. Return its output.
+            Run one recipe line; a `ros2 run` one, or one ending in &, is left running.
 
-            to_the_end: a `ros2 run` line that ends by itself (identify) is waited for.
+            Return its output. to_the_end: a `ros2 run` line that ends by itself
+            (identify) is waited for.
             """
+            background = re.search(r'&\s*(#.*)?$', line) is not None
             line = re.sub(r'\s*&\s*(#.*)?$', '', line)
-            if line.startswith('ros2 run') and not to_the_end:
-                name = f'{len(self.nodes)}-{shlex.split(line)[3]}'
+            if (line.startswith('ros2 run') or background) and not to_the_end:
+                words = shlex.split(line)
+                what = words[3] if line.startswith('ros2 run') else words[1].rsplit('/', 1)[-1]
+                name = f'{len(self.nodes)}-{what}'
                 self.nodes.append(procs.start(name, 'bash', '-c', f'cd {tmp_path} && exec {line}'))
                 time.sleep(1.0)
                 return ''
@@ -235,3 +240,22 @@ def test_the_bag_recipes_replay_at_4x_and_reprocess(shell, procs, tmp_path):
     assert len(orig) == 501 and len(new) >= 0.98 * len(orig), (len(new), procs.log('0-observer'))
     worst = max(abs(new[k].twist.linear.y - orig[k].twist.linear.y) for k in new if k in orig)
     assert worst < 1e-3
+
+
+def test_the_two_robot_recipe_runs_two_node_sets_side_by_side(shell, procs, tmp_path):
+    lines = readme_block('--namespace robot2')
+    assert len(lines) == 2
+    # The user's two files: each robot's own odometry frame (REP-105, several robots).
+    for i in (1, 2):
+        (tmp_path / f'my_robot{i}.yaml').write_text(
+            f'/**:\n  ros__parameters:\n    frame_id: robot{i}/odom\n')
+    for line in lines:
+        shell.run(line)
+    for i in (1, 2):
+        # Each robot's odometry in its own namespace and frame: no cross-talk.
+        out = shell.run(f'ros2 topic echo /robot{i}/odom --once', timeout=60.0)
+        assert f'frame_id: robot{i}/odom' in out, out
+    assert all(shell.alive()), procs.log('0-nodes.sh')[-2000:] + procs.log('1-nodes.sh')[-2000:]
+    for i in (1, 2):
+        log = procs.log(f'{i - 1}-nodes.sh')
+        assert f"namespace 'robot{i}'" in log, log[-2000:]
