@@ -189,3 +189,25 @@ def test_plant_pi_servo_and_gripping_tyres():
     rolling = _pushed_robot(push=(0.0, 0.0, 0.0), coulomb=0.25)
     # Rolling resistance is one more load on a P servo: 2 x 0.25 N m / 0.1 m = 5 N.
     assert rolling.v == pytest.approx(0.2 - 5.0 * 0.15 / 22.6, abs=2e-3)
+
+
+def test_k_lat_acts_across_the_path_only():
+    """control.k_lat: the gain that turns the heading onto the path; k_p stays along it."""
+    from btsmc_ros.core.factory import make_controller
+    from btsmc_ros.core.params import load_preset
+    p = load_preset('diff_drive_robot')
+    assert p['control.k_lat'] == -1.0  # as shipped: k_p both ways
+    ref = ReferenceSample(0.0, np.zeros(2), np.array([0.3, 0.0]), np.zeros(2))
+    out = {}
+    for k_lat in (-1.0, 1.5, 3.0):
+        for name, q in (('across', [0.0, -0.01, 0.0]), ('along', [-0.01, 0.0, 0.0])):
+            c = make_controller({**p, 'control.k_lat': k_lat, 'control.k_i': 0.0})
+            out[k_lat, name] = c.compute(np.array(q), ref, np.zeros(3), TAU)
+    for k_lat in (1.5, 3.0):
+        # 1 cm to the right of a path along +x: the heading turns left by atan(k_lat e / v).
+        assert out[k_lat, 'across'].theta_d == pytest.approx(math.atan2(k_lat * 0.01, 0.3))
+        # 1 cm behind: nothing to turn, and the same speed whatever k_lat.
+        assert out[k_lat, 'along'].theta_d == pytest.approx(0.0, abs=1e-12)
+        assert out[k_lat, 'along'].v == out[-1.0, 'along'].v
+    assert out[1.5, 'across'].v == out[-1.0, 'across'].v  # -1: k_p, which is 1.5
+    assert out[1.5, 'across'].theta_d == out[-1.0, 'across'].theta_d

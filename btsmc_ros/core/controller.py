@@ -21,6 +21,9 @@ the heading (a robot that overshoots backs up instead of turning round):
     a_i = xd_dot_i - f_hat_i - k_p s_i,   theta_d = atan2(a2, a1)
     v = u1 cos(theta) + u2 sin(theta)
 
+(with ``k_lat`` set, k_p acts on the part of s along the reference's direction and k_lat on
+the part across it, which is what turns the heading back onto a path.)
+
 Heading channel, both forms:
 
     s3 = wrap(theta - theta_d)
@@ -106,6 +109,10 @@ class BarrierSMC:
         'full' (the paper's) or 'smooth' (see the module docstring).
     k_p : float
         Linear position gain (1/s).
+    k_lat : float
+        Smooth form: the gain on the part of s (and of its rate) across the reference's
+        direction, through which the heading corrects a lateral error (1/s); negative:
+        k_p. k_p stays on the part along it.
     k_theta : float
         Linear heading gain (1/s).
     max_slope : float
@@ -121,7 +128,7 @@ class BarrierSMC:
     """
 
     def __init__(self, gains, switching, phi, rate, limits=None, theta_d='full', k_p=0.0,
-                 k_theta=0.0, max_slope=0.0, freeze_when_limited=False, reverse=True,
+                 k_lat=-1.0, k_theta=0.0, max_slope=0.0, freeze_when_limited=False, reverse=True,
                  split=False, along_floor=0.0, k_i=0.0, i_max=0.0):
         if switching not in MODES:
             raise ValueError(f'switching mode must be one of {MODES}, got {switching!r}')
@@ -136,6 +143,7 @@ class BarrierSMC:
         self.limits = limits or Limits()
         self.theta_d_form = theta_d
         self.k_p, self.k_theta = float(k_p), float(k_theta)
+        self.k_lat = self.k_p if k_lat < 0.0 else float(k_lat)
         self.max_slope = float(max_slope)
         self.freeze_when_limited = bool(freeze_when_limited)
         self.reverse = bool(reverse)
@@ -280,10 +288,11 @@ class BarrierSMC:
         SPEED_FLOOR the path tangent t_r is blended in, so that a vanishing w does not
         leave the heading to the noise.
         """
-        w1 = ref.vel[0] - f_hat[0] - self.k_p * s1
-        w2 = ref.vel[1] - f_hat[1] - self.k_p * s2
-        sp = math.hypot(ref.vel[0], ref.vel[1])
         t1, t2 = self._tangent(q, ref)
+        g1, g2 = self._feedback(s1, s2, t1, t2)
+        w1 = ref.vel[0] - f_hat[0] - g1
+        w2 = ref.vel[1] - f_hat[1] - g2
+        sp = math.hypot(ref.vel[0], ref.vel[1])
         along = w1 * t1 + w2 * t2
         # Ahead of the reference: the along-track error slows the robot through v but may
         # take no more than (1 - along_floor) of the feed-forward's along-track part from
@@ -305,6 +314,15 @@ class BarrierSMC:
         beta = max(0.0, SPEED_FLOOR - math.hypot(w1, w2))
         return self.sigma * w1 + beta * t1, self.sigma * w2 + beta * t2
 
+    def _feedback(self, e1, e2, t1, t2):
+        """Return k_p e along the direction (t1, t2) plus k_lat e across it."""
+        if self.k_lat == self.k_p:
+            return self.k_p * e1, self.k_p * e2
+        along = e1 * t1 + e2 * t2
+        across = e2 * t1 - e1 * t2
+        return (self.k_p * along * t1 - self.k_lat * across * t2,
+                self.k_p * along * t2 + self.k_lat * across * t1)
+
     def _tangent(self, q, ref):
         """Return the reference's direction of travel; at rest, the last theta_d's."""
         sp = math.hypot(ref.vel[0], ref.vel[1])
@@ -321,8 +339,9 @@ class BarrierSMC:
         c, s = math.cos(q[2]), math.sin(q[2])
         pd1 = self.v_prev * c + f_hat[0]
         pd2 = self.v_prev * s + f_hat[1]
-        da1 = self.sigma * (ref.acc[0] - self.k_p * (pd1 - ref.vel[0]))
-        da2 = self.sigma * (ref.acc[1] - self.k_p * (pd2 - ref.vel[1]))
+        g1, g2 = self._feedback(pd1 - ref.vel[0], pd2 - ref.vel[1], *self._tangent(q, ref))
+        da1 = self.sigma * (ref.acc[0] - g1)
+        da2 = self.sigma * (ref.acc[1] - g2)
         if self.floored is not None:
             # The along-track part is held at along_floor times the feed-forward's: its rate
             # is that share of the reference's along-track acceleration (f_hat held).

@@ -70,7 +70,8 @@ def make_controller(p):
         method, p['theta_d_rate.time_constant'], p['theta_d_rate.lipschitz'])
     return BarrierSMC([make_gain(p) for _ in range(3)], p['switching.mode'],
                       p['switching.phi'], rate, make_limits(p), theta_d=p['control.theta_d'],
-                      k_p=p['control.k_p'], k_theta=p['control.k_theta'],
+                      k_p=p['control.k_p'], k_lat=p['control.k_lat'],
+                      k_theta=p['control.k_theta'],
                       max_slope=p['switching.max_slope'],
                       freeze_when_limited=p['gain.freeze_when_limited'],
                       reverse=p['control.reverse'], split=p['control.split'],

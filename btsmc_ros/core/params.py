@@ -144,6 +144,8 @@ SPECS = {p.name: p for p in [
        'heading direction to no less than this share of the reference speed (0 = off)',
        0.0, 1.0),
     _p('control.k_p', 'float', 'linear position gain k_p (1/s)', 0.0, 1e4),
+    _p('control.k_lat', 'float', "smooth form: k_p for the part of s across the reference's "
+       'direction, which sets the heading (1/s); -1 = k_p', -1.0, 1e4, default=-1.0),
     _p('control.k_i', 'float', 'integral sliding surface s = e + k_i int e on x, y (1/s); '
        '0 = s = e, as in the paper', 0.0, 1e3),
     _p('control.i_max', 'float', 'bound on the integral shift k_i int e (m)', 0.0, 1e3),
