@@ -72,14 +72,23 @@ class Procs:
         self.children.append((name, p, log))
         return p
 
+    @staticmethod
+    def _kill(p):
+        """SIGKILL the child and its session: a script killed mid-way leaves no orphans."""
+        p.kill()
+        p.wait(5)
+        try:
+            os.killpg(p.pid, signal.SIGKILL)  # its own session (start_new_session)
+        except ProcessLookupError:
+            pass
+
     def stop(self, p, timeout=10.0):
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
             try:
                 p.wait(timeout)
             except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(5)
+                self._kill(p)
         return p.returncode
 
     def stop_all(self):
@@ -91,8 +100,7 @@ class Procs:
             try:
                 p.wait(max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(5)
+                self._kill(p)
             log.close()
         left = [n for n, p, _ in self.children if p.poll() is None]
         assert not left, f'processes left behind: {left}'
