@@ -9,8 +9,7 @@
 # 10. Beside both, the rest, CPU-bound, in two shards by file at idle priority
 # (SCHED_IDLE where chrt exists, else nice 19), so that they take only what the DDS tests
 # leave (a starved node set misses its timing: under nice 15 a lockstep recorder fell
-# 0.3 s behind). The tests that measure wall-clock timing (marked quiet) run beside the
-# load_free shard, at normal priority, with the first shard's domain ids.
+# 0.3 s behind). Then the tests that measure wall-clock timing (marked quiet), alone.
 # The first DDS shard prints as it goes, the others' output follows when all are done;
 # the status fails if any fails.
 set -uo pipefail
@@ -35,17 +34,14 @@ echo "== tests that start DDS (shard 1 of 2)"
 BTSMC_TEST_SHARD=0/2 "$py" -m pytest -q -p no:cacheprovider -m dds "$@"
 rcs=($?)
 # The load_free DDS shard after it, not beside it: run side by side (at nice 10) the
-# wall-clock shard's real-time tests failed on their timing bounds in most runs. Beside
-# it, at normal priority, the few tests that measure wall-clock timing (marked quiet):
-# they need little CPU but need it on time, which nice 10 leaves them.
+# wall-clock shard's real-time tests failed on their timing bounds in most runs.
 BTSMC_TEST_SHARD=1/2 nice -n 10 "$py" -m pytest -q -p no:cacheprovider -m dds "$@" \
-  >"$logs/dds1" 2>&1 &
-dds1=$!
-BTSMC_TEST_SHARD=quiet "$py" -m pytest -q -p no:cacheprovider "$@" >"$logs/quiet" 2>&1
-rcq=$?
-wait "$dds1"
-rcs+=($? "$rcq")
+  >"$logs/dds1" 2>&1
+rcs+=($?)
 for p in "${pids[@]}"; do wait "$p"; rcs+=($?); done
+# What measures wall-clock timing (marked quiet), alone once the others are done.
+BTSMC_TEST_SHARD=quiet "$py" -m pytest -q -p no:cacheprovider "$@" >"$logs/quiet" 2>&1
+rcs+=($?)
 for name in dds1 cpu0 cpu1 quiet; do
   case "$name" in
     dds1) echo "== tests that start DDS (shard 2 of 2)" ;;

@@ -44,9 +44,6 @@ def ros_env(**extra):
     env = dict(os.environ)
     # Shards run side by side (test/conftest.py): each draws from its own range of ids.
     k, n = shard()
-    if k < 0:
-        # The quiet tests run beside the last DDS shard, once the first has ended: its ids.
-        k, n = 0, 2
     width = 200 // n
     env['ROS_DOMAIN_ID'] = str(1 + max(k, 0) * width
                                + (os.getpid() * 7 + next(_counter) * 13) % width)

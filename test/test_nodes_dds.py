@@ -205,9 +205,9 @@ def test_controller_alone_against_a_plain_odom_robot_and_odom_timeout(procs, tmp
     """
     The controller with its own reference and observer; coasting, then zero at the time-out.
 
-    Quiet (not beside the wall-clock shard): in real time the recommended preset (the
-    paper's gains, no limits) answers a stall of the node with a large command (|omega|
-    100 rad/s once beside the suite's other shards), which is not what this test is about.
+    Quiet (run alone): in real time the recommended preset (the paper's gains, no limits)
+    answers a stall of the node with a large command (|omega| 100 rad/s once beside the
+    suite's other shards), which is not what this test is about.
     """
     bag = tmp_path / 'bag'
     b = VENV / 'bin'

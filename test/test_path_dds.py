@@ -105,9 +105,9 @@ def test_a_plan_replaced_half_way_then_an_empty_plan(procs, tmp_path):
     """
     A second path replaces the first mid-way; its goal is reached; an empty one stops.
 
-    Quiet (not beside the wall-clock shard): in real time beside the other shards a
-    0.11 s odometry gap once let the recommended preset (no limits) move 0.42 m further
-    than expected, which the loop took for an odometry reset.
+    Quiet (run alone): in real time beside the other shards a 0.11 s odometry gap once
+    let the recommended preset (no limits) move 0.42 m further than expected, which the
+    loop took for an odometry reset.
     """
     bag, nodes = _start(procs, tmp_path)
     out = _publish(procs, '2.0,0.0', '--then', '0.6,-0.6', '--then')
