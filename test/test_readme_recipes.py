@@ -259,7 +259,11 @@ def test_the_two_robot_recipe_runs_two_node_sets_side_by_side(shell, procs, tmp_
     for i in (1, 2):
         log = procs.log(f'{i - 1}-nodes.sh')
         assert f"namespace 'robot{i}'" in log, log[-2000:]
-    # Ctrl-C for each: nodes.sh stops its nodes (up to 10 s each, SIGKILL after), then exits.
+    # Stopped as Ctrl-C or a service manager stops it (the same trap; SIGTERM here, since
+    # a shell that starts the suite in the background leaves its children ignoring SIGINT):
+    # nodes.sh stops its nodes (SIGKILL after 10 s), then exits.
     for p in shell.nodes:
-        procs.stop(p, timeout=30.0)
+        p.terminate()
+    for p in shell.nodes:
+        p.wait(30.0)
     assert [p.returncode for p in shell.nodes] == [130, 130]
