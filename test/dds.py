@@ -142,13 +142,12 @@ def bag_story(path):
     last and the widest gap (s). A recorder that lost samples under load shows where: at
     the start (late discovery), at the end (shutdown) or spread out (a queue overflowed).
     """
+    from btsmc_ros.nodes.convert import stamp_ns
     lines = []
     for topic, msgs in sorted(read_bag(path).items()):
         line = f'{topic}: {len(msgs)}'
-        header = getattr(msgs[0][2], 'header', None)
-        if header is not None:
-            t = np.array(sorted({m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
-                                 for _, _, m in msgs})) * 1e-9
+        if hasattr(msgs[0][2], 'header'):
+            t = np.array(sorted({stamp_ns(m.header.stamp) for _, _, m in msgs})) * 1e-9
             gap = np.diff(t)
             where = f' at {t[int(np.argmax(gap))]:.2f} s' if gap.size else ''
             line += (f', {t.size} stamps {t[0]:.2f}-{t[-1]:.2f} s, widest gap '

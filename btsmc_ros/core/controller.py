@@ -227,6 +227,7 @@ class BarrierSMC:
             else:
                 theta_d = math.atan2(u2, u1)
             a1 = a2 = 0.0
+            tangent = None
         else:
             c, s = math.cos(q[2]), math.sin(q[2])
             f_dir = f_hat
@@ -235,7 +236,9 @@ class BarrierSMC:
                 # heading is a speed the wheels add (or lose) and goes into v alone.
                 lat = -f_hat[0] * s + f_hat[1] * c
                 f_dir = (-lat * s, lat * c)
-            a1, a2 = self._smooth_direction(q, ref, f_dir, s1, s2)
+            # The reference's direction, once per step: the heading's direction and its rate.
+            tangent = self._tangent(q, ref)
+            a1, a2 = self._smooth_direction(q, ref, f_dir, s1, s2, tangent)
             theta_d = math.atan2(a2, a1)
             # Along the heading: the correction no larger than the robot can brake from.
             e_along = s1 * c + s2 * s
@@ -243,7 +246,7 @@ class BarrierSMC:
             v = (ref.vel[0] - f_hat[0]) * c + (ref.vel[1] - f_hat[1]) * s - reachable(
                 fb_along, e_along, self.limits.a_max)
         if self.rate is None:
-            thetad_dot = self._analytic_rate(q, ref, f_hat, a1, a2)
+            thetad_dot = self._analytic_rate(q, ref, f_hat, a1, a2, tangent)
         else:
             thetad_dot = self.rate.update(theta_d, tau)
         self.theta_d_prev = theta_d
@@ -278,17 +281,17 @@ class BarrierSMC:
                 self.z *= self.i_max / n
         return ReferenceSample(ref.t, ref.pos + self.z, ref.vel, ref.acc)
 
-    def _smooth_direction(self, q, ref, f_hat, s1, s2):
+    def _smooth_direction(self, q, ref, f_hat, s1, s2, tangent):
         """
         Return the direction (a1, a2) the heading should take: sigma w + beta t_r.
 
         w = xd_dot - f_hat - k_p s is the velocity the wheels must add; the robot faces
         along it, or against it (sigma = -1, driving backwards) when w points back along
         the path (a push from behind faster than the reference). Where |w| falls below
-        SPEED_FLOOR the path tangent t_r is blended in, so that a vanishing w does not
-        leave the heading to the noise.
+        SPEED_FLOOR the path tangent t_r (``tangent``, from _tangent) is blended in, so
+        that a vanishing w does not leave the heading to the noise.
         """
-        t1, t2 = self._tangent(q, ref)
+        t1, t2 = tangent
         g1, g2 = self._feedback(s1, s2, t1, t2)
         w1 = ref.vel[0] - f_hat[0] - g1
         w2 = ref.vel[1] - f_hat[1] - g2
@@ -331,7 +334,7 @@ class BarrierSMC:
         th = q[2] if self.theta_d_prev is None else self.theta_d_prev
         return math.cos(th), math.sin(th)
 
-    def _analytic_rate(self, q, ref, f_hat, a1, a2):
+    def _analytic_rate(self, q, ref, f_hat, a1, a2, tangent):
         n2 = a1 * a1 + a2 * a2
         if n2 <= SPEED_FLOOR * SPEED_FLOOR:
             return 0.0
@@ -339,7 +342,7 @@ class BarrierSMC:
         c, s = math.cos(q[2]), math.sin(q[2])
         pd1 = self.v_prev * c + f_hat[0]
         pd2 = self.v_prev * s + f_hat[1]
-        g1, g2 = self._feedback(pd1 - ref.vel[0], pd2 - ref.vel[1], *self._tangent(q, ref))
+        g1, g2 = self._feedback(pd1 - ref.vel[0], pd2 - ref.vel[1], *tangent)
         da1 = self.sigma * (ref.acc[0] - g1)
         da2 = self.sigma * (ref.acc[1] - g2)
         if self.floored is not None:

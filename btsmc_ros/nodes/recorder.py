@@ -69,14 +69,17 @@ class Recorder(BtsmcNode):
         return level, f'recording to {self.bag.path}', vals
 
     def _subscribe(self, name, msgtype):
-        latched = name.rsplit('/', 1)[-1] in topics.LATCHED
-        dur = DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE
-        # Keep all: the middleware's threads take every sample at once while this
-        # process's executor may lag a loaded machine by seconds; a bounded queue would
-        # overwrite the oldest without any lost-message event.
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST if latched else HistoryPolicy.KEEP_ALL,
-                         depth=1 if latched else 1000,
-                         reliability=ReliabilityPolicy.RELIABLE, durability=dur)
+        if name.rsplit('/', 1)[-1] in topics.LATCHED:
+            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        else:
+            # Keep all: the middleware's threads take every sample at once while this
+            # process's executor may lag a loaded machine by seconds; a bounded queue
+            # would overwrite the oldest without any lost-message event.
+            qos = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
         self.types[name] = msgtype
         if has_header(msgtype):
             self.stamped.add(name)
