@@ -68,8 +68,17 @@ ov="$logs/nodes_overrides.yaml"
   [ "$mode" = lockstep ] && echo "    cmd_vel_stamped: true"
   echo "    sim: {duration: $duration, exit_at_end: $exit_at_end${rate:+, rate: $rate}}"
   [ -n "$rate" ] && echo "    expected_rate: $rate"
-  echo "    lockstep: {min_odom_subscribers: $n, min_clock_subscribers: $clock_subs}"
-  [ -n "$record" ] && echo "    bag: {path: '$(cd "$(dirname "$record")" && pwd)/$(basename "$record")'}"
+  # A lockstep bag holds every step only if the recorder is matched with every node's
+  # publishers before the first step: sim_robot waits for the recorder to say so.
+  wait_rec=false awaited=""
+  if [ -n "$record" ] && [ "$mode" = lockstep ]; then
+    wait_rec=true
+    awaited=", wait_for_publishers: [odom, cmd_vel, reference, disturbance_estimate,"
+    awaited+=" disturbance, state_estimate, controller_state]"
+  fi
+  echo "    lockstep: {min_odom_subscribers: $n, min_clock_subscribers: $clock_subs," \
+    "wait_for_recorder: $wait_rec}"
+  [ -n "$record" ] && echo "    bag: {path: '$(cd "$(dirname "$record")" && pwd)/$(basename "$record")'$awaited}"
   true
 } > "$ov"
 P+=(--params-file "$ov")

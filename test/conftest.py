@@ -2,10 +2,23 @@
 
 import os
 from pathlib import Path
+import signal
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def pytest_configure(config):
+    """
+    Take SIGINT back if it came ignored.
+
+    A suite started in the background (`nohup ... &`, a CI runner) inherits SIGINT
+    ignored, and so would every child: a script stopped with Ctrl-C's signal would then
+    not stop, and each Procs.stop would wait its time-out before SIGKILL.
+    """
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(autouse=True)

@@ -8,6 +8,7 @@ import time
 
 from btsmc_ros.bags import tool as bagtool
 from btsmc_ros.bags.writer import BagWriter
+from btsmc_ros.nodes.convert import stamp_ns
 from dds import bag_story, Procs, read_bag, ROOT, ros_env, VENV, wait_for
 from mcap.reader import make_reader
 import numpy as np
@@ -15,10 +16,6 @@ import pytest
 import yaml
 
 B = VENV / 'bin'
-
-
-def stamp_of(m):
-    return m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
 
 
 @pytest.fixture(scope='module')
@@ -54,7 +51,13 @@ def test_every_bag_reads_with_both_readers_and_matches_v9(lockstep_bag):
     counts = {t['topic_metadata']['name']: t['message_count']
               for t in meta['rosbag2_bagfile_information']['topics_with_message_count']}
     assert counts == {t: len(v) for t, v in a.items()}
-    assert len({stamp_of(m) for _, _, m in a['/odom']}) == 501, bag_story(lockstep_bag)
+    # Every node's per-step topic holds every step: the recorder was matched with each
+    # publisher before sim_robot's first step (recorder/ready).
+    for topic in ('/odom', '/disturbance', '/cmd_vel', '/reference', '/disturbance_estimate',
+                  '/state_estimate'):
+        assert len({stamp_ns(m.header.stamp) for _, _, m in a[topic]}) == 501, \
+            (topic, bag_story(lockstep_bag))
+    assert len(a['/controller_state']) == 501, bag_story(lockstep_bag)
 
 
 def test_check_finds_a_doctored_metadata(lockstep_bag, tmp_path):

@@ -312,3 +312,40 @@ def test_four_robots_in_four_namespaces_do_not_cross_talk(tmp_path):
         state = [m.data for _, _, m in msgs[f'/{ns}/controller_state']]
         assert max(abs(state[-1][1]), abs(state[-1][2])) < 0.05
     assert solo == poses
+
+
+@pytest.mark.load_free
+def test_lockstep_waits_for_the_recorder_to_match_every_awaited_publisher(procs, tmp_path):
+    """sim_robot's first step waits for recorder/ready, which waits for each awaited topic."""
+    from dds import RosClient, wait_for
+    from nav_msgs.msg import Odometry
+    b = VENV / 'bin'
+    bag = tmp_path / 'bag'
+    rec = procs.start('recorder', b / 'recorder', '--ros-args', '-p', f'bag.path:={bag}',
+                      '-p', 'bag.topics:=[odom, reference, state_estimate]',
+                      '-p', 'bag.wait_for_publishers:=[odom, reference, plan]')
+    sim = procs.start('sim_robot', b / 'sim_robot', '--ros-args', '-p', 'clock.mode:=lockstep',
+                      '-p', 'lockstep.min_odom_subscribers:=1', '-p',
+                      'lockstep.wait_for_recorder:=true', '-p', 'lockstep.settle_time:=0.2',
+                      '-p', 'sim.duration:=0.0')
+    client = RosClient(procs.env)
+    try:
+        got = []
+        client.node.create_subscription(Odometry, 'odom', got.append, 10)
+        # Matched with sim_robot's odom, not yet with a reference publisher: no step.
+        client.spin(4.0)
+        assert got == [], 'lockstep started before the recorder was ready'
+        pub = client.node.create_publisher(Odometry, 'reference', 10)
+        end = time.monotonic() + 20.0
+        while not got and time.monotonic() < end:
+            client.spin(0.1)
+        assert got, 'lockstep did not start once the recorder was matched'
+        del pub
+    finally:
+        client.close()
+    procs.stop(sim)
+    procs.stop(rec)
+    log = procs.log('recorder')
+    assert 'not waiting for /plan, which bag.topics does not record' in log
+    assert 'matched with a publisher on each of 2 awaited topics: ready' in log
+    assert wait_for(lambda: (bag / 'metadata.yaml').exists(), 5.0)

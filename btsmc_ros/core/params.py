@@ -376,6 +376,9 @@ SPECS = {p.name: p for p in [
        'subscribers are there, before the first step', 0.0, 60.0, default=1.0),
     _p('lockstep.start_timeout', 'float', 'wall seconds to wait for subscribers before '
        'starting anyway', 0.0, 3600.0, default=30.0),
+    _p('lockstep.wait_for_recorder', 'bool', 'lockstep: also wait for the recorder to say '
+       'on recorder/ready that it is matched with every publisher it waits for',
+       default=False),
     _p('identify.duration', 'float', 'length of the identify excitation (s): steps in v, then '
        'in omega, at most 40 s', 13.4, 40.0, default=30.0),
     _p('identify.amplitude', 'float', 'share of limits.v_max and limits.omega_max the '
@@ -421,6 +424,9 @@ SPECS = {p.name: p for p in [
        default=True),
     _p('bag.topics', 'str[]', 'topics to record (relative names follow the namespace)',
        default=list(topics.RECORDED)),
+    _p('bag.wait_for_publishers', 'str[]', 'of the topics in bag.topics, those that must each '
+       'have a matched publisher before the recorder says true on ~/ready (empty: at once)',
+       default=['']),
 ]}
 
 

@@ -10,6 +10,12 @@ SIGTERM close the bag (summary, index, metadata.yaml). A topic's channel is decl
 at its first message with the publishers' offered QoS (as rosbag2 does); messages the
 middleware reports lost are counted, logged and written to metadata custom_data
 (dropped_messages). bag.max_size / bag.max_duration split the bag into several files.
+
+A lockstep scenario starts when sim_robot sees its subscribers, but this node's match with
+another node's publisher is discovered apart from that, and a sample published before it
+is not delivered here. With bag.wait_for_publishers this node says true on ~/ready (latched)
+once each of those topics has a matched publisher; sim_robot with
+lockstep.wait_for_recorder waits for it.
 """
 
 import datetime
@@ -17,8 +23,9 @@ import datetime
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool
 
-from .common import BtsmcNode, run, STEADY
+from .common import BtsmcNode, LATCHED_QOS, run, STEADY
 from .msg_types import message_class
 from .wire import header_stamp_ns
 from .. import topics
@@ -35,7 +42,7 @@ def has_header(msgtype):
 
 class Recorder(BtsmcNode):
     PARAMS = ('bag.path', 'bag.topics', 'bag.compression', 'bag.max_size', 'bag.max_duration',
-              'cmd_vel_stamped', 'diagnostics_period')
+              'bag.wait_for_publishers', 'cmd_vel_stamped', 'diagnostics_period')
     DIAGNOSTIC_NAME = 'recorder'
 
     def __init__(self, **kwargs):
@@ -54,11 +61,20 @@ class Recorder(BtsmcNode):
         self.last_t = 0
         self.sim_time = self.get_parameter('use_sim_time').value
         self.wanted = [self.resolve_topic_name(t) for t in self.p['bag.topics']]
+        awaited = [self.resolve_topic_name(t) for t in self.p['bag.wait_for_publishers'] if t]
+        self.awaited = [t for t in awaited if t in self.wanted]
+        if len(self.awaited) < len(awaited):
+            self.get_logger().warn('bag.wait_for_publishers: not waiting for '
+                                   f'{", ".join(sorted(set(awaited) - set(self.wanted)))}, '
+                                   'which bag.topics does not record')
         for name in self.wanted:
             msgtype = topics.type_of(name, self.p['cmd_vel_stamped'])
             if msgtype is not None:
                 self._subscribe(name, msgtype)
         self.create_timer(0.5, self._tick, clock=STEADY)
+        self.ready = False
+        self.ready_pub = self.create_publisher(Bool, '~/ready', LATCHED_QOS)
+        self.ready_timer = self.create_timer(0.02, self._check_ready, clock=STEADY)
         self.get_logger().info(f'recording {len(self.wanted)} topics to {path}')
         self.start_diagnostics(self.p['diagnostics_period'])
 
@@ -66,7 +82,25 @@ class Recorder(BtsmcNode):
         vals = {t.name: t.count for t in self.bag.topics.values()}
         vals['dropped'] = sum(self.lost.values())
         level = DiagnosticStatus.WARN if vals['dropped'] else DiagnosticStatus.OK
+        waiting = self.unmatched()
+        if waiting:
+            return level, f'recording to {self.bag.path}, waiting for {", ".join(waiting)}', vals
         return level, f'recording to {self.bag.path}', vals
+
+    def unmatched(self):
+        """Return the awaited topics without a matched publisher yet."""
+        return [n for n in self.awaited
+                if n not in self.subs or self.subs[n].get_publisher_count() < 1]
+
+    def _check_ready(self):
+        if self.unmatched():
+            return
+        self.ready_timer.cancel()
+        self.ready = True
+        self.ready_pub.publish(Bool(data=True))
+        if self.awaited:
+            self.get_logger().info(f'matched with a publisher on each of {len(self.awaited)} '
+                                   'awaited topics: ready')
 
     def _subscribe(self, name, msgtype):
         if name.rsplit('/', 1)[-1] in topics.LATCHED:

@@ -23,6 +23,8 @@ Time (clock.mode):
   clock.step_timeout wall seconds the same step is sent again (the nodes answer a repeated
   stamp idempotently: this covers messages lost while DDS discovery completes), up to
   clock.max_resends times; then the step advances holding the last command (counted).
+  With lockstep.wait_for_recorder the first step also waits for the recorder's
+  recorder/ready, so that a bag holds every step of every topic.
 """
 
 import math
@@ -32,8 +34,9 @@ from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Bool
 
-from .common import BtsmcNode, CONTROL_QOS, PUBLISH_QOS, run, STEADY
+from .common import BtsmcNode, CONTROL_QOS, LATCHED_QOS, PUBLISH_QOS, run, STEADY
 from .convert import cmd_vel_type, fill_pose, fill_rates, ns_to_stamp, set_stamp
 from .wire import subscribe
 from ..core import factory
@@ -50,7 +53,8 @@ class SimRobot(BtsmcNode):
               'disturbance.cutoff_hz', 'disturbance.seed', 'clock.mode', 'clock.rate_factor',
               'clock.step_timeout', 'clock.max_resends', 'lockstep.min_odom_subscribers',
               'lockstep.min_clock_subscribers', 'lockstep.start_timeout',
-              'lockstep.settle_time', 'diagnostics_period', 'frame_id',
+              'lockstep.settle_time', 'lockstep.wait_for_recorder', 'diagnostics_period',
+              'frame_id',
               'child_frame_id', 'cmd_vel_stamped', 'sim.odom_noise_std', 'sim.seed',
               'robot.model', 'robot.delay', 'robot.wheel_radius', 'robot.track',
               'robot.radius_error', 'robot.track_error', 'robot.mass', 'robot.inertia',
@@ -95,6 +99,10 @@ class SimRobot(BtsmcNode):
         self.clock_pub = None
         if self.mode != 'realtime':
             self.clock_pub = self.create_publisher(ClockMsg, '/clock', PUBLISH_QOS)
+        self.recorder_ready = not (self.mode == 'lockstep' and p['lockstep.wait_for_recorder'])
+        if not self.recorder_ready:
+            self.create_subscription(Bool, 'recorder/ready', self._on_recorder_ready,
+                                     LATCHED_QOS)
         if self.mode == 'lockstep':
             # Start-up check every 50 ms; then a watchdog reset at every step that fires
             # only when a command is late.
@@ -217,20 +225,29 @@ class SimRobot(BtsmcNode):
         if self.p['sim.exit_at_end']:
             self.done = True
 
+    def _on_recorder_ready(self, msg):
+        self.recorder_ready = self.recorder_ready or bool(msg.data)
+
     def _ready_to_start(self):
         p = self.p
         waited = (STEADY.now().nanoseconds - self.start_wall) * 1e-9
         # Matched counts at our own publishers: exact, and they follow remapping (a
         # namespaced /clock), unlike a graph query by name.
         clock_subs = self.clock_pub.get_subscription_count() if self.clock_pub else 0
-        ok = (self.odom_pub.get_subscription_count() >= p['lockstep.min_odom_subscribers']
-              and clock_subs >= p['lockstep.min_clock_subscribers'])
-        if not ok and waited > p['lockstep.start_timeout']:
+        missing = []
+        if self.odom_pub.get_subscription_count() < p['lockstep.min_odom_subscribers']:
+            missing.append(f'{p["lockstep.min_odom_subscribers"]} odom subscribers')
+        if clock_subs < p['lockstep.min_clock_subscribers']:
+            missing.append(f'{p["lockstep.min_clock_subscribers"]} /clock subscribers')
+        if not self.recorder_ready:
+            missing.append('recorder/ready')
+        if missing and waited > p['lockstep.start_timeout']:
             if not self.start_warned:
                 self.start_warned = True
-                self.get_logger().warn('starting without every expected subscriber')
+                self.get_logger().warn(f'starting after {waited:.0f} s without '
+                                       f'{" and ".join(missing)}')
             return True
-        return ok
+        return not missing
 
     def _lockstep_start(self):
         if self.started or not self._ready_to_start():
