@@ -93,3 +93,61 @@ def test_managed_controller_follows_the_lifecycle(procs):
         client.close()
     log = procs.log('controller')
     assert 'managed: unconfigured' in log and 'deactivate: done' in log
+
+
+def test_a_callback_taken_before_cleanup_finds_the_node_unconfigured():
+    """
+    What the executor took before cleanup destroyed its entity runs after it, harmlessly.
+
+    Seen in a suite run: an odometry sample taken in the same executor pass as the
+    cleanup request reached the destroyed loop and ended the process.
+    """
+    import os
+    import rclpy
+    from rclpy.parameter import Parameter
+    from btsmc_ros.nodes.controller import ControllerNode
+    from btsmc_ros.nodes.wire import Odom, Velocity
+    from dds import ros_env
+    from std_srvs.srv import SetBool, Trigger
+    env = ros_env()
+    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+    os.environ.update({k: env[k] for k in saved})
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = ControllerNode(context=ctx, parameter_overrides=[
+            Parameter('managed', value=True), Parameter('reference.type', value='path')])
+        for step in (node.trigger_configure, node.trigger_activate, node.trigger_deactivate,
+                     node.trigger_cleanup):
+            step()
+        assert node.loop is None
+        inputs = node.inputs  # the callbacks' owner, as a taken callback still holds it
+        odom = Odom(10**9, 'odom', 'base_link', 0.1, 0.2, 0.0, 0.0, 0.0, 0.0, 1.0,
+                    0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        inputs._on_odom(odom)
+        inputs._on_estimate(Velocity(10**9, 'odom', 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+        node.on_time_jump(-10**9)
+        inputs._check_waiting()
+        inputs.resolve_sources()
+        from nav_msgs.msg import Path
+        from geometry_msgs.msg import PoseStamped
+        plan = Path(poses=[PoseStamped(), PoseStamped()])
+        plan.poses[1].pose.position.x = 1.0
+        node.plan.odometry(odom)
+        node.plan._on_plan(plan)
+        node._check_timeout()
+        assert not node._on_reset(Trigger.Request(), Trigger.Response()).success
+        assert not node._on_enable(SetBool.Request(data=True), SetBool.Response()).success
+        assert node.diagnostic_status()[1].startswith('unconfigured')
+        # ... and configure, activate track from there.
+        node.trigger_configure()
+        node.trigger_activate()
+        assert node.loop is not None and node.active
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v

@@ -39,6 +39,7 @@ class ControlInputs:
         self.waits = 0
         self.rx_ns = self.input_ns = 0
         self.logged = False
+        self.closed = False
         # qos_overrides./odom.subscription.* lets a robot with other QoS (best-effort
         # odometry, say) be matched from a params file.
         subscribe(node, Odometry, 'odom', self._on_odom, CONTROL_QOS,
@@ -52,8 +53,18 @@ class ControlInputs:
         node.create_timer(1.0, self.resolve_sources, clock=STEADY)
         self.resolve_sources()
 
+    def close(self):
+        """
+        Take nothing more: the node destroys these entities (lifecycle cleanup).
+
+        A callback the executor took before that still runs: it returns at once.
+        """
+        self.closed = True
+
     def resolve_sources(self):
         """Apply observer.source / reference.source; 'auto' follows the graph."""
+        if self.closed:
+            return
         o, r = self.p['observer.source'], self.p['reference.source']
         count = self.node.count_publishers
         est = o == 'topic' or (o == 'auto' and count('disturbance_estimate') > 0)
@@ -73,6 +84,8 @@ class ControlInputs:
                 else self.p['observer.source']}
 
     def _on_odom(self, msg):
+        if self.closed:
+            return
         if self.match.is_held(msg.stamp_ns):
             return  # the sample we are waiting on, sent again: keep waiting
         q = odom_state(msg)
@@ -81,16 +94,22 @@ class ControlInputs:
             self._run(self.match.odometry(msg.stamp_ns, q, self.rx_ns))
 
     def _on_estimate(self, msg):
+        if self.closed:
+            return
         self.input_ns = time.perf_counter_ns()
         f = rates_of(msg)
         if np.all(np.isfinite(f)):
             self._run(self.match.estimate(msg.stamp_ns, f))
 
     def _on_reference(self, msg):
+        if self.closed:
+            return
         self.input_ns = time.perf_counter_ns()
         self._run(self.match.reference(msg.stamp_ns, msg))
 
     def _check_waiting(self):
+        if self.closed:
+            return
         ready = self.match.poll(time.perf_counter_ns())
         self.waits += len(ready)
         self._run(ready)

@@ -176,6 +176,9 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
     def _cleanup(self):
         if self._made is None:
             return
+        self.inputs.close()
+        if self.plan is not None:
+            self.plan.close()
         destroy = {'publisher': self.destroy_publisher, 'timer': self.destroy_timer,
                    'subscription': self.destroy_subscription,
                    'service': self.destroy_service}
@@ -221,7 +224,11 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
                                'observer start from zero')
 
     # -- inputs --------------------------------------------------------------------------
+    # Cleanup destroys the subscriptions, services and timers, but a callback the executor
+    # took before may still run after it: with no loop, each input is dropped.
     def _on_path(self, msg, path):
+        if self.loop is None:
+            return
         last = self.loop.watch.last_ns
         self.loop.set_reference(path, None if last is None else last * 1e-9)
         ref = self.loop.ref
@@ -231,6 +238,8 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
 
     def _on_arrival(self, msg, q):
         """Check an odometry sample as it arrives (core/odometry_watch.py); True: step it."""
+        if self.loop is None:
+            return False
         self.odom_msg = msg
         if self.plan is not None:
             self.plan.odometry(msg)
@@ -261,6 +270,8 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
 
     # -- the control step ----------------------------------------------------------------
     def _compute(self, t_ns, q, f_ext, rmsg):
+        if self.loop is None:
+            return
         ref_ext = None
         match = self.inputs.match
         if match.need_estimate and f_ext is None:
@@ -313,14 +324,14 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
         self.cmd_pub.publish(self.last_cmd)
 
     def on_time_jump(self, delta_ns):
-        if delta_ns < 0:
+        if delta_ns < 0 and self.loop is not None:
             self.loop.watch.clock_jumped()
             self.loop.clean_start(f'clock jumped back {-delta_ns * 1e-9:.3f} s', True)
             self.inputs.match.clear(forget_latest=True)
             self._log_events()
 
     def _check_timeout(self):
-        if not self.active:
+        if not self.active or self.loop is None:
             return
         late = self.loop.overdue(self.get_clock().now().nanoseconds)
         if late is not None:  # (never had odometry: publish nothing)
@@ -341,6 +352,9 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
 
     # -- services and diagnostics ---------------------------------------------------------
     def _on_reset(self, request, response):
+        if self.loop is None:
+            response.success, response.message = False, 'unconfigured'
+            return response
         self.loop.reset('reset requested')
         self.inputs.match.clear()
         self._log_events()
@@ -348,6 +362,9 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
         return response
 
     def _on_enable(self, request, response):
+        if self.loop is None:
+            response.success, response.message = False, 'unconfigured'
+            return response
         self.enabled = bool(request.data)
         self.loop.set_enabled(self.enabled and self.active)
         if not self.enabled:
@@ -358,6 +375,8 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
         return response
 
     def diagnostic_status(self):
+        if self.loop is None:
+            return DiagnosticStatus.OK, 'unconfigured (lifecycle): no commands', {}
         counts = {**self.counts, 'input_waits': self.inputs.waits}
         vals = {k: str(v) for k, v in counts.items()}
         vals.update(self.stats.values(self.get_clock().now().nanoseconds))

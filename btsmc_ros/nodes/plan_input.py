@@ -39,6 +39,7 @@ class PlanInput:
         self.odom = None
         self.goal = False
         self.goal_pub = None
+        self.closed = False
         if goal_topic:
             self.goal_pub = node.create_publisher(Bool, 'goal_reached', LATCHED_QOS)
             self.goal_pub.publish(Bool(data=False))
@@ -50,10 +51,16 @@ class PlanInput:
         node.create_subscription(Path, 'plan', self._on_plan, CONTROL_QOS,
                                  event_callbacks=quiet)
 
+    def close(self):
+        """Take no more plans: the node destroys these entities (lifecycle cleanup)."""
+        self.closed = True
+
     def _incompatible(self, event):
         self.node.get_logger().debug(f'plan: a publisher matches the other reader ({event})')
 
     def _on_plan(self, msg):
+        if self.closed:
+            return  # taken by the executor before the cleanup
         key = plan_key(msg)
         if key == self.key:
             return  # the same path through the other reader
