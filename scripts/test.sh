@@ -4,14 +4,13 @@
 #
 # The suite in shards (BTSMC_TEST_SHARD, test/conftest.py), each with ROS domain ids of
 # its own. The tests that start DDS (marked dds) mostly wait on real time: those that
-# keep to the wall clock in the first shard, at normal priority; after it those whose
-# outcome does not hang on the load (marked load_free: lockstep runs, counts), at nice
-# 10. Beside both, the rest, CPU-bound, in two shards by file at idle priority
-# (SCHED_IDLE where chrt exists, else nice 19), so that they take only what the DDS tests
-# leave (a starved node set misses its timing: under nice 15 a lockstep recorder fell
-# 0.3 s behind). Then the tests that measure wall-clock timing (marked quiet), alone.
-# The first DDS shard prints as it goes, the others' output follows when all are done;
-# the status fails if any fails.
+# keep to the wall clock in the first shard, at normal priority. Beside it, at idle
+# priority (SCHED_IDLE where chrt exists, else nice 19), so that they take only what it
+# leaves: the DDS tests whose outcome does not hang on the load (marked load_free:
+# lockstep runs, counts; at nice 10 beside it the wall-clock shard missed its timing
+# bounds), and the rest, CPU-bound, in two shards by file. Then the tests that measure
+# wall-clock timing (marked quiet), alone. The first DDS shard prints as it goes, the
+# others' output follows when all are done; the status fails if any fails.
 set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$root/scripts/setup.sh" || exit $?
@@ -29,15 +28,11 @@ run() {  # run NAME SHARD COMMAND...: in the background, its output to $logs/NAM
 }
 run cpu0 0/2 "${idle[@]}" "$py" -m pytest -q -p no:cacheprovider -m "not dds" "$@"
 run cpu1 1/2 "${idle[@]}" "$py" -m pytest -q -p no:cacheprovider -m "not dds" "$@"
+run dds1 1/2 "${idle[@]}" "$py" -m pytest -q -p no:cacheprovider -m dds "$@"
 trap 'kill "${pids[@]}" 2>/dev/null; rm -rf "$logs"' INT TERM
 echo "== tests that start DDS (shard 1 of 2)"
 BTSMC_TEST_SHARD=0/2 "$py" -m pytest -q -p no:cacheprovider -m dds "$@"
 rcs=($?)
-# The load_free DDS shard after it, not beside it: run side by side (at nice 10) the
-# wall-clock shard's real-time tests failed on their timing bounds in most runs.
-BTSMC_TEST_SHARD=1/2 nice -n 10 "$py" -m pytest -q -p no:cacheprovider -m dds "$@" \
-  >"$logs/dds1" 2>&1
-rcs+=($?)
 for p in "${pids[@]}"; do wait "$p"; rcs+=($?); done
 # What measures wall-clock timing (marked quiet), alone once the others are done.
 BTSMC_TEST_SHARD=quiet "$py" -m pytest -q -p no:cacheprovider "$@" >"$logs/quiet" 2>&1

@@ -97,31 +97,41 @@ def test_node_set_stops_when_a_node_dies(tmp_path):
     assert time.monotonic() - t0 < 30.0  # not the 60 s scenario: it stopped
 
 
-def _lockstep_run(tmp_path, name, seconds=5, one_process=False):
-    bag = tmp_path / name / 'bag'
-    r = subprocess.run(['bash', str(ROOT / 'scripts' / 'nodes.sh'), '--mode', 'lockstep',
-                        '--duration', str(seconds), '--record', str(bag), '--logs',
-                        str(tmp_path / name / 'logs')] + (['--one-process'] * one_process),
-                       env=ros_env(), capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr[-3000:]
-    return read_bag(bag)
+def _lockstep_runs(tmp_path, names, seconds=5):
+    """Record lockstep runs side by side, each in its own domain ('one*': one process)."""
+    started = []
+    for name in names:
+        cmd = ['bash', str(ROOT / 'scripts' / 'nodes.sh'), '--mode', 'lockstep', '--duration',
+               str(seconds), '--record', str(tmp_path / name / 'bag'), '--logs',
+               str(tmp_path / name / 'logs')] + ['--one-process'] * name.startswith('one')
+        started.append(subprocess.Popen(cmd, env=ros_env(), stdout=subprocess.DEVNULL,
+                                        stderr=subprocess.PIPE, text=True,
+                                        start_new_session=True))
+    for p in started:
+        _, err = p.communicate(timeout=180)
+        assert p.returncode == 0, err[-3000:]
+    return [read_bag(tmp_path / name / 'bag') for name in names]
 
 
 @pytest.mark.load_free
 def test_lockstep_is_deterministic_to_the_last_bit(tmp_path):
-    """Two runs agree to the bit, and the one-process node set agrees with both."""
-    runs = [_lockstep_run(tmp_path, 'a'), _lockstep_run(tmp_path, 'b'),
-            _lockstep_run(tmp_path, 'one', one_process=True)]
+    """
+    Two runs agree to the bit, and the one-process node set agrees with both.
+
+    The three run side by side, which loads the machine as well: lockstep's result does
+    not depend on how fast each node is.
+    """
+    runs = _lockstep_runs(tmp_path, ('a', 'b', 'one'))
     # A step sent again while discovery completes is recorded twice: compare by stamp.
-    odom = [{m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: raw
-             for _, raw, m in r['/odom']} for r in runs]
+    odom = [{stamp_ns(m.header.stamp): raw for _, raw, m in r['/odom']} for r in runs]
     assert len(odom[0]) == 501
     assert odom[0] == odom[1] == odom[2]
-    # controller_state by its stamp too (data[0]): a state published before the recorder
-    # matched, or recorded twice, shifts a list without any computation differing.
+    # controller_state by its stamp too (data[0]): a state recorded twice (a step sent
+    # again) shifts a list without any computation differing.
     states = [{m.data[0]: raw for _, raw, m in r['/controller_state']} for r in runs]
     common = set(states[0]) & set(states[1]) & set(states[2])
-    assert len(common) >= 490, [len(s) for s in states]
+    # Every step in every bag: the recorder was matched before the first step.
+    assert len(common) == 501, [len(s) for s in states]
     assert all(states[0][k] == states[1][k] == states[2][k] for k in common)
 
 
