@@ -25,7 +25,7 @@ import numpy as np
 
 from . import topics
 from .bags.reader import BagError, open_bag
-from .core import identification
+from .core import factory, identification
 from .core.model import yaw_from_quaternion
 from .core.params import load_preset, ParameterError
 
@@ -119,7 +119,7 @@ def main(argv=None):
     if why:
         sys.stderr.write(f'btsmc-identify: no params file: {why}\n')
         return 1
-    text, _ = identification.params_file(ident, base, f'{args.bag} ({odom}, {cmd})')
+    text, _ = factory.params_file(ident, base, f'{args.bag} ({odom}, {cmd})')
     if args.out:
         Path(args.out).write_text(text)
         print(f'wrote {args.out}: use it after the preset (--params-file '

@@ -311,7 +311,7 @@ def run_params(run):
         p.update({'limits.v_max': 0.0, 'limits.omega_max': 0.0, 'limits.a_max': 0.0,
                   'limits.alpha_max': 0.0})
     if run['controller'] in IDENTIFIED:
-        from .core.identification import controller_params
+        from .core.factory import controller_params
         ident = run.get('identification') or identified(run['effect'], run['rate_hz'],
                                                         int(run.get('seed', 0)))
         p.update(controller_params(ident, p)[0])

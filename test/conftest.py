@@ -64,7 +64,7 @@ def procs(tmp_path, request):
 
 # What starts ROS 2 processes over DDS: these fixtures, or these words in a test's body.
 DDS_FIXTURES = {'procs', 'lockstep_bag', 'live_controller'}
-DDS_WORDS = ('ros_env(', 'Procs(', 'nodes.sh', 'demo.sh', 'rclpy.init(')
+DDS_WORDS = ('ros_env(', 'Procs(', 'nodes.sh', 'demo.sh', 'rclpy.init(', 'rclpy_context(')
 
 
 def pytest_collection_modifyitems(config, items):

@@ -5,6 +5,7 @@ Each use gets a ROS_DOMAIN_ID of its own and discovery limited to localhost; eve
 is started in its own session, and ended by its process id (SIGINT, then SIGKILL).
 """
 
+import contextlib
 import itertools
 import os
 from pathlib import Path
@@ -165,6 +166,27 @@ def wait_for(predicate, timeout, period=0.1):
             return v
         time.sleep(period)
     return predicate()
+
+
+@contextlib.contextmanager
+def rclpy_context():
+    """Yield an rclpy context of the test process, on a domain of its own (localhost)."""
+    import rclpy
+    env = ros_env()
+    keys = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')
+    saved = {k: os.environ.get(k) for k in keys}
+    os.environ.update({k: env[k] for k in keys})
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        yield ctx
+    finally:
+        rclpy.shutdown(context=ctx)
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 class RosClient:

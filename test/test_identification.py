@@ -6,7 +6,7 @@ import time
 
 from btsmc_ros import zoo
 from btsmc_ros.bags.writer import BagWriter
-from btsmc_ros.core import identification as idn
+from btsmc_ros.core import factory, identification as idn
 from btsmc_ros.core.actuation import CommandModel
 from btsmc_ros.core.excitation import Excitation
 from btsmc_ros.core.params import load_preset, read_params_file
@@ -110,7 +110,7 @@ def test_params_rescale_the_observer_to_the_rate_and_keep_seen_limits():
                             duration=20.0, w_amp=1.6)
     ident = idn.identify(rec)
     base = load_preset('diff_drive_robot')
-    params, notes = idn.controller_params(ident, base)
+    params, notes = factory.controller_params(ident, base)
     assert params['expected_rate'] == pytest.approx(100.0)
     # Per-sample gains tuned at 50 Hz, at 100 Hz: times (50 / 100) ** 0.25.
     assert params['observer.K2'] == pytest.approx([k / 2.0 ** 0.25

@@ -102,19 +102,12 @@ def test_a_callback_taken_before_cleanup_finds_the_node_unconfigured():
     Seen in a suite run: an odometry sample taken in the same executor pass as the
     cleanup request reached the destroyed loop and ended the process.
     """
-    import os
-    import rclpy
     from rclpy.parameter import Parameter
     from btsmc_ros.nodes.controller import ControllerNode
     from btsmc_ros.nodes.wire import Odom, Velocity
-    from dds import ros_env
+    from dds import rclpy_context
     from std_srvs.srv import SetBool, Trigger
-    env = ros_env()
-    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
-    os.environ.update({k: env[k] for k in saved})
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    try:
+    with rclpy_context() as ctx:
         node = ControllerNode(context=ctx, parameter_overrides=[
             Parameter('managed', value=True), Parameter('reference.type', value='path')])
         for step in (node.trigger_configure, node.trigger_activate, node.trigger_deactivate,
@@ -144,10 +137,3 @@ def test_a_callback_taken_before_cleanup_finds_the_node_unconfigured():
         node.trigger_activate()
         assert node.loop is not None and node.active
         node.destroy_node()
-    finally:
-        rclpy.shutdown(context=ctx)
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v

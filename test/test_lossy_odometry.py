@@ -4,11 +4,12 @@ import math
 
 from btsmc_ros import zoo
 from btsmc_ros.core import factory
+from btsmc_ros.core.factory import make_tracking_loop
 from btsmc_ros.core.health import ERROR, WARN
 from btsmc_ros.core.observer import LearningObserver
 from btsmc_ros.core.params import load_preset
 from btsmc_ros.core.pose_jump import Anchor, compose, inverse, REFINE
-from btsmc_ros.core.tracking import LATE, TrackingLoop
+from btsmc_ros.core.tracking import LATE
 from dds import read_bag, ROOT, VENV, write_params_file
 import numpy as np
 import pytest
@@ -80,7 +81,7 @@ def _unicycle_run(loop, seconds, reset_at=None, dt=0.02):
 
 
 def test_an_odometry_reset_keeps_the_robot_on_the_same_physical_path():
-    loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
+    loop = make_tracking_loop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
     err, _ = _unicycle_run(loop, 30.0, reset_at=15.0)
     assert loop.counts['pose_jumps'] == 1 and loop.anchor.jumps == 1
     assert loop.events[-1][0] == WARN and 're-anchored' in loop.events[-1][1]
@@ -112,8 +113,8 @@ def test_a_reset_anchor_averages_the_samples_after_the_jump():
 
 
 def test_an_odometry_reset_can_stop_the_robot_until_reset():
-    loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0,
-                                                         'odom_jump.action': 'stop'}))
+    loop = make_tracking_loop(load_preset('diff_drive_robot', {'expected_rate': 50.0,
+                                                               'odom_jump.action': 'stop'}))
     _, steps = _unicycle_run(loop, 20.0, reset_at=15.0)
     stopped = list(steps[750:])
     assert all(s.v == 0.0 and s.omega == 0.0 for s in stopped)
@@ -123,7 +124,7 @@ def test_an_odometry_reset_can_stop_the_robot_until_reset():
 
 
 def test_a_reset_with_an_external_reference_stops():
-    loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
+    loop = make_tracking_loop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
     ref = loop.ref
     for k in range(100):
         st = loop.step(0.02 * k, [0.0, 0.0, 0.0], ref=ref.sample(0.02 * k))
@@ -140,9 +141,9 @@ def test_a_command_acting_a_sample_late_is_no_pose_jump():
     clock sees them (a DDS test once stopped on such a false jump).
     """
     from btsmc_ros.core.model import wrap
-    from btsmc_ros.core.tracking import TrackingLoop
+    from btsmc_ros.core.factory import make_tracking_loop
     p = load_preset('recommended')
-    loop = TrackingLoop(p)
+    loop = make_tracking_loop(p)
     q = np.array(p['sim.initial_pose'], dtype=float)
     u_late, tau, biggest = (0.0, 0.0), 0.01, 0.0
     for k in range(300):
@@ -157,7 +158,7 @@ def test_a_command_acting_a_sample_late_is_no_pose_jump():
 
 
 def test_reordered_samples_never_send_zero():
-    loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
+    loop = make_tracking_loop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
     link = factory.make_odometry_link(load_preset('recommended', {'faults.jitter': 0.05}),
                                       np.random.default_rng(1))
     zeros = late = 0
@@ -181,7 +182,7 @@ def _driven(loop, n, period=20 * MS, t0=0):
 
 def test_a_gap_shorter_than_the_time_out_is_coasted_on_the_prediction():
     p = load_preset('diff_drive_robot', {'expected_rate': 50.0})
-    loop = TrackingLoop(p)
+    loop = make_tracking_loop(p)
     q, last = _driven(loop, 250)
     sent = []
     for now in range(last + 10 * MS, last + 400 * MS, 10 * MS):  # a node's timer
@@ -205,14 +206,14 @@ def test_a_gap_shorter_than_the_time_out_is_coasted_on_the_prediction():
     assert [st.omega for _, _, st in sent] == pytest.approx([0.2] * 19, abs=0.01)
     # Past odom_timeout the robot is stopped, and nothing is coasted any more.
     assert loop.overdue(last + 520 * MS) is not None and loop.tick(last + 530 * MS) is None
-    off = TrackingLoop({**p, 'odom_gap.coast': False})
+    off = make_tracking_loop({**p, 'odom_gap.coast': False})
     _, last = _driven(off, 250)
     assert all(off.tick(now) is None for now in range(last, last + 400 * MS, 10 * MS))
 
 
 def test_a_sample_taken_before_its_clock_message_is_not_coasted_over():
     """On /clock a sample may be taken while the node clock still reads the period before."""
-    loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
+    loop = make_tracking_loop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
     q = np.zeros(3)
     for k in range(50):  # each taken 20 ms early on the node clock, as lockstep can
         stamp = k * 20 * MS
@@ -225,7 +226,7 @@ def test_a_sample_taken_before_its_clock_message_is_not_coasted_over():
 
 
 def test_a_late_sample_after_a_coasted_step_is_taken_and_time_does_not_go_back():
-    loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
+    loop = make_tracking_loop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
     assert loop.progress is not None  # the preset's progress control: its time is checked
     q, last = _driven(loop, 100)
     t_coast, _ = loop.tick(last + 30 * MS)  # the next sample is 10 ms late

@@ -97,8 +97,8 @@ def test_stamps_that_never_advance_are_named_not_taken_for_resends():
 
 def test_a_standing_robot_with_stamps_that_never_advance_is_named_at_the_time_out():
     from btsmc_ros.core.params import load_preset
-    from btsmc_ros.core.tracking import TrackingLoop
-    loop = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
+    from btsmc_ros.core.factory import make_tracking_loop
+    loop = make_tracking_loop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
     assert loop.arrive(0, Q, now_ns=0).action == 'step'
     loop.step_ns(0, Q)
     for k in range(1, 30):  # 50 Hz, every one stamped 0 with the same pose
@@ -106,7 +106,7 @@ def test_a_standing_robot_with_stamps_that_never_advance_is_named_at_the_time_ou
         # Samples keep coming, so no gap to coast over: the last answer stands.
         assert loop.tick(k * 20 * MS + 10 * MS) is None or k == 1
     # A sample sent twice (a doubling link), then lost: coasted over all the same.
-    twice = TrackingLoop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
+    twice = make_tracking_loop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
     for k in range(20):
         for _ in range(2):
             if twice.arrive(k * 20 * MS, Q, now_ns=k * 20 * MS).action == 'step':

@@ -1,9 +1,8 @@
 """Nodes of one process: one /clock subscription drives every simulated-time clock."""
 
-import os
 import time
 
-from dds import ros_env
+from dds import rclpy_context
 
 
 def test_nodes_of_one_process_share_one_clock_subscription():
@@ -14,12 +13,7 @@ def test_nodes_of_one_process_share_one_clock_subscription():
     from rosgraph_msgs.msg import Clock
     from btsmc_ros.nodes.common import share_clock
 
-    env = ros_env()
-    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
-    os.environ.update({k: env[k] for k in saved})
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    try:
+    with rclpy_context() as ctx:
         sim = [Node(f'sim{i}', context=ctx,
                     parameter_overrides=[Parameter('use_sim_time', value=True)])
                for i in range(3)]
@@ -52,10 +46,3 @@ def test_nodes_of_one_process_share_one_clock_subscription():
         assert wall.get_clock().now().nanoseconds > 10**18  # system time, untouched
         for n in nodes:
             n.destroy_node()
-    finally:
-        rclpy.shutdown(context=ctx)
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v

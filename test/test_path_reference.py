@@ -118,10 +118,10 @@ def test_u_turn_path_is_followed_and_stops_at_its_end(tmp_path):
 
 
 def test_a_new_path_starts_where_the_robot_is_without_a_jump():
-    from btsmc_ros.core.tracking import TrackingLoop
+    from btsmc_ros.core.factory import make_tracking_loop
     p = load_preset('recommended', {'reference.type': 'line', 'reference.speed': 0.3,
                                     'reference.start': [0.0, 0.0], 'reference.heading': 0.0})
-    loop = TrackingLoop(p)
+    loop = make_tracking_loop(p)
     q = np.array([0.0, 0.0, 0.0])
     for k in range(300):  # 3 s along the line at 0.3 m/s, robot on it
         t = 0.01 * k
@@ -173,8 +173,8 @@ def test_the_law_takes_over_from_a_turn_in_place_without_a_spin():
 
 
 def test_empty_path_stops_the_robot():
-    from btsmc_ros.core.tracking import TrackingLoop
-    loop = TrackingLoop(load_preset('recommended'))
+    from btsmc_ros.core.factory import make_tracking_loop
+    loop = make_tracking_loop(load_preset('recommended'))
     loop.step(0.0, np.zeros(3))
     loop.set_reference(PathReference([]), 0.0)
     st = loop.step(0.01, np.zeros(3))
@@ -182,8 +182,8 @@ def test_empty_path_stops_the_robot():
 
 
 def test_pushed_off_the_goal_the_robot_is_driven_back():
-    from btsmc_ros.core.tracking import TrackingLoop
-    loop = TrackingLoop(load_preset('diff_drive_robot', {'reference.goal_tolerance': 0.05}))
+    from btsmc_ros.core.factory import make_tracking_loop
+    loop = make_tracking_loop(load_preset('diff_drive_robot', {'reference.goal_tolerance': 0.05}))
     loop.set_reference(PathReference([[0.0, 0.0]]), 0.0)  # a goal where the robot is
     assert loop.step(0.0, np.zeros(3)).status == 'goal reached'
     for k in range(1, 41):  # pushed 0.2 m away at 0.5 m/s (faster would be a pose jump)
@@ -206,9 +206,10 @@ def _drive(loop, q, seconds, dt=0.01):
 @pytest.mark.parametrize('heading', [None, math.pi / 2, -3.0])
 def test_goal_heading_turned_to_in_place_when_the_path_sets_one(heading):
     from btsmc_ros.core.model import wrap
-    from btsmc_ros.core.tracking import TrackingLoop, TURNING
+    from btsmc_ros.core.factory import make_tracking_loop
+    from btsmc_ros.core.tracking import TURNING
     p = load_preset('diff_drive_robot')
-    loop = TrackingLoop(p)
+    loop = make_tracking_loop(p)
     loop.set_reference(PathReference([[0.0, 0.0], [1.0, 0.0]], speed=0.3,
                                      goal_heading=heading), 0.0)
     q, steps, _ = _drive(loop, np.zeros(3), 12.0)
@@ -283,9 +284,10 @@ def test_plan_stamps_taken_as_timing_when_asked():
 @pytest.mark.parametrize('theta0, turns', [(math.pi / 2, True), (0.3, False)])
 def test_a_path_far_from_the_robots_heading_is_turned_to_first(theta0, turns):
     """Rotate-to-heading: more than align_angle off, the robot turns in place, then follows."""
-    from btsmc_ros.core.tracking import ALIGNING, TrackingLoop
+    from btsmc_ros.core.factory import make_tracking_loop
+    from btsmc_ros.core.tracking import ALIGNING
     p = load_preset('diff_drive_robot')
-    loop = TrackingLoop(p)
+    loop = make_tracking_loop(p)
     path = PathReference([[0.0, 0.0], [1.0, 0.0]], speed=0.3)
     loop.set_reference(path, 0.0)
     q, steps, poses = _drive(loop, np.array([0.0, 0.0, theta0]), 10.0)
@@ -300,8 +302,8 @@ def test_a_path_far_from_the_robots_heading_is_turned_to_first(theta0, turns):
 
 def test_goal_detected_when_the_reference_comes_from_a_reference_node():
     """The reference node publishes the path's samples; the loop's own copy names the goal."""
-    from btsmc_ros.core.tracking import TrackingLoop
-    loop = TrackingLoop(load_preset('recommended'))
+    from btsmc_ros.core.factory import make_tracking_loop
+    loop = make_tracking_loop(load_preset('recommended'))
     path = PathReference([[0.0, 0.0], [0.6, 0.0]], speed=0.3)
     loop.set_reference(path, 0.0)
     q, dt = np.zeros(3), 0.01

@@ -67,10 +67,10 @@ def test_feasible_rows_keep_their_time_indexed_error():
 
 def test_lagging_is_reported():
     from btsmc_ros.core.params import load_preset
-    from btsmc_ros.core.tracking import TrackingLoop
+    from btsmc_ros.core.factory import make_tracking_loop
     p = zoo.run_params({'effect': 'all_fast', 'rate_hz': 50.0, 'reference': 'circle',
                         'disturbance': 'none', 'controller': 'real_robot'})
-    loop = TrackingLoop(load_preset('recommended', p))
+    loop = make_tracking_loop(load_preset('recommended', p))
     q = np.zeros(3)
     for k in range(500):  # an ideal unicycle, 10 s
         st = loop.step(0.02 * k, q)

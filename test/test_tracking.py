@@ -3,9 +3,9 @@
 import math
 
 from btsmc_ros.core.actuation import CommandModel
+from btsmc_ros.core.factory import make_tracking_loop
 from btsmc_ros.core.health import ERROR, Health, OK, WARN
 from btsmc_ros.core.params import load_preset
-from btsmc_ros.core.tracking import TrackingLoop
 import numpy as np
 import pytest
 
@@ -13,7 +13,7 @@ import pytest
 def _loop(**over):
     p = load_preset('diff_drive_robot', over)
     p['expected_rate'] = 50.0
-    return TrackingLoop(p)
+    return make_tracking_loop(p)
 
 
 MS = 1_000_000  # ns
@@ -177,7 +177,7 @@ def test_a_run_time_parameter_is_applied_in_place_and_keeps_what_was_learned(nam
     from btsmc_ros.core.factory import apply_dynamic, DYNAMIC
     assert set(DYNAMIC) == set(DYNAMIC_CASES)  # a test for every dynamic parameter
     p = load_preset('diff_drive_robot', {'expected_rate': 50.0})
-    loop = TrackingLoop(p)
+    loop = make_tracking_loop(p)
     for k in range(150):  # a robot 5 cm off the circle's start, pushed sideways
         q = np.array([0.0, -0.05 + 0.001 * k, 0.0])
         loop.step_ns(20 * MS * k, q)

@@ -6,19 +6,25 @@ import numpy as np
 
 from . import disturbances, references
 from . import reference_spec as reference_spec_module
+from .actuation import CommandModel
 from .barrier_gain import AdaptiveBarrierGain, ClassicAdaptiveGain, FixedGain
 from .baselines import Kanayama, KanayamaIntegral
 from .controller import BarrierSMC
 from .differentiator import make_differentiator
+from .faults import Faults, OdometryLink
+from .goal import GoalSettings
 from .health import Health
+from .identification import summary
 from .limits import Limits
 from .observer import LearningObserver, NullObserver
 from .odometry_watch import OdometryWatch
-from .params import ParameterError
+from .params import group, ParameterError
 from .path_reference import load_waypoints
 from .pose_jump import Anchor
 from .progress import Progress
 from .robots import DiffDriveRobot, UnicycleRobot
+from .run_settings import RunSettings
+from .tracking import LoopParts, LoopSettings, TrackingLoop
 
 GAIN_LAWS = {'barrier': AdaptiveBarrierGain, 'classic': ClassicAdaptiveGain, 'fixed': FixedGain}
 
@@ -35,7 +41,6 @@ def make_observer(p):
 
 def make_command_model(p):
     """Build the controller's model of the robot's command path (compensation.*)."""
-    from .actuation import CommandModel
     lag_omega = p['compensation.lag_omega']
     return CommandModel(p['compensation.delay'], p['compensation.lag'],
                         None if lag_omega < 0.0 else lag_omega, p['compensation.fit_lag'])
@@ -98,7 +103,6 @@ def make_robot(p):
 
 def make_loop_settings(p):
     """Build the tracking loop's own settings (tracking.LoopSettings) from parameters."""
-    from .tracking import LoopSettings
     return LoopSettings(
         expected_rate=p['expected_rate'], observer_max_tau=p['observer.max_tau'],
         use_estimate=p['control.state'] == 'estimate', blend=p['control.blend'],
@@ -108,21 +112,36 @@ def make_loop_settings(p):
 
 def make_goal_settings(p):
     """Build a path goal's settings (goal.GoalSettings) from reference.goal_* parameters."""
-    from .goal import GoalSettings
     return GoalSettings(hold=p['reference.goal_hold'], tolerance=p['reference.goal_tolerance'],
                         heading_tolerance=p['reference.goal_heading_tolerance'],
                         align_angle=p['reference.align_angle'])
 
 
-def make_tracking_loop(p):
-    """Build the tracking loop, its own observer unless observer.type is none."""
-    from .tracking import TrackingLoop
-    return TrackingLoop(p, observer=p['observer.type'] != 'none')
+def make_tracking_loop(p, observer=True):
+    """
+    Build the tracking loop from a flat validated parameter dict.
+
+    Parameters
+    ----------
+    p : dict
+        As params.load_preset returns (observer.*, gain.*, switching.*, control.*,
+        compensation.*, limits.*, controller.type, reference.*, diagnostics.*,
+        odom_timeout, expected_rate, observer.max_tau).
+    observer : bool
+        Run the loop's own observer (observer.type; False: f_hat comes with each sample,
+        or is zero when none is given).
+
+    """
+    return TrackingLoop(LoopParts(
+        cfg=make_loop_settings(p), law=make_controller(p),
+        observer=make_observer(p) if observer else NullObserver(),
+        reference=make_reference(p), model=make_command_model(p),
+        watch=make_odometry_watch(p), anchor=make_anchor(p), progress=make_progress(p),
+        health=make_health(p), goal=make_goal_settings(p)))
 
 
 def make_run_settings(p):
-    """Build a simulated run's settings (simulation.RunSettings) from sim.* and the rest."""
-    from .simulation import RunSettings
+    """Build a simulated run's settings (run_settings.RunSettings) from sim.* and the rest."""
     return RunSettings(
         rate=p['sim.rate'], duration=p['sim.duration'],
         noise_std=tuple(p['sim.odom_noise_std']), seed=p['sim.seed'],
@@ -180,9 +199,9 @@ def make_progress(p):
 
 def make_odometry_link(p, rng):
     """Build the lossy odometry link (faults.OdometryLink) from faults.*."""
-    from .faults import Faults, NAMES, OdometryLink
     return OdometryLink(Faults(**{n.split('.', 1)[1]: (tuple(p[n]) if isinstance(p[n], list)
-                                                       else p[n]) for n in NAMES}), rng)
+                                                       else p[n]) for n in group('faults.')}),
+                        rng)
 
 
 def make_health(p):
@@ -243,3 +262,82 @@ def path_limits(p):
 def make_reference(p):
     """Build the reference trajectory from reference.*."""
     return reference_spec_module.from_spec(reference_spec(p))
+
+
+# -- parameters for an identified robot (identification.py fits it) ------------------
+GAIN_EXPONENT = 0.25  # observer gains x (tuned rate / rate) ** this (controller_params)
+
+
+def controller_params(ident, base):
+    """
+    Return the controller's parameters for the identified robot (dotted names).
+
+    ``base`` is the parameter set the file will be layered on (the real-robot preset).
+    Its observer gains K2 and K3 are per sample, tuned at its ``expected_rate``; at another
+    rate they are scaled by (tuned rate / rate) ** GAIN_EXPONENT. Odometry noise of the
+    same size per sample weighs less per second at a higher rate: kept per sample (0), the
+    gains spend all of that on learning faster (the estimate's noise as tuned); scaled by
+    the full ratio (1), all of it on less noise (learning as fast as tuned). Measured at
+    100 Hz on the zoo against the preset as shipped (which keeps them): the full ratio cost
+    up to 1.8x under the push; the square root up to 1.4x under the push (1.14-1.42x on
+    the pushed lemniscates) for 0.8x calm; the fourth root, on the ideal, all, servo and
+    100 and 150 ms servo robots, 1.03-1.13x on the pushed lemniscates (1.29x on the servo
+    robot without delay) for 0.8-1.0x calm. The
+    speed limits are narrowed to what the robot was seen to reach when that is less than
+    90 % of them (the fit says nothing beyond). Returns (params, notes): notes say what
+    was narrowed.
+    """
+    rate = round(ident.rate_hz, 1)
+    out = {'expected_rate': rate,
+           'compensation.delay': round(ident.delay, 4),
+           'compensation.lag': round(ident.v.lag, 4),
+           'compensation.lag_omega': round(ident.omega.lag, 4)}
+    scale = (float(base['expected_rate']) / rate) ** GAIN_EXPONENT
+    for name in ('observer.K2', 'observer.K3'):
+        out[name] = [round(float(x) * scale, 6) for x in base[name]]
+    notes = []
+    for name, key in (('limits.v_max', 'v'), ('limits.omega_max', 'omega')):
+        seen = ident.reached[key]
+        if base[name] > 0.0 and seen < 0.9 * base[name]:
+            out[name] = round(seen, 3)
+            notes.append(f'{name} narrowed from {base[name]:g} to {seen:.3f}: the recording '
+                         'reached no more')
+    return out, notes
+
+
+def params_yaml(params, header_lines=()):
+    """Return a ROS 2 params file (text) for the flat dict, with comment lines on top."""
+    tree = {}
+    for name, value in params.items():
+        node = tree
+        parts = name.split('.')
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+
+    def emit(node, indent):
+        for key, value in node.items():
+            if isinstance(value, dict):
+                yield f'{indent}{key}:'
+                yield from emit(value, indent + '  ')
+            elif isinstance(value, (list, tuple)):
+                yield f'{indent}{key}: [{", ".join(repr(float(x)) for x in value)}]'
+            else:
+                yield f'{indent}{key}: {value!r}'
+    lines = [f'# {line}' for line in header_lines] + ['/**:', '  ros__parameters:']
+    return '\n'.join(lines + list(emit(tree, '    '))) + '\n'
+
+
+def params_file(ident, base, source):
+    """
+    Return (text, notes): the params file for the identified robot, with what was found.
+
+    Layer it after the preset it was fitted for: ``--params-file
+    config/diff_drive_robot.yaml --params-file FILE`` (the later file wins).
+    """
+    params, notes = controller_params(ident, base)
+    head = [f'Identified by btsmc_ros from {source}.',
+            'Use after the preset: --params-file config/diff_drive_robot.yaml '
+            '--params-file <this file>.']
+    head += summary(ident) + [f'NOTE: {n}' for n in notes]
+    return params_yaml(params, head), notes

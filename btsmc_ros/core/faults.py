@@ -15,10 +15,6 @@ import numpy as np
 
 from .pose_jump import compose, inverse
 
-NAMES = ('faults.drop', 'faults.drop_window', 'faults.jitter', 'faults.jitter_window',
-         'faults.duplicate', 'faults.duplicate_window', 'faults.blackout_at',
-         'faults.blackout_for', 'faults.reset_at')
-
 
 def _within(t, window):
     return window[0] <= t < window[1]

@@ -41,7 +41,6 @@ FINE_STEP = 0.001       # s, over two coarse steps either side of the coarse bes
 MIN_DURATION = 5.0      # s of recording
 MIN_STEPS = 4           # excursions of a command beyond half its largest value
 MIN_R2 = 0.9
-GAIN_EXPONENT = 0.25  # observer gains x (tuned rate / rate) ** this (controller_params)
 MIN_TRUST_R2 = 0.7  # below this on a channel no file: the model does not hold (zoo >= 0.89)
 CHANNELS = ('v', 'omega')
 
@@ -367,66 +366,6 @@ def untrusted(ident):
             'and omega on a calm robot (the identify node does)') if bad else ''
 
 
-def controller_params(ident, base):
-    """
-    Return the controller's parameters for the identified robot (dotted names).
-
-    ``base`` is the parameter set the file will be layered on (the real-robot preset).
-    Its observer gains K2 and K3 are per sample, tuned at its ``expected_rate``; at another
-    rate they are scaled by (tuned rate / rate) ** GAIN_EXPONENT. Odometry noise of the
-    same size per sample weighs less per second at a higher rate: kept per sample (0), the
-    gains spend all of that on learning faster (the estimate's noise as tuned); scaled by
-    the full ratio (1), all of it on less noise (learning as fast as tuned). Measured at
-    100 Hz on the zoo against the preset as shipped (which keeps them): the full ratio cost
-    up to 1.8x under the push; the square root up to 1.4x under the push (1.14-1.42x on
-    the pushed lemniscates) for 0.8x calm; the fourth root, on the ideal, all, servo and
-    100 and 150 ms servo robots, 1.03-1.13x on the pushed lemniscates (1.29x on the servo
-    robot without delay) for 0.8-1.0x calm. The
-    speed limits are narrowed to what the robot was seen to reach when that is less than
-    90 % of them (the fit says nothing beyond). Returns (params, notes): notes say what
-    was narrowed.
-    """
-    rate = round(ident.rate_hz, 1)
-    out = {'expected_rate': rate,
-           'compensation.delay': round(ident.delay, 4),
-           'compensation.lag': round(ident.v.lag, 4),
-           'compensation.lag_omega': round(ident.omega.lag, 4)}
-    scale = (float(base['expected_rate']) / rate) ** GAIN_EXPONENT
-    for name in ('observer.K2', 'observer.K3'):
-        out[name] = [round(float(x) * scale, 6) for x in base[name]]
-    notes = []
-    for name, key in (('limits.v_max', 'v'), ('limits.omega_max', 'omega')):
-        seen = ident.reached[key]
-        if base[name] > 0.0 and seen < 0.9 * base[name]:
-            out[name] = round(seen, 3)
-            notes.append(f'{name} narrowed from {base[name]:g} to {seen:.3f}: the recording '
-                         'reached no more')
-    return out, notes
-
-
-def params_yaml(params, header_lines=()):
-    """Return a ROS 2 params file (text) for the flat dict, with comment lines on top."""
-    tree = {}
-    for name, value in params.items():
-        node = tree
-        parts = name.split('.')
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = value
-
-    def emit(node, indent):
-        for key, value in node.items():
-            if isinstance(value, dict):
-                yield f'{indent}{key}:'
-                yield from emit(value, indent + '  ')
-            elif isinstance(value, (list, tuple)):
-                yield f'{indent}{key}: [{", ".join(repr(float(x)) for x in value)}]'
-            else:
-                yield f'{indent}{key}: {value!r}'
-    lines = [f'# {line}' for line in header_lines] + ['/**:', '  ros__parameters:']
-    return '\n'.join(lines + list(emit(tree, '    '))) + '\n'
-
-
 def summary(ident):
     """Return a few lines a person reads: the figures and the warnings."""
     lines = [f'odometry: {ident.rate_hz:.2f} Hz, jitter {1e3 * ident.jitter_s:.2f} ms, '
@@ -446,18 +385,3 @@ def summary(ident):
                  f"{r['alpha']:.2f} rad/s^2")
     lines += [f'WARNING: {w}' for w in ident.warnings]
     return lines
-
-
-def params_file(ident, base, source):
-    """
-    Return (text, notes): the params file for the identified robot, with what was found.
-
-    Layer it after the preset it was fitted for: ``--params-file
-    config/diff_drive_robot.yaml --params-file FILE`` (the later file wins).
-    """
-    params, notes = controller_params(ident, base)
-    head = [f'Identified by btsmc_ros from {source}.',
-            'Use after the preset: --params-file config/diff_drive_robot.yaml '
-            '--params-file <this file>.']
-    head += summary(ident) + [f'NOTE: {n}' for n in notes]
-    return params_yaml(params, head), notes

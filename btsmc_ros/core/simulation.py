@@ -16,22 +16,10 @@ import numpy as np
 from . import factory
 from .metrics import compute_metrics
 from .model import wrap_angle
+from .run_settings import RunSettings
 from .tracking import Step
 
 DIVERGED_ERROR = 1e3  # m or rad: a run past this is reported as diverged and stopped
-
-
-@dataclass(frozen=True)
-class RunSettings:
-    """A simulated run's own settings (factory.make_run_settings builds them)."""
-
-    rate: float             # Hz: odometry and control rate
-    duration: float         # s
-    noise_std: tuple        # (3,) odometry noise std, m, m, rad
-    seed: int               # of the noise (the lossy link draws from [seed, 1])
-    onset: float            # s: where the disturbance's metrics start
-    eps: float              # m: the band the metrics count against
-    path_errors: bool       # judge the heading against the path's (Kanayama laws)
 
 
 @dataclass

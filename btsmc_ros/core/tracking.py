@@ -31,13 +31,13 @@ import math
 
 import numpy as np
 
-from . import factory
-from .goal import ALIGNING, GOAL, GoalKeeper, TURNING
-from .health import ERROR, OK, WARN
+from .actuation import CommandModel
+from .goal import ALIGNING, GOAL, GoalKeeper, GoalSettings, TURNING
+from .health import ERROR, Health, OK, WARN
 from .identification import travelled
 from .law import TrackingLaw
-from .observer import NullObserver
-from .pose_jump import moved, RecentSpeeds
+from .odometry_watch import OdometryWatch
+from .pose_jump import Anchor, moved, RecentSpeeds
 from .references import ReferenceSample
 
 LATE = 'late sample dropped'
@@ -88,38 +88,50 @@ def shifted(ref, h):
                            ref.vel + h * ref.acc, ref.acc)
 
 
+@dataclass
+class LoopParts:
+    """What a TrackingLoop is made of (factory.make_tracking_loop builds them)."""
+
+    cfg: LoopSettings
+    law: TrackingLaw
+    observer: object    # LearningObserver, or NullObserver: f_hat from outside or none
+    reference: object   # a references.Reference: trajectory, path or timed path
+    model: CommandModel
+    watch: OdometryWatch
+    anchor: Anchor
+    progress: object    # progress.Progress, or None: on the clock
+    health: Health
+    goal: GoalSettings
+
+
 class TrackingLoop:
     """
-    The controller's per-sample loop, built from a flat validated parameter dict.
+    The controller's per-sample loop.
 
     Parameters
     ----------
-    params : dict
-        As params.load_preset returns (observer.*, gain.*, switching.*, control.*,
-        compensation.*, limits.*, controller.type, reference.*, diagnostics.*,
-        odom_timeout, expected_rate, observer.max_tau).
-    observer : bool
-        Run the loop's own learning observer (False: f_hat comes with each sample, or
-        is zero when none is given).
+    parts : LoopParts
+        Its settings, law, observer, reference, command model, odometry watch, pose-jump
+        anchor, progress control, health and goal settings
+        (factory.make_tracking_loop builds them from parameters).
 
     """
 
-    def __init__(self, params, observer=True):
-        p = dict(params)
-        self.cfg = factory.make_loop_settings(p)
-        self.ctl: TrackingLaw = factory.make_controller(p)
-        self.obs = factory.make_observer(p) if observer else NullObserver()
-        self.ref = factory.make_reference(p)
-        self.model = factory.make_command_model(p)
-        self.watch = factory.make_odometry_watch(p)
-        self.anchor = factory.make_anchor(p)
+    def __init__(self, parts):
+        self.cfg = parts.cfg
+        self.ctl: TrackingLaw = parts.law
+        self.obs = parts.observer
+        self.ref = parts.reference
+        self.model = parts.model
+        self.watch = parts.watch
+        self.anchor = parts.anchor
         self.q_prev = None         # the last pose stepped, in the loop's frame
         self.recent = RecentSpeeds()  # modelled or sent: the jump check's margin
         self.f_last = np.zeros(3)  # the f_hat of that step
         self.jump_stopped = None   # why, while stopped after a pose jump
         self.last_step = None
-        self.progress = factory.make_progress(p)
-        self.health = factory.make_health(p)
+        self.progress = parts.progress
+        self.health = parts.health
         self.counts = dict.fromkeys(COUNTERS, 0)
         self.enabled = True
         self.origin = None
@@ -129,7 +141,7 @@ class TrackingLoop:
         # Constant for the loop's life: the cap health compares each gain with.
         self.gain_cap = min((g.K_max for g in self.ctl.gains), default=math.inf)
         self.events = []  # (health level, text) to log, since the caller last looked
-        self.goal = GoalKeeper(factory.make_goal_settings(p), self.ctl.limits)
+        self.goal = GoalKeeper(parts.goal, self.ctl.limits)
         self.goal.follow(self.ref)
         self.lag_said = np.maximum(self.model.lag.copy(), 1e-3)  # the lags last logged
 

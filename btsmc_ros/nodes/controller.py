@@ -45,11 +45,10 @@ from .loop_report import diagnostic_values, state_row
 from .plan_input import PlanInput
 from .. import topics
 from ..core.controller import STATE_FIELDS
-from ..core.factory import apply_dynamic, DYNAMIC
+from ..core.factory import apply_dynamic, DYNAMIC, make_tracking_loop
 from ..core.health import LEVEL_NAMES
 from ..core.params import CONTROL_TUNING, TRAJECTORY
 from ..core.step_stats import StepStats
-from ..core.tracking import TrackingLoop
 
 COUNTS = ('invalid_odom', 'nonfinite_cmd', 'stale_reference', 'steps')
 QUIET = ('disabled', 'waiting for a path')  # zero sent, nothing wrong
@@ -195,7 +194,7 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
 
     def _build(self):
         old = self.loop
-        self.loop = TrackingLoop(self.p, observer=self.p['observer.source'] != 'none')
+        self.loop = make_tracking_loop(self.p, observer=self.p['observer.source'] != 'none')
         self.loop.set_enabled(self.enabled and self.active)
         if old is not None:  # what arrived (and the counts) outlive a parameter change
             self.loop.watch.take_over(old.watch)

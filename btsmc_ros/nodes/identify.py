@@ -26,7 +26,7 @@ from .convert import cmd_vel, cmd_vel_type, odom_state
 from .wire import subscribe
 from ..core import identification
 from ..core.excitation import Excitation
-from ..core.factory import make_limits
+from ..core.factory import make_limits, params_file
 from ..core.health import OK, WARN
 from ..core.odometry_watch import OdometryWatch
 from ..core.params import group
@@ -113,7 +113,7 @@ class IdentifyNode(BtsmcNode):
         if why:
             self._stop(1, why)
             return
-        text, _ = identification.params_file(ident, self.p, 'the identify node')
+        text, _ = params_file(ident, self.p, 'the identify node')
         out = Path(self.p['identify.output'])
         out.write_text(text)
         log.info(f'wrote {out.resolve()}')

@@ -40,9 +40,8 @@ from .common import BtsmcNode, CONTROL_QOS, LATCHED_QOS, PUBLISH_QOS, run, STEAD
 from .convert import cmd_vel_type, fill_pose, fill_rates, ns_to_stamp, set_stamp
 from .wire import subscribe
 from ..core import factory
-from ..core.faults import NAMES as FAULTS
 from ..core.model import wrap
-from ..core.params import ParameterError
+from ..core.params import group, ParameterError
 
 
 class SimRobot(BtsmcNode):
@@ -60,7 +59,7 @@ class SimRobot(BtsmcNode):
               'robot.radius_error', 'robot.track_error', 'robot.mass', 'robot.inertia',
               'robot.servo_time_constant', 'robot.torque_max', 'robot.lateral_damping',
               'robot.servo_integral', 'robot.coulomb', 'robot.lateral_static',
-              'push.force', 'push.start', 'push.end') + FAULTS
+              'push.force', 'push.start', 'push.end') + group('faults.')
 
     def __init__(self, **kwargs):
         super().__init__('sim_robot', **kwargs)
