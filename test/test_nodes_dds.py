@@ -3,6 +3,7 @@
 import json
 import math
 from pathlib import Path
+import re
 import subprocess
 import time
 
@@ -81,6 +82,35 @@ def test_demo_runs_the_paper_scenario_through_the_node_set(tmp_path):
     # steps each): the one due at the end can be lost to the shutdown (5900 once, at nice
     # 10 beside the suite's other shards).
     assert 5801 <= int(diag['steps']) <= 6001
+    _check_the_evo_recipe(out / 'bag', msgs, tmp_path)
+
+
+def _check_the_evo_recipe(bag, msgs, tmp_path):
+    """README's evo line on the demo's bag gives README's figures, and the bag's own."""
+    readme = (ROOT / 'README.md').read_text()
+    line = re.search(r'^evo_ape bag2 runs/<demo>/bag (.*)$', readme, re.M).group(1).split()
+    said = re.search(r'APE \(translation, not aligned\) max ([0-9.]+) m, RMSE ([0-9.]+) m, '
+                     r'mean ([0-9.]+) m', readme)
+    r = subprocess.run([str(VENV / 'bin' / 'evo_ape'), 'bag2', str(bag)] + line,
+                       capture_output=True, text=True, timeout=120,
+                       env={**ros_env(), 'HOME': str(tmp_path)})  # evo keeps settings there
+    assert r.returncode == 0, r.stderr[-2000:]
+    got = {k: float(v) for k, v in re.findall(r'^\s*(max|rmse|mean)\s+([0-9.eE+-]+)$',
+                                              r.stdout, re.M)}
+    for key, text in zip(('max', 'rmse', 'mean'), said.groups()):
+        digits = len(text.split('.')[1])
+        assert round(got[key], digits) == float(text), (key, got, text)
+    # The same figures from the bag: reference and odometry paired by stamp, from 1 s.
+    pos = {topic: {stamp_ns(m.header.stamp): np.array([m.pose.pose.position.x,
+                                                      m.pose.pose.position.y,
+                                                      m.pose.pose.position.z])
+                   for _, _, m in msgs[topic]} for topic in ('/reference', '/odom')}
+    start = min(pos['/odom']) + 10**9
+    e = np.array([np.linalg.norm(pos['/reference'][t] - pos['/odom'][t])
+                  for t in sorted(set(pos['/reference']) & set(pos['/odom'])) if t >= start])
+    assert got['max'] == pytest.approx(e.max(), abs=1e-6)
+    assert got['rmse'] == pytest.approx(np.sqrt(np.mean(e ** 2)), abs=1e-6)
+    assert got['mean'] == pytest.approx(e.mean(), abs=1e-6)
 
 
 @pytest.mark.load_free
