@@ -86,7 +86,7 @@ def test_demo_runs_the_paper_scenario_through_the_node_set(tmp_path):
 
 
 def _check_the_evo_recipe(bag, msgs, tmp_path):
-    """README's evo line on the demo's bag gives README's figures, and the bag's own."""
+    """Check that README's evo line on the demo's bag gives README's figures, and the bag's."""
     readme = (ROOT / 'README.md').read_text()
     line = re.search(r'^evo_ape bag2 runs/<demo>/bag (.*)$', readme, re.M).group(1).split()
     said = re.search(r'APE \(translation, not aligned\) max ([0-9.]+) m, RMSE ([0-9.]+) m, '
