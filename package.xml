@@ -12,6 +12,8 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
@@ -24,9 +26,11 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- Also needed, from pip (no rosdep keys for them): mcap and rosbags (recorder, replay,
        btsmc-report, btsmc-bag), foxglove-sdk (viewer). README, "Building with colcon":
-       pip install mcap rosbags foxglove-sdk -->
+       pip install mcap rosbags foxglove-sdk; the tests also websockets and evo -->
 
   <test_depend>ament_flake8</test_depend>
+  <test_depend>lifecycle_msgs</test_depend>
+  <test_depend>test_msgs</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
