@@ -1,11 +1,14 @@
 """Disturbance profiles and reference trajectories: values, derivatives, errors."""
 
 import math
+from pathlib import Path
 
-from btsmc_ros.core import disturbances, reference_spec, references
+from btsmc_ros.core import disturbances, reference_spec
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_paper_disturbance_zero_before_onset_then_profile():
@@ -67,13 +70,21 @@ def test_paper_reference_hand_values():
     assert s.vel == pytest.approx([1.0, 0.5 * math.cos(1.0) + 0.5])
 
 
-def test_a_reference_class_is_its_type_and_parameters():
-    """reference.type's choices and the factory's spec both come from the classes."""
+@pytest.mark.parametrize('name', ['reference.type', 'disturbance.type', 'controller.type'])
+def test_every_choice_offered_builds_something_that_works(name):
+    """What a parameter offers, the factory builds, and the object answers in numbers."""
     from btsmc_ros.core import factory
     from btsmc_ros.core.params import load_preset, SPECS
-    assert set(SPECS['reference.type'].choices) == set(references.TYPES) | {'path'}
-    p = load_preset('recommended', {'reference.type': 'circle', 'reference.radius': 2.5})
-    spec = factory.reference_spec(p)
-    assert spec['type'] == 'circle' and spec['radius'] == 2.5
-    assert set(spec) == {'type', 't0', *references.CircleReference.PARAMS}
-    assert isinstance(factory.make_reference(p), references.CircleReference)
+    for choice in SPECS[name].choices:
+        extra = ({'reference.waypoints_file': str(ROOT / 'config' / 'waypoints_example.yaml')}
+                 if choice == 'path' else {})
+        p = load_preset('diff_drive_robot', {name: choice, **extra})
+        if name == 'reference.type':
+            sample = factory.make_reference(p).sample(1.0)
+            assert np.all(np.isfinite(sample.pos)), choice
+        elif name == 'disturbance.type':
+            assert np.all(np.isfinite(factory.make_disturbance(p).value(40.0))), choice
+        else:
+            out = factory.make_controller(p).compute(
+                np.zeros(3), reference_spec.from_spec('circle').sample(1.0), np.zeros(3), 0.02)
+            assert np.isfinite(out.v) and np.isfinite(out.omega), choice

@@ -127,11 +127,11 @@ class SumDisturbance(Disturbance):
         return out
 
 
-_TYPES = {
-    'none': NoDisturbance,
+TYPES = {  # disturbance.type -> class (params.py offers these, 'sum' composes them)
     'paper': PaperDisturbance,
-    'step': StepDisturbance,
+    'none': NoDisturbance,
     'constant': StepDisturbance,
+    'step': StepDisturbance,
     'sinusoid': SinusoidDisturbance,
     'noise': NoiseDisturbance,
 }
@@ -151,10 +151,10 @@ def from_spec(spec):
     if kind == 'sum':
         terms = [from_spec(s) for s in spec.pop('terms', [])]
         return SumDisturbance(terms, **spec)
-    if kind not in _TYPES:
+    if kind not in TYPES:
         raise ValueError(
-            f"disturbance type must be one of {sorted(_TYPES) + ['sum']}, got {kind!r}")
+            f"disturbance type must be one of {sorted(TYPES) + ['sum']}, got {kind!r}")
     try:
-        return _TYPES[kind](**spec)
+        return TYPES[kind](**spec)
     except TypeError as exc:
         raise ValueError(f'disturbance {kind!r}: {exc}') from None

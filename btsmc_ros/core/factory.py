@@ -59,17 +59,19 @@ def make_gain(p):
         eps=p['gain.eps'], barrier=p['gain.barrier'], K_max=p['gain.K_max'])
 
 
-def make_controller(p):
-    """Build the tracking law named by controller.type."""
-    if p['controller.type'] == 'kanayama_i':
-        return KanayamaIntegral(p['kanayama.k_x'], p['kanayama.k_y'], p['kanayama.k_th'],
-                                make_limits(p), bandwidth=p['kanayama.bandwidth'],
-                                zeta=p['kanayama.zeta'], k_i=p['kanayama.k_i'],
-                                i_max=p['kanayama.i_max'],
-                                speed_floor=p['kanayama.speed_floor'])
-    if p['controller.type'] in ('kanayama', 'kanayama_ff'):
-        return Kanayama(p['kanayama.k_x'], p['kanayama.k_y'], p['kanayama.k_th'],
-                        make_limits(p), feedforward=p['controller.type'] == 'kanayama_ff')
+def _kanayama_i(p):
+    return KanayamaIntegral(p['kanayama.k_x'], p['kanayama.k_y'], p['kanayama.k_th'],
+                            make_limits(p), bandwidth=p['kanayama.bandwidth'],
+                            zeta=p['kanayama.zeta'], k_i=p['kanayama.k_i'],
+                            i_max=p['kanayama.i_max'], speed_floor=p['kanayama.speed_floor'])
+
+
+def _kanayama(p, feedforward=False):
+    return Kanayama(p['kanayama.k_x'], p['kanayama.k_y'], p['kanayama.k_th'], make_limits(p),
+                    feedforward=feedforward)
+
+
+def _barrier_smc(p):
     method = p['theta_d_rate.method']
     rate = None if method == 'analytic' else make_differentiator(
         method, p['theta_d_rate.time_constant'], p['theta_d_rate.lipschitz'])
@@ -82,6 +84,16 @@ def make_controller(p):
                       reverse=p['control.reverse'], split=p['control.split'],
                       along_floor=p['control.along_floor'], k_i=p['control.k_i'],
                       i_max=p['control.i_max'])
+
+
+# controller.type -> the law's builder (params.py offers these names).
+LAWS = {'barrier_smc': _barrier_smc, 'kanayama': _kanayama,
+        'kanayama_ff': lambda p: _kanayama(p, feedforward=True), 'kanayama_i': _kanayama_i}
+
+
+def make_controller(p):
+    """Build the tracking law named by controller.type."""
+    return LAWS[p['controller.type']](p)
 
 
 def make_robot(p):

@@ -15,7 +15,7 @@ import sys
 
 import yaml
 
-from . import references
+from . import disturbances, references
 from .. import topics
 
 
@@ -291,7 +291,7 @@ SPECS = {p.name: p for p in [
     _p('push.start', 'float', 'push onset (s)', 0.0, 1e9),
     _p('push.end', 'float', 'push end (s); 0 = never', 0.0, 1e9),
     _p('disturbance.type', 'str', 'injected disturbance profile',
-       choices=('paper', 'none', 'constant', 'step', 'sinusoid', 'noise')),
+       choices=tuple(disturbances.TYPES)),
     _p('disturbance.start', 'float', 'disturbance onset (s)', 0.0, 1e9),
     _p('disturbance.end', 'float', 'disturbance end (s); 0 = never', 0.0, 1e9),
     _p('disturbance.value', 'float[3]', 'step or constant value [m/s, m/s, rad/s]',

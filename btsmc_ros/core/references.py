@@ -40,16 +40,13 @@ class ReferenceSample:
         return math.hypot(self.vel[0], self.vel[1])
 
 
-TYPES = {}  # reference.type -> class, filled as subclasses are defined
-
-
 class Reference:
     """
     Base class; ``t0`` shifts the trajectory so that it starts at t = t0 (s).
 
-    A subclass defined with ``type='name'`` becomes ``reference.type: name``; its
-    ``PARAMS`` are the constructor arguments read from ``reference.<arg>`` (defined in
-    params.py). A new trajectory is that class and its parameters, nothing else.
+    A subclass named in TYPES (below) is a ``reference.type``; its ``PARAMS`` are the
+    constructor arguments read from ``reference.<arg>`` (defined in params.py). A new
+    trajectory is that class, its entry and its parameters, nothing else.
     """
 
     PARAMS = ()
@@ -59,11 +56,6 @@ class Reference:
     goal = None            # (2,) m: the point to reach and hold
     goal_heading = None    # rad: the heading to end at
     end_heading = None     # rad: the direction the reference arrives at its goal in
-
-    def __init_subclass__(cls, type=None, **kwargs):  # noqa: A002 - class keyword, as in type=
-        super().__init_subclass__(**kwargs)
-        if type is not None:
-            TYPES[type] = cls
 
     def __init__(self, t0=0.0):
         self.t0 = float(t0)
@@ -77,7 +69,7 @@ class Reference:
         return ReferenceSample(float(t), np.array(p), np.array(v), np.array(a))
 
 
-class PaperReference(Reference, type='paper'):
+class PaperReference(Reference):
     """x_d = t, y_d = sin(0.5 t) + 0.5 t + 1 (the paper's scenario)."""
 
     def _eval(self, t):
@@ -86,7 +78,7 @@ class PaperReference(Reference, type='paper'):
                 (0.0, -0.25 * math.sin(0.5 * t)))
 
 
-class LineReference(Reference, type='line'):
+class LineReference(Reference):
     """A straight line from ``start`` (m) along ``heading`` (rad) at ``speed`` (m/s)."""
 
     PARAMS = ('start', 'heading', 'speed')
@@ -101,7 +93,7 @@ class LineReference(Reference, type='line'):
         return self.start + self.speed * t * self.dir, self.speed * self.dir, (0.0, 0.0)
 
 
-class CircleReference(Reference, type='circle'):
+class CircleReference(Reference):
     """A circle of ``radius`` (m) about ``center``, angular rate ``omega`` (rad/s)."""
 
     PARAMS = ('center', 'radius', 'omega', 'phase')
@@ -122,7 +114,7 @@ class CircleReference(Reference, type='circle'):
                 (-r * w * w * c, -r * w * w * s))
 
 
-class LemniscateReference(Reference, type='lemniscate'):
+class LemniscateReference(Reference):
     """Lemniscate of Gerono: x = a sin(w t), y = a sin(w t) cos(w t), about ``center``."""
 
     PARAMS = ('center', 'size', 'omega')
@@ -141,3 +133,8 @@ class LemniscateReference(Reference, type='lemniscate'):
         return ((self.center[0] + a * s, self.center[1] + 0.5 * a * s2),
                 (a * w * c, a * w * c2),
                 (-a * w * w * s, -2.0 * a * w * w * s2))
+
+
+# reference.type -> class (params.py offers these, and 'path': path_reference.py).
+TYPES = {'paper': PaperReference, 'line': LineReference, 'circle': CircleReference,
+         'lemniscate': LemniscateReference}
