@@ -15,7 +15,7 @@ def test_bad_samples_are_refused_and_counted():
     a = w.arrive(10 * MS, Q, 'map', 0)
     assert a.action == 'refuse' and "'map'" in a.why
     assert w.arrive(10 * MS, Q, '/odom', 0).action == 'step'  # a leading slash is the same
-    w.last_ns = 10 * MS  # the node steps it
+    w.stepped(10 * MS)
     a = w.arrive(10 * MS, Q, 'odom', 0, answered=False)
     assert a.action == 'refuse' and 'did not advance' in a.why
     assert (w.counts['nonfinite_odom'], w.counts['wrong_frame'],
@@ -25,7 +25,7 @@ def test_bad_samples_are_refused_and_counted():
 def test_a_late_or_reordered_sample_is_dropped_without_a_stop():
     w = OdometryWatch('odom', 0.5)
     w.arrive(100 * MS, Q, 'odom', 0)
-    w.last_ns = 100 * MS
+    w.stepped(100 * MS)
     a = w.arrive(80 * MS, Q, 'odom', 1)  # one sample late: sent before the newest
     assert a.action == 'drop' and 'last command stands' in a.why
     assert w.counts['late_dropped'] == 1 and w.last_ns == 100 * MS
@@ -35,7 +35,7 @@ def test_a_late_or_reordered_sample_is_dropped_without_a_stop():
 def test_a_resend_of_the_answered_stamp_gets_the_same_answer():
     w = OdometryWatch('odom', 0.5)
     assert w.arrive(10 * MS, Q, 'odom', 0).action == 'step'
-    w.last_ns = 10 * MS
+    w.stepped(10 * MS)
     assert w.arrive(10 * MS, Q, 'odom', 1, answered=False).action == 'refuse'  # none sent
     assert w.arrive(10 * MS, Q, 'odom', 1).action == 'same'
 
@@ -43,19 +43,19 @@ def test_a_resend_of_the_answered_stamp_gets_the_same_answer():
 def test_gap_and_jump_back_ask_for_a_clean_start():
     w = OdometryWatch('odom', 0.5)
     w.arrive(1000 * MS, Q, 'odom', 0)
-    w.last_ns = 1000 * MS
+    w.stepped(1000 * MS)
     # A gap the time-out did not answer: the last command kept acting, nothing to restart.
     a = w.arrive(1600 * MS, Q, 'odom', 600 * MS)
     assert (a.action, a.clean) == ('step', '') and 'before the time-out fired' in a.why
-    w.last_ns = 1000 * MS
+    w.stepped(1000 * MS)
     assert w.overdue(1100 * MS) is None and w.overdue(1101 * MS) is not None  # zero sent
     a = w.arrive(1700 * MS, Q, 'odom', 1200 * MS)
     assert a.action == 'step' and a.clean == 'odometry gap of 0.700 s' and not a.restart
-    w.last_ns = 1700 * MS
+    w.stepped(1700 * MS)
     a = w.arrive(100 * MS, Q, 'odom', 0)  # 1.6 s back: time restarted
     assert a.action == 'step' and a.clean == 'time jumped back 1.600 s' and a.restart
     assert w.counts['gaps'] == 2 and w.counts['time_jumps'] == 1
-    w.last_ns = 100 * MS
+    w.stepped(100 * MS)
     assert w.arrive(110 * MS, Q, 'odom', 0) == ('step', '', '', False)
 
 
@@ -63,7 +63,7 @@ def test_time_out_once_then_a_clean_start_when_odometry_is_back():
     w = OdometryWatch('odom', 0.5)
     assert w.overdue(10**12) is None  # never had odometry: nothing to stop
     w.arrive(10 * MS, Q, 'odom', 0)
-    w.last_ns = 10 * MS
+    w.stepped(10 * MS)
     assert w.overdue(500 * MS) is None  # exactly the time-out is not late
     age, first = w.overdue(600 * MS)
     assert age == pytest.approx(0.6) and first and w.stale
@@ -78,7 +78,7 @@ def test_time_out_once_then_a_clean_start_when_odometry_is_back():
 def test_a_clock_jump_forgets_what_came_before():
     w = OdometryWatch('odom', 0.5)
     w.arrive(10 * MS, Q, 'odom', 10 * MS)
-    w.last_ns = 10 * MS
+    w.stepped(10 * MS)
     w.clock_jumped()
     assert w.last_rx is None and w.last_ns is None and w.counts['time_jumps'] == 1
     assert w.overdue(10**12) is None
@@ -88,7 +88,7 @@ def test_a_clock_jump_forgets_what_came_before():
 def test_stamps_that_never_advance_are_named_not_taken_for_resends():
     w = OdometryWatch('odom', 0.5)
     assert w.arrive(0, Q, 'odom', 0).action == 'step'
-    w.last_ns = 0
+    w.stepped(0)
     assert w.arrive(0, Q, 'odom', 20 * MS).action == 'same'  # a resend: same stamp, pose
     a = w.arrive(0, [0.01, 0.0, 0.0], 'odom', 40 * MS)  # zero stamps on a moving robot
     assert a.action == 'refuse' and 'header.stamp filled in' in a.why

@@ -115,12 +115,20 @@ def live_controller(tmp_path):
                         min_size=5, max_size=40))
 def test_fuzzed_odometry_never_gives_a_bad_command(live_controller, samples):
     procs, ctl, client, send, got = live_controller
-    t = 10**9 * (1 + len(got['state']))  # keep time moving on between examples
+    t = 10**9 * (1 + len(got['state']) + len(got['cmd']))  # time moves on between examples
+    newest = t
     for dt, x, y, yaw, frame in samples:
         t += dt * 10_000_000  # steps of -20 ms .. 200 ms: repeats, reversals, gaps
+        newest = max(newest, t)
         send(t, _odom(t, x, y, yaw, frame, raw_quaternion=True))
     client.spin(0.3)
     assert ctl.poll() is None, procs.log('controller')
+    # ... and it still answers: a good sample after the fuzz gets a command.
+    n = len(got['cmd'])
+    for k in range(1, 4):
+        send(newest + k * 20_000_000, _odom(newest + k * 20_000_000, 0.0, 0.0, 0.0))
+    assert wait_for(lambda: (client.spin(0.05), len(got['cmd']) > n)[1], 5.0), \
+        procs.log('controller')[-2000:]
     for m in got['cmd']:
         assert math.isfinite(m.linear.x) and math.isfinite(m.angular.z)
         assert abs(m.linear.x) <= 1.0 and abs(m.angular.z) <= 2.0

@@ -141,6 +141,14 @@ class OdometryWatch:
         self.repeats = 0
         return Arrival('step', note, clean, restart)
 
+    def stepped(self, t_ns):
+        """Note that the sample stamped t_ns (int ns) was answered: later ones follow it."""
+        self.last_ns = t_ns
+
+    def forget_stamp(self):
+        """Take the next sample as the first (the node's own state was rebuilt)."""
+        self.last_ns = None
+
     def age(self, now_ns):
         """
         Return how long (int ns) the last sample stepped is old at node-clock time now_ns.

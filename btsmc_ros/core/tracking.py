@@ -285,7 +285,7 @@ class TrackingLoop:
 
     def _step(self, t_ns, q_odom, f_hat, ref):
         cfg = self.cfg
-        self.watch.last_ns = t_ns
+        self.watch.stepped(t_ns)
         t = t_ns * 1e-9
         if self.origin is None:
             self.origin = t
@@ -532,7 +532,7 @@ class TrackingLoop:
 
     def refuse_ns(self, t_ns, why):
         """Answer the sample stamped t_ns with zero for a reason of the caller's; a Step."""
-        self.watch.last_ns = t_ns
+        self.watch.stepped(t_ns)
         st = self._refuse(why, None)
         self.last_step = st
         return st

@@ -80,7 +80,7 @@ class IdentifyNode(BtsmcNode):
             return
         if a.action != 'step':
             return  # late, or the same sample again: answered already
-        self.watch.last_ns = t_ns
+        self.watch.stepped(t_ns)
         if not self.t_odom:
             self.get_logger().info('odometry: starting the excitation')
         t = (t_ns - self.t_odom[0]) * 1e-9 if self.t_odom else 0.0

@@ -89,14 +89,16 @@ class ObserverNode(BtsmcNode):
 
     def on_parameters_changed(self, names):
         self.obs = factory.make_observer(self.p)
-        self.last_ns = self.watch.last_ns = None
+        self.last_ns = None
+        self.watch.forget_stamp()
         self.get_logger().info(f'observer rebuilt for {names}: re-learning from zero')
 
     def on_time_jump(self, delta_ns):
         if delta_ns < 0:
             self.resets += 1
             self.obs.reset()
-            self.last_ns = self.watch.last_ns = None
+            self.last_ns = None
+            self.watch.forget_stamp()
             self.cmds.clear()
             self.cmd_since_estimate = True
             self.held.release()
@@ -158,7 +160,7 @@ class ObserverNode(BtsmcNode):
             self.get_logger().warn(f'{a.clean} > observer.max_tau: reset',
                                    throttle_duration_sec=1.0)
         tau = 0.0 if self.last_ns is None else (t_ns - self.last_ns) * 1e-9
-        self.watch.last_ns = t_ns
+        self.watch.stepped(t_ns)
         prev, self.last_ns = self.last_ns, t_ns
         # The command held since the previous sample: the one stamped with it, if stamped.
         u = self.cmds.take(prev, self.u) if self.p['cmd_vel_stamped'] else self.u
