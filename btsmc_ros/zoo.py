@@ -401,6 +401,13 @@ def _cell(a):
     return f"{1000 * a['worst_m']:.1f} ({1000 * a['rms_m']:.1f})"
 
 
+def _columns(names):
+    """Order the laws seen: the zoo's own in their order, then parameterized columns as given."""
+    seen = list(dict.fromkeys(names))
+    return [c for c in ALL_CONTROLLERS if c in seen] + [c for c in seen
+                                                        if c not in ALL_CONTROLLERS]
+
+
 def markdown(records):
     """
     Render the zoo as Markdown: one table per rate.
@@ -409,7 +416,7 @@ def markdown(records):
     max (median max) over the seeds.
     """
     by = aggregate(records)
-    cols = [c for c in ALL_CONTROLLERS if any(k[4] == c for k in by)]
+    cols = _columns(k[4] for k in by)
     seeds = max((a['seeds'] for a in by.values()), default=1)
     what = ('max (RMS) position error' if seeds == 1 else
             f'worst (median) over {seeds} seeds of the max position error')
@@ -564,9 +571,7 @@ def markdown_progress(records):
     if not rows or not cells:
         return ''
     groups = _groups(rows)
-    seen = list(dict.fromkeys(r['controller'] for r in rows))
-    cols = [c for c in ALL_CONTROLLERS if c in seen] + [c for c in seen
-                                                        if c not in ALL_CONTROLLERS]
+    cols = _columns(r['controller'] for r in rows)
     out = ['\n### Beyond the limits: contour error mm / time-indexed error mm / lag s, '
            'worst of the seeds\n',
            '| effect | rate | reference | disturbance | ' + ' | '.join(cols) + ' |',

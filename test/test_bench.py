@@ -53,6 +53,11 @@ def test_a_zoo_column_sets_the_law_s_parameters(capsys):
            for c in ('real_robot', 'real_robot@control.k_p=1.5', 'real_robot@control.k_p=3')}
     assert err['real_robot@control.k_p=1.5'] == err['real_robot']  # the preset's own value
     assert err['real_robot@control.k_p=3'] != err['real_robot']
+    # The table shows every column asked for, the parameterized ones after the zoo's own.
+    recs = [{**zoo.run_one({**run, 'controller': c}), 'controller': c}
+            for c in ('real_robot@control.k_p=3', 'real_robot')]
+    header = next(line for line in zoo.markdown(recs).splitlines() if line.startswith('| effect'))
+    assert header.endswith('| real_robot | real_robot@control.k_p=3 |'), header
     # btsmc-bench refuses an unknown one with its name, before running anything.
     with pytest.raises(SystemExit):
         bench.main(['--zoo', '--controllers', 'real_robot@control.k_q=2'])
