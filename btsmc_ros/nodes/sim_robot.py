@@ -53,8 +53,7 @@ class SimRobot(BtsmcNode):
               'clock.step_timeout', 'clock.max_resends', 'lockstep.min_odom_subscribers',
               'lockstep.min_clock_subscribers', 'lockstep.start_timeout',
               'lockstep.settle_time', 'lockstep.wait_for_recorder', 'diagnostics_period',
-              'frame_id',
-              'child_frame_id', 'cmd_vel_stamped', 'sim.odom_noise_std', 'sim.seed',
+              'frame_id', 'child_frame_id', 'cmd_vel_stamped', 'sim.odom_noise_std', 'sim.seed',
               'robot.model', 'robot.delay', 'robot.wheel_radius', 'robot.track',
               'robot.radius_error', 'robot.track_error', 'robot.mass', 'robot.inertia',
               'robot.servo_time_constant', 'robot.torque_max', 'robot.lateral_damping',
@@ -130,7 +129,8 @@ class SimRobot(BtsmcNode):
         if self.link.active:
             vals.update({f'odom_{k}': v for k, v in self.link.counts.items()})
         if not self.started:
-            return DiagnosticStatus.WARN, 'waiting for subscribers', vals
+            return DiagnosticStatus.WARN, ('waiting for subscribers' if self.recorder_ready
+                                           else 'waiting for subscribers and the recorder'), vals
         if self.n_steps and self.k > self.n_steps:
             return DiagnosticStatus.OK, (f'scenario over at {self.p["sim.duration"]:g} s: '
                                          'publishing nothing'), vals
