@@ -169,13 +169,14 @@ def wait_for(predicate, timeout, period=0.1):
 
 
 @contextlib.contextmanager
-def rclpy_context():
-    """Yield an rclpy context of the test process, on a domain of its own (localhost)."""
+def rclpy_context(env=None):
+    """Yield an rclpy context of the test process on env's domain (default: one of its own)."""
     import rclpy
-    env = ros_env()
+    env = ros_env() if env is None else env
     keys = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')
     saved = {k: os.environ.get(k) for k in keys}
-    os.environ.update({k: env[k] for k in keys})
+    os.environ.update({'ROS_DOMAIN_ID': env['ROS_DOMAIN_ID'],
+                       'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     try:
@@ -195,12 +196,8 @@ class RosClient:
     def __init__(self, env, name='test_client'):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
-        self._saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID',
-                                                      'ROS_AUTOMATIC_DISCOVERY_RANGE')}
-        os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
+        self._context = rclpy_context(env)
+        self.ctx = self._context.__enter__()
         self.node = rclpy.create_node(name, context=self.ctx)
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
@@ -226,14 +223,8 @@ class RosClient:
         return None
 
     def close(self):
-        import rclpy
         self.node.destroy_node()
-        rclpy.shutdown(context=self.ctx)
-        for k, v in self._saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        self._context.__exit__(None, None, None)
 
 
 NODE_NAMES = ('sim_robot', 'reference', 'observer', 'controller', 'recorder', 'replay', 'node_set')

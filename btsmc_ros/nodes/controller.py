@@ -175,6 +175,8 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
     def _cleanup(self):
         if self._made is None:
             return
+        # A callback the executor took before the entities are destroyed still runs after
+        # it: the inputs drop theirs; the node's own callbacks below find no loop.
         self.inputs.close()
         if self.plan is not None:
             self.plan.close()
@@ -223,11 +225,7 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
                                'observer start from zero')
 
     # -- inputs --------------------------------------------------------------------------
-    # Cleanup destroys the subscriptions, services and timers, but a callback the executor
-    # took before may still run after it: with no loop, each input is dropped.
     def _on_path(self, msg, path):
-        if self.loop is None:
-            return
         last = self.loop.watch.last_ns
         self.loop.set_reference(path, None if last is None else last * 1e-9)
         ref = self.loop.ref
@@ -237,8 +235,6 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
 
     def _on_arrival(self, msg, q):
         """Check an odometry sample as it arrives (core/odometry_watch.py); True: step it."""
-        if self.loop is None:
-            return False
         self.odom_msg = msg
         if self.plan is not None:
             self.plan.odometry(msg)
@@ -269,8 +265,6 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
 
     # -- the control step ----------------------------------------------------------------
     def _compute(self, t_ns, q, f_ext, rmsg):
-        if self.loop is None:
-            return
         ref_ext = None
         match = self.inputs.match
         if match.need_estimate and f_ext is None:
@@ -330,7 +324,7 @@ class ControllerNode(LifecycleNodeMixin, BtsmcNode):
             self._log_events()
 
     def _check_timeout(self):
-        if not self.active or self.loop is None:
+        if not self.active:
             return
         late = self.loop.overdue(self.get_clock().now().nanoseconds)
         if late is not None:  # (never had odometry: publish nothing)

@@ -72,7 +72,6 @@ class Recorder(BtsmcNode):
             if msgtype is not None:
                 self._subscribe(name, msgtype)
         self.create_timer(0.5, self._tick, clock=STEADY)
-        self.ready = False
         self.ready_pub = self.create_publisher(Bool, '~/ready', LATCHED_QOS)
         self.ready_timer = self.create_timer(0.02, self._check_ready, clock=STEADY)
         self.get_logger().info(f'recording {len(self.wanted)} topics to {path}')
@@ -96,7 +95,6 @@ class Recorder(BtsmcNode):
         if self.unmatched():
             return
         self.ready_timer.cancel()
-        self.ready = True
         self.ready_pub.publish(Bool(data=True))
         if self.awaited:
             self.get_logger().info(f'matched with a publisher on each of {len(self.awaited)} '
