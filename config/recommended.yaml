@@ -40,6 +40,7 @@
     progress:               # the reference's time (progress.py); off: on the clock
       enable: false
       free: 0.3             # share of gain.eps below which lagging does not slow it
+      keep_time: 1.0        # ... while the wheels can keep up and catch up (net of f_hat)
       r_min: 0.3            # rate when eps behind: never a standstill
       headroom: 0.9         # share of v_max, omega_max the reference may ask for
       r_max: 1.2            # to catch up

@@ -41,6 +41,51 @@ def test_slowed_then_caught_up_at_a_bounded_rate():
     assert pg.s == pytest.approx(t - pg.lag)
 
 
+def test_the_wheels_net_of_the_load_decide_when_the_barrier_starts():
+    lim = Limits(v_max=0.5, omega_max=1.5)
+    pg = Progress(eps=0.05, free=0.3, headroom=0.9, r_max=1.2, keep_time=1.0)
+    line = _line(0.2)
+    assert pg.net_rate(line, lim, None) == pytest.approx(0.45 / 0.2)
+    # 0.3 m/s against the path leaves 0.15; across it, sqrt(0.45^2 - 0.3^2).
+    assert pg.net_rate(line, lim, [-0.3, 0.0, 0.0]) == pytest.approx(0.15 / 0.2)
+    assert pg.net_rate(line, lim, [0.0, 0.3, 0.0]) == pytest.approx(0.3354102 / 0.2)
+    assert pg.net_rate(line, lim, [0.0, 0.5, 0.0]) == 0.0
+    assert pg.tracking(0.04, able=True) == 1.0 and pg.tracking(0.04) == pytest.approx(0.5)
+    assert pg.tracking(0.0675, able=True) == pytest.approx(0.65)  # as wide as before
+    assert pg.tracking(0.085, able=True) == pytest.approx(0.3)
+
+    def slowest(f_hat):
+        p = Progress(eps=0.05, free=0.3, headroom=0.9, r_max=1.2, keep_time=1.0)
+        rates = []
+        for k in range(200):  # 40 mm behind for 4 s, inside the band
+            p.advance(0.02 * k, 0.04, line, lim, f_hat)
+            rates.append(p.r)
+        return min(rates)
+    assert slowest(None) == 1.0  # the wheels can make it up: kept on the clock
+    assert slowest([-0.3, 0.0, 0.0]) < 0.6  # a load that leaves too little: slowed
+    off = Progress(eps=0.05, free=0.3, keep_time=0.0)  # the barrier from free eps always
+    assert off.tracking(0.04, able=True) == pytest.approx(0.5)
+
+
+def test_a_push_onset_the_robot_can_make_up_is_made_up_on_the_clock():
+    # A 40 N push on a 150 ms servo: the robot falls 60-70 mm behind for a second and can
+    # catch up. Slowing the reference then (the barrier from 15 mm) doubled the
+    # time-indexed error of the transient (121 against 72 mm on the lemniscate).
+    from btsmc_ros.core.simulation import simulate
+    worst = {}
+    for ctl in ('real_robot', 'no_progress'):
+        p = zoo.run_params({'effect': 'all_servo150', 'rate_hz': 50.0,
+                            'reference': 'lemniscate', 'disturbance': 'push',
+                            'controller': ctl, 'seed': 0})
+        res = simulate(p)
+        win = (res.t >= 9.0) & (res.t < 17.0)
+        worst[ctl] = res.position_error[win].max()
+        if ctl == 'real_robot':
+            assert res.contour_error(win).max() < 0.05 and abs(res.t[-1] - res.ref_time[-1]) < 0.01
+    assert worst['no_progress'] > 0.05  # the transient leaves the band on the clock too
+    assert worst['real_robot'] <= 1.1 * worst['no_progress']
+
+
 def _zoo(effect, ref, dist, ctl, seed=0):
     return zoo.run_one({'name': 't', 'effect': effect, 'rate_hz': 50.0, 'reference': ref,
                         'disturbance': dist, 'controller': ctl, 'seed': seed})

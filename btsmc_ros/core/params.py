@@ -179,6 +179,9 @@ SPECS = {p.name: p for p in [
        'across when the robot cannot keep up)'),
     _p('progress.free', 'float', 'share of gain.eps of along-track lag below which the '
        'reference is not slowed', 0.0, 0.99),
+    _p('progress.keep_time', 'float', 'share of gain.eps of along-track lag below which the '
+       'reference is not slowed while the wheels, net of the learned disturbance, can keep up '
+       'and catch up (at or below progress.free: as when they cannot)', 0.0, 10.0),
     _p('progress.r_min', 'float', 'rate the barrier slows the reference to with the robot eps '
        'behind', 0.0, 1.0),
     _p('progress.headroom', 'float', 'share of v_max and omega_max the reference may ask for',

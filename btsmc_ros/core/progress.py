@@ -16,7 +16,11 @@ clock (docs/method.md, section 6.5):
   point along the path, falling to ``r_min`` as it falls eps behind: the reference waits
   for the robot, but never stands still (a robot that cannot reach a standing point would
   wait for ever). Only the along-track lag counts: a unicycle pushed sideways holds its
-  path by moving along it, so slowing down would make that worse (docs/method.md 6.5);
+  path by moving along it, so slowing down would make that worse (docs/method.md 6.5).
+  While the wheels have the speed to keep up and catch up (``able``: the limits' headroom
+  net of the disturbance the observer has learned) and the reference is on schedule within
+  the band, the barrier starts at ``keep_time`` eps instead: a lag the robot can make up
+  (a push's onset) is made up on the clock, not turned into a lasting delay;
 - r_catch = 1 + catch_up * lag, within [0, r_max]: behind the nominal schedule (lag = t - s
   > 0) and with room, the reference runs faster to catch up (the barrier scales it down as
   the error grows); ahead of it (r is rate-limited, so catching up overshoots a little),
@@ -27,6 +31,8 @@ r) stays smooth. With all three at 1 the reference runs on the clock, as without
 """
 
 import math
+
+import numpy as np
 
 
 class Progress:
@@ -49,13 +55,16 @@ class Progress:
         Largest change of r per second (1/s).
     r_min : float
         Rate the barrier slows to when the robot is eps behind.
+    keep_time : float
+        Share of eps of along-track lag below which the reference is not slowed while the
+        robot is ``able`` to keep up (0..; at or below ``free``: as when it is not).
 
     """
 
     def __init__(self, eps, free=0.3, headroom=0.9, r_max=1.2, catch_up=0.5, rate=2.0,
-                 r_min=0.3):
+                 r_min=0.3, keep_time=1.0):
         self.eps, self.free, self.headroom = float(eps), float(free), float(headroom)
-        self.r_min = float(r_min)
+        self.r_min, self.keep_time = float(r_min), float(keep_time)
         self.r_max, self.catch_up, self.rate = float(r_max), float(catch_up), float(rate)
         self.reset()
 
@@ -65,6 +74,7 @@ class Progress:
         self.r = 1.0      # its rate
         self.lag = 0.0    # nominal time minus s (s)
         self.why = ''     # what slows it: 'limits', 'error', or '' (on time or catching up)
+        self.able = False  # the wheels can keep up and catch up (the later barrier applies)
         self.nominal = None  # the clock's trajectory time at the last advance
 
     def feasible(self, ref, limits):
@@ -77,26 +87,58 @@ class Progress:
             r = min(r, self.headroom * limits.omega_max / turn)
         return r
 
-    def tracking(self, error):
-        """Return the barrier on an along-track lag (m): 1 within free eps, r_min at eps."""
-        e0 = self.free * self.eps
+    def net_rate(self, ref, limits, f_hat):
+        """
+        Return the largest rate the wheels can give ref with the load f_hat taking its share.
+
+        ``f_hat`` (3,) is the world-frame velocity the disturbance adds (m/s, m/s, rad/s).
+        The wheels must supply r v_d - f; within headroom v_max that is
+        r <= (sqrt(H^2 - f_across^2) + f_along) / |v_d| (0 where the load across the path
+        alone takes more than H), and likewise for the turn rate. inf without limits.
+        """
+        f = np.zeros(3) if f_hat is None else np.asarray(f_hat, dtype=float)
+        r = math.inf
+        if limits.v_max > 0.0 and ref.speed > 1e-9:
+            h = self.headroom * limits.v_max
+            c, s = ref.vel[0] / ref.speed, ref.vel[1] / ref.speed
+            along, across = f[0] * c + f[1] * s, -f[0] * s + f[1] * c
+            r = 0.0 if abs(across) >= h else max(
+                0.0, (math.sqrt(h * h - across * across) + along) / ref.speed)
+        turn = ref.heading_rate
+        if limits.omega_max > 0.0 and abs(turn) > 1e-9:
+            r = min(r, max(0.0, (self.headroom * limits.omega_max + math.copysign(f[2], turn))
+                           / abs(turn)))
+        return r
+
+    def tracking(self, error, able=False):
+        """
+        Return the barrier on an along-track lag (m): 1 within free eps, r_min at eps.
+
+        ``able``: the robot can keep up; the barrier then starts at keep_time eps (as wide).
+        """
+        e0 = max(self.free, self.keep_time if able else 0.0) * self.eps
         if error <= e0:
             return 1.0
-        return max(self.r_min, 1.0 - (1.0 - self.r_min) * (error - e0) / (self.eps - e0))
+        span = (1.0 - self.free) * self.eps
+        return max(self.r_min, 1.0 - (1.0 - self.r_min) * (error - e0) / span)
 
-    def advance(self, nominal, error, ref, limits):
+    def advance(self, nominal, error, ref, limits, f_hat=None):
         """
         Advance the reference's time to the clock's ``nominal`` (s since the start); return it.
 
         ``error`` how far the robot is behind the reference along it (m, >= 0), ``ref`` the
         ReferenceSample at the current s (for its speed and turn rate), ``limits`` the
-        law's Limits.
+        law's Limits, ``f_hat`` (3,) the disturbance estimate (world frame; None: none).
         """
         # Never back: a late sample can follow a step coasted ahead of its stamp.
         tau = 0.0 if self.nominal is None else max(nominal - self.nominal, 0.0)
         self.nominal = nominal if self.nominal is None else self.nominal + tau
         feas = self.feasible(ref, limits)
-        track = self.tracking(error)
+        # Able: room to keep up and to catch up (r_max), and not yet behind by more time
+        # than the band covers at this speed (after that the curve comes first).
+        self.able = self.net_rate(ref, limits, f_hat) >= self.r_max and (
+            ref.speed <= 1e-9 or self.lag * ref.speed < self.eps)
+        track = self.tracking(error, self.able)
         # Behind: faster; ahead (after catching up, r comes down at a bounded rate): slower.
         catch = min(self.r_max, max(0.0, 1.0 + self.catch_up * self.lag))
         target = min(feas, track * catch)

@@ -501,7 +501,7 @@ class TrackingLoop:
         sp = here.speed
         behind = 0.0 if sp < 1e-9 else -((q[0] - here.pos[0]) * here.vel[0]
                                          + (q[1] - here.pos[1]) * here.vel[1]) / sp
-        pg.advance(t - self.origin, max(behind, 0.0), here, self.ctl.limits)
+        pg.advance(t - self.origin, max(behind, 0.0), here, self.ctl.limits, self.f_last)
         k = pg.r
 
         def scaled(s):
