@@ -140,7 +140,7 @@ def identify_main(rows, seeds, jobs, references):
     return records
 
 
-def plan(rows, seeds, controllers=CONTROLLERS, references=REFERENCES):
+def plan(rows, seeds, controllers=CONTROLLERS, references=REFERENCES, window=None):
     jobs = []
     for row in rows:
         for ref in references:
@@ -150,6 +150,8 @@ def plan(rows, seeds, controllers=CONTROLLERS, references=REFERENCES):
                         jobs.append((row, {'effect': ROWS[row][0], 'rate_hz': 50.0,
                                            'reference': ref, 'disturbance': dist,
                                            'controller': ctl, 'seed': seed}))
+                        if window:
+                            jobs[-1][1]['window_s'] = list(window)
     return jobs
 
 
@@ -216,7 +218,15 @@ def main(argv=None):
     ap.add_argument('--from-json', help='render the tables of records written before')
     ap.add_argument('--identify', action='store_true',
                     help="identify each row's robot, then track with the preset and its file")
+    ap.add_argument('--window', default=None, metavar='START,END',
+                    help='take the errors over [START, END) s instead of the last 10 s '
+                         '(the push starts at 10 s)')
     a = ap.parse_args(argv)
+    window = None
+    if a.window:
+        window = [float(x) for x in a.window.split(',')]
+        if len(window) != 2 or not 0.0 <= window[0] < window[1]:
+            ap.error(f'--window: want START,END in s with 0 <= START < END, got {a.window}')
     rows = [r for r in a.rows.split(',') if r]
     bad = [r for r in rows if r not in ROWS]
     if bad:
@@ -234,7 +244,7 @@ def main(argv=None):
             records = json.load(f)
         print(f'MuJoCo differential drive, {len(records)} runs from {a.from_json}')
     else:
-        jobs = plan(rows, a.seeds, ctls, refs)
+        jobs = plan(rows, a.seeds, ctls, refs, window)
         t0 = time.perf_counter()
         with ProcessPoolExecutor(max_workers=max(1, a.jobs)) as pool:
             records = list(pool.map(one, jobs, chunksize=2))
@@ -245,9 +255,17 @@ def main(argv=None):
     print()
     for row in rows:
         print(f'- {row}: {ROWS[row][2]}')
-    print()
+    windows = {tuple(r['window_s']) for r in records if r.get('window_s')}
+    print('\nworst (median) over the seeds of the max position error over '
+          + (', '.join(f'[{lo:g}, {hi:g}) s' for lo, hi in sorted(windows)) if windows
+             else 'the last 10 s') + ', mm\n')
     print(table(records, rows, ctls, refs))
     print()
+    if windows:  # the targets and the rows beyond the limits are the last 10 s's
+        if a.json:
+            with open(a.json, 'w') as f:
+                json.dump(records, f, indent=1)
+        return
     print(f'{ctls[0]} against the strongest of the other columns, worst of the seeds:')
     print(targets(records, rows, ctls, refs))
     beyond = zoo.markdown_progress(records)

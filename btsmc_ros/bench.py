@@ -228,13 +228,22 @@ def zoo_main(a, ap):
         rates = _parse_list(a.rates, float)
     if a.identify:
         return identify_main(a, sel, rates)
-    runs = zoo.plan(rates=rates, controllers=ctl, seeds=tuple(range(a.seeds)), **sel)
+    window = None
+    if a.window:
+        window = _parse_list(a.window, float)
+        if len(window) != 2 or not 0.0 <= window[0] < window[1]:
+            ap.error(f'--window: want START,END in s with 0 <= START < END, got {a.window}')
+    runs = zoo.plan(rates=rates, controllers=ctl, seeds=tuple(range(a.seeds)), window=window,
+                    **sel)
     t0 = time.perf_counter()
     records = _pool_map(zoo.run_one, runs, a.jobs)
     sys.stderr.write(f'done in {time.perf_counter() - t0:.1f} s on {machine()}\n')
     print(f'Robot zoo, {len(runs)} runs, measured on {machine()}.')
     print(zoo.markdown(records))
     print(zoo.markdown_quality(records))
+    if window is not None:
+        # The targets and the rows beyond the limits are defined on the last 10 s.
+        return _write_zoo_json(a, records, window)
     print('\n### Real-robot preset against the strongest baseline, "all" and stress rows\n')
     print('\n'.join(zoo.targets(records, effects=('all', *zoo.STRESS, *zoo.PLANT))))
     progress = zoo.markdown_progress(records)
@@ -246,10 +255,17 @@ def zoo_main(a, ap):
     if faults:
         print('\n### Under odometry faults: against the fault-free run and the baselines\n')
         print('\n'.join(faults))
+    return _write_zoo_json(a, records, window)
+
+
+def _write_zoo_json(a, records, window):
+    from . import zoo
     if a.json:
         doc = {'zoo': {'duration_s': zoo.DURATION, 'window_s': zoo.WINDOW,
                        'effects': zoo.EFFECT_TEXT, 'machine': machine()},
                'runs': [jsonable(r) for r in records]}
+        if window is not None:
+            doc['zoo']['window'] = list(window)
         with open(a.json, 'w') as fh:
             json.dump(doc, fh, indent=1)
     return 0
@@ -286,6 +302,9 @@ def main(argv=None):
     ap.add_argument('--seeds', type=int, default=1,
                     help='zoo: odometry-noise seeds per cell (worst and median reported)')
     ap.add_argument('--disturbances', default=None, help='zoo: disturbances, comma separated')
+    ap.add_argument('--window', default=None, metavar='START,END',
+                    help='zoo: take the errors over [START, END) s instead of the last 10 s '
+                         '(the push starts at 10 s)')
     ap.add_argument('--identify', action='store_true',
                     help="zoo: identify each robot from the identify node's excitation, "
                     'compare with its known delay and lags, and track with the file '

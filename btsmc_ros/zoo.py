@@ -245,8 +245,13 @@ def required_change(ref_over, dist_over):
 
 
 def plan(effects=None, rates=None, references=None, disturbances=None, controllers=None,
-         seeds=(0,)):
-    """Return the runs (dicts) of the zoo for the selection (None: everything)."""
+         seeds=(0,), window=None):
+    """
+    Return the runs (dicts) of the zoo for the selection (None: everything).
+
+    ``window`` (start, end) in s: the errors are taken over [start, end) instead of the
+    last ``WINDOW`` s (a push's onset at 10 s, say).
+    """
     runs = []
     grid = itertools.product(effects or EFFECTS, rates or RATES, references or REFERENCES,
                              disturbances or DISTURBANCES, controllers or CONTROLLERS,
@@ -255,6 +260,8 @@ def plan(effects=None, rates=None, references=None, disturbances=None, controlle
         runs.append({'name': f'{e}/{int(r)}Hz/{ref}/{d}/{c}/seed{seed}', 'effect': e,
                      'rate_hz': r, 'reference': ref, 'disturbance': d, 'controller': c,
                      'seed': int(seed)})
+        if window is not None:
+            runs[-1]['window_s'] = [float(window[0]), float(window[1])]
     return runs
 
 
@@ -336,6 +343,8 @@ def run_one(run, robot=None, overrides=None):
     rec['switching'] = p['switching.mode']
     rec['preset'] = ALL_CONTROLLERS[base][0]
     win = t >= DURATION - WINDOW
+    if run.get('window_s'):
+        win = (t >= run['window_s'][0]) & (t < run['window_s'][1])
     if res.diverged or not win.any():
         rec.update(max_error_m=None, rms_error_m=None, tv_v=None, tv_omega=None,
                    limited_share=None, diverged=True, diverged_at_s=float(t[-1]))
@@ -420,9 +429,12 @@ def markdown(records):
     seeds = max((a['seeds'] for a in by.values()), default=1)
     what = ('max (RMS) position error' if seeds == 1 else
             f'worst (median) over {seeds} seeds of the max position error')
+    windows = {tuple(r['window_s']) for r in records if r.get('window_s')}
+    over = (f'the last {WINDOW:g} s' if not windows else
+            ', '.join(f'[{a:g}, {b:g}) s' for a, b in sorted(windows)))
     out = []
     for rate in sorted({k[1] for k in by}):
-        out.append(f'\n### {int(rate)} Hz: {what} over the last {WINDOW:g} s, mm\n')
+        out.append(f'\n### {int(rate)} Hz: {what} over {over}, mm\n')
         out.append('| effect | reference | disturbance | ' + ' | '.join(cols) + ' |')
         out.append('|' + '---|' * (3 + len(cols)))
         for e, ref, d in itertools.product(ALL_EFFECTS, REFERENCES, DISTURBANCES):

@@ -62,3 +62,19 @@ def test_a_zoo_column_sets_the_law_s_parameters(capsys):
     with pytest.raises(SystemExit):
         bench.main(['--zoo', '--controllers', 'real_robot@control.k_q=2'])
     assert 'no parameter control.k_q' in capsys.readouterr().err
+
+
+def test_a_zoo_window_takes_the_errors_where_it_says(capsys):
+    from btsmc_ros import zoo
+    last = zoo.plan(effects=('all',), rates=(50.0,), references=('circle',),
+                    disturbances=('push',), controllers=('kanayama_i',))[0]
+    onset = zoo.plan(effects=('all',), rates=(50.0,), references=('circle',),
+                     disturbances=('push',), controllers=('kanayama_i',), window=(9.0, 17.0))[0]
+    assert onset['window_s'] == [9.0, 17.0] and 'window_s' not in last
+    a, b = zoo.run_one(last), zoo.run_one(onset)
+    # The push starts at 10 s: its transient is many times what is left over the last 10 s.
+    assert b['max_error_m'] > 5.0 * a['max_error_m']
+    assert 'over [9, 17) s, mm' in zoo.markdown([b]) and 'last 10 s' in zoo.markdown([a])
+    with pytest.raises(SystemExit):
+        bench.main(['--zoo', '--window', '17,9'])
+    assert '--window' in capsys.readouterr().err
