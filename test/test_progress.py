@@ -50,6 +50,10 @@ def test_the_wheels_net_of_the_load_decide_when_the_barrier_starts():
     assert pg.net_rate(line, lim, [-0.3, 0.0, 0.0]) == pytest.approx(0.15 / 0.2)
     assert pg.net_rate(line, lim, [0.0, 0.3, 0.0]) == pytest.approx(0.3354102 / 0.2)
     assert pg.net_rate(line, lim, [0.0, 0.5, 0.0]) == 0.0
+    turn = ReferenceSample(0.0, np.zeros(2), np.array([0.1, 0.0]), np.array([0.0, 0.2]))
+    # 2 rad/s asked, 1.35 allowed; a yaw load along the turn helps, against it takes.
+    assert pg.net_rate(turn, lim, [0.0, 0.0, 0.15]) == pytest.approx(1.5 / 2.0)
+    assert pg.net_rate(turn, lim, [0.0, 0.0, -0.15]) == pytest.approx(1.2 / 2.0)
     assert pg.tracking(0.04, able=True) == 1.0 and pg.tracking(0.04) == pytest.approx(0.5)
     assert pg.tracking(0.0675, able=True) == pytest.approx(0.65)  # as wide as before
     assert pg.tracking(0.085, able=True) == pytest.approx(0.3)

@@ -106,8 +106,8 @@ class Progress:
                 0.0, (math.sqrt(h * h - across * across) + along) / ref.speed)
         turn = ref.heading_rate
         if limits.omega_max > 0.0 and abs(turn) > 1e-9:
-            r = min(r, max(0.0, (self.headroom * limits.omega_max + math.copysign(f[2], turn))
-                           / abs(turn)))
+            help_turn = f[2] if turn > 0.0 else -f[2]  # the load's yaw rate along the turn
+            r = min(r, max(0.0, (self.headroom * limits.omega_max + help_turn) / abs(turn)))
         return r
 
     def tracking(self, error, able=False):
