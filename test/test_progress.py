@@ -129,6 +129,7 @@ def test_lagging_is_reported():
     from btsmc_ros.nodes.loop_report import diagnostic_values
     vals = diagnostic_values(loop)
     assert float(vals['progress_rate']) < 0.7 and vals['progress_slowed_by'] == 'limits'
+    assert vals['progress_can_catch_up'] == 'false'  # too fast a trajectory: it cannot
 
 
 def test_a_push_beyond_a_slow_servo_is_followed_late_on_the_curve():

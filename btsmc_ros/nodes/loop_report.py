@@ -53,7 +53,8 @@ def diagnostic_values(loop, q=None, out=None):
     if loop.progress is not None:
         pg = loop.progress
         vals.update(progress_rate=f'{pg.r:.3f}', progress_lag_s=f'{pg.lag:.2f}',
-                    progress_slowed_by=pg.why or 'nothing')
+                    progress_slowed_by=pg.why or 'nothing',
+                    progress_can_catch_up=str(pg.able).lower())
     if loop.model.fit is not None:
         vals.update(lag_v_s=f'{loop.model.lag[0]:.3f}', lag_omega_s=f'{loop.model.lag[1]:.3f}')
     if out is not None:
