@@ -224,9 +224,10 @@ def main(argv=None):
     a = ap.parse_args(argv)
     window = None
     if a.window:
-        window = [float(x) for x in a.window.split(',')]
-        if len(window) != 2 or not 0.0 <= window[0] < window[1]:
-            ap.error(f'--window: want START,END in s with 0 <= START < END, got {a.window}')
+        try:
+            window = zoo.parse_window(a.window)
+        except ValueError as exc:
+            ap.error(f'--window: {exc}')
     rows = [r for r in a.rows.split(',') if r]
     bad = [r for r in rows if r not in ROWS]
     if bad:
@@ -255,24 +256,19 @@ def main(argv=None):
     print()
     for row in rows:
         print(f'- {row}: {ROWS[row][2]}')
-    windows = {tuple(r['window_s']) for r in records if r.get('window_s')}
     print('\nworst (median) over the seeds of the max position error over '
-          + (', '.join(f'[{lo:g}, {hi:g}) s' for lo, hi in sorted(windows)) if windows
-             else 'the last 10 s') + ', mm\n')
+          f'{zoo.window_text(records)}, mm\n')
     print(table(records, rows, ctls, refs))
     print()
-    if windows:  # the targets and the rows beyond the limits are the last 10 s's
-        if a.json:
-            with open(a.json, 'w') as f:
-                json.dump(records, f, indent=1)
-        return
-    print(f'{ctls[0]} against the strongest of the other columns, worst of the seeds:')
-    print(targets(records, rows, ctls, refs))
-    beyond = zoo.markdown_progress(records)
-    if beyond:  # rows no law on the clock tracks: judged by the distance from the curve
-        print(beyond)
-        print()
-        print('\n'.join(zoo.progress_targets(records)))
+    # The targets and the rows beyond the limits are the last 10 s's.
+    if not any(r.get('window_s') for r in records):
+        print(f'{ctls[0]} against the strongest of the other columns, worst of the seeds:')
+        print(targets(records, rows, ctls, refs))
+        beyond = zoo.markdown_progress(records)
+        if beyond:  # rows no law on the clock tracks: judged by the distance from the curve
+            print(beyond)
+            print()
+            print('\n'.join(zoo.progress_targets(records)))
     if a.json:
         with open(a.json, 'w') as f:
             json.dump(records, f, indent=1)

@@ -230,9 +230,10 @@ def zoo_main(a, ap):
         return identify_main(a, sel, rates)
     window = None
     if a.window:
-        window = _parse_list(a.window, float)
-        if len(window) != 2 or not 0.0 <= window[0] < window[1]:
-            ap.error(f'--window: want START,END in s with 0 <= START < END, got {a.window}')
+        try:
+            window = zoo.parse_window(a.window)
+        except ValueError as exc:
+            ap.error(f'--window: {exc}')
     runs = zoo.plan(rates=rates, controllers=ctl, seeds=tuple(range(a.seeds)), window=window,
                     **sel)
     t0 = time.perf_counter()

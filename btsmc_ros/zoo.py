@@ -417,6 +417,25 @@ def _columns(names):
                                                         if c not in ALL_CONTROLLERS]
 
 
+def parse_window(text):
+    """Return [start, end] (s) from 'START,END'; ValueError unless 0 <= START < END."""
+    try:
+        window = [float(x) for x in text.split(',')]
+    except ValueError:
+        window = []
+    if len(window) != 2 or not 0.0 <= window[0] < window[1]:
+        raise ValueError(f'want START,END in s with 0 <= START < END, got {text}')
+    return window
+
+
+def window_text(records):
+    """Say over which window the records' errors were taken ('the last 10 s' by default)."""
+    windows = {tuple(r['window_s']) for r in records if r.get('window_s')}
+    if not windows:
+        return f'the last {WINDOW:g} s'
+    return ', '.join(f'[{a:g}, {b:g}) s' for a, b in sorted(windows))
+
+
 def markdown(records):
     """
     Render the zoo as Markdown: one table per rate.
@@ -429,9 +448,7 @@ def markdown(records):
     seeds = max((a['seeds'] for a in by.values()), default=1)
     what = ('max (RMS) position error' if seeds == 1 else
             f'worst (median) over {seeds} seeds of the max position error')
-    windows = {tuple(r['window_s']) for r in records if r.get('window_s')}
-    over = (f'the last {WINDOW:g} s' if not windows else
-            ', '.join(f'[{a:g}, {b:g}) s' for a, b in sorted(windows)))
+    over = window_text(records)
     out = []
     for rate in sorted({k[1] for k in by}):
         out.append(f'\n### {int(rate)} Hz: {what} over {over}, mm\n')

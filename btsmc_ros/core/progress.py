@@ -32,8 +32,6 @@ r) stays smooth. With all three at 1 the reference runs on the clock, as without
 
 import math
 
-import numpy as np
-
 
 class Progress:
     """
@@ -96,7 +94,7 @@ class Progress:
         r <= (sqrt(H^2 - f_across^2) + f_along) / |v_d| (0 where the load across the path
         alone takes more than H), and likewise for the turn rate. inf without limits.
         """
-        f = np.zeros(3) if f_hat is None else np.asarray(f_hat, dtype=float)
+        f = (0.0, 0.0, 0.0) if f_hat is None else f_hat
         r = math.inf
         if limits.v_max > 0.0 and ref.speed > 1e-9:
             h = self.headroom * limits.v_max
