@@ -46,6 +46,8 @@ ROWS = {
               "odometry faults of the zoo's all_lossy row"),
     'reset': ('all_reset', {'robot.servo_time_constant': 0.063},
               'odometry restarting at zero at 35 s'),
+    'fast': ('all_fast', {'robot.servo_time_constant': 0.063},
+             'v_max 0.25 m/s under references 1.75x as fast (circle 0.35 m/s)'),
 }
 PUSH = {'push.force': [0.0, 40.0, 0.0]}
 CONTROLLERS = ('real_robot', 'kanayama_i', 'kanayama')

@@ -354,7 +354,7 @@ def run_one(run, robot=None, overrides=None):
     span = max(tw[-1] - tw[0], 1e-9)
     if p['progress.enable'] or run['effect'] in FAST:
         rec.update(lag_s=float(t[-1] - res.ref_time[-1]),
-                   mean_rate=float(res.ref_rate[win].mean()))
+                   mean_rate=float(res.ref_rate[win].mean()), releases=res.releases)
     # The distance from the curve: what a row beyond the limits is judged by (issue 20's
     # rows: the robot leaves eps on the clock, or is followed late on purpose).
     if run['effect'] in FAST or e.max() > CONTOUR_FROM or rec.get('lag_s', 0.0) > 0.5:

@@ -42,6 +42,7 @@
       free: 0.3             # share of gain.eps below which lagging does not slow it
       keep_time: 1.0        # ... while the wheels can keep up and catch up (net of f_hat)
       r_min: 0.3            # rate when eps behind: never a standstill
+      release: 2.0          # s at r_min, carried 2 eps off the curve -> on the clock
       headroom: 0.9         # share of v_max, omega_max the reference may ask for
       r_max: 1.2            # to catch up
       catch_up: 0.5         # 1/s of rate per second behind

@@ -3,7 +3,7 @@
 from btsmc_ros import zoo
 from btsmc_ros.core.health import WARN
 from btsmc_ros.core.limits import Limits
-from btsmc_ros.core.progress import Progress
+from btsmc_ros.core.progress import curve_distance, Progress
 from btsmc_ros.core.references import ReferenceSample
 import numpy as np
 import pytest
@@ -69,6 +69,50 @@ def test_the_wheels_net_of_the_load_decide_when_the_barrier_starts():
     assert slowest([-0.3, 0.0, 0.0]) < 0.6  # a load that leaves too little: slowed
     off = Progress(eps=0.05, free=0.3, keep_time=0.0)  # the barrier from free eps always
     assert off.tracking(0.04, able=True) == pytest.approx(0.5)
+
+
+def test_curve_distance_is_the_distance_from_the_stretch_searched():
+    from btsmc_ros.core.references import LineReference
+    line = LineReference(start=(0.0, 0.0), heading=0.0, speed=0.2)  # x = 0.2 t
+    assert curve_distance(line, (0.5, 0.3), 5.0, 5.0, 0.01) == pytest.approx(0.3, abs=1e-5)
+    # Only [s - back, s] counts: a point beside x = 0.5 is 0.1 m from x <= 0.4.
+    assert curve_distance(line, (0.5, 0.0), 2.0, 1.0, 0.01) == pytest.approx(0.1, abs=1e-5)
+    assert curve_distance(line, (-0.4, 0.3), 1.0, 10.0, 0.01) == pytest.approx(0.5, abs=1e-5)
+
+
+def _held(pg, apart_at, seconds, behind=0.06, speed=0.2):
+    """Advance pg for ``seconds`` with the robot eps+ behind, apart_at(t) from it."""
+    t0 = 0.0 if pg.nominal is None else pg.nominal
+    for k in range(int(seconds / 0.02)):
+        t = t0 + 0.02 * (k + 1)
+        pg.advance(t, behind, _line(speed), LIM, None,
+                   apart_at(t) if pg.watching else None)
+    return pg
+
+
+def test_a_robot_carried_off_the_curve_releases_the_barrier():
+    # At r_min for 2 s and 2 eps off the curve, further than when the wait began.
+    pg = _held(Progress(eps=0.05, r_min=0.3, release=2.0), lambda t: (0.3, 0.1 + 0.02 * t),
+               1.5)
+    assert pg.r < 0.5 and not pg.released  # at r_min (times r_catch)
+    _held(pg, lambda t: (0.3, 0.1 + 0.02 * t), 1.5)
+    assert pg.released and pg.releases == 1 and pg.track == 1.0
+    _held(pg, lambda t: (0.3, 0.2), 1.0)
+    assert pg.r > 0.9  # on the clock (and catching up, the barrier let go)
+    _held(pg, lambda t: (0.03, 0.0), 0.1)  # back within eps of the point
+    assert not pg.released
+    _held(pg, lambda t: (0.03, 0.0), 2.0)
+    assert pg.r < 0.5  # waited for again
+
+
+@pytest.mark.parametrize('apart, release', [
+    (lambda t: (0.3, 0.04), 2.0),          # late, on the curve: waited for
+    (lambda t: (0.3, 0.15 - 0.01 * t), 2.0),  # off it but coming back
+    (lambda t: (0.3, 0.1 + 0.02 * t), 0.0),   # release off
+])
+def test_a_robot_on_its_way_is_waited_for(apart, release):
+    pg = _held(Progress(eps=0.05, r_min=0.3, release=release), apart, 10.0)
+    assert not pg.released and pg.releases == 0 and pg.r < 0.5
 
 
 def test_a_push_onset_the_robot_can_make_up_is_made_up_on_the_clock():
@@ -172,3 +216,27 @@ def test_rows_beyond_the_limits_are_judged_by_the_contour_error():
     table = zoo.markdown_progress(recs)
     assert '| all_servo250 | 50 | circle | push | 12.0 / 1900 / 0.0 |' in table
     assert '| all |' not in table
+
+
+def test_a_push_the_robot_cannot_beat_lets_the_reference_go_and_says_so():
+    # An ideal unicycle carried sideways at 0.3 m/s, more than its 0.25 m/s: a reference
+    # that waits for it would wait for ever.
+    from btsmc_ros.core.params import load_preset
+    from btsmc_ros.core.factory import make_tracking_loop
+    from btsmc_ros.nodes.loop_report import diagnostic_values
+    p = zoo.run_params({'effect': 'all_fast', 'rate_hz': 50.0, 'reference': 'circle',
+                        'disturbance': 'none', 'controller': 'real_robot'})
+    loop = make_tracking_loop(load_preset('recommended', p))
+    q, released_at = np.zeros(3), None
+    for k in range(1000):  # 20 s
+        st = loop.step(0.02 * k, q)
+        drift = np.array([0.0, 0.3, 0.0]) if k >= 100 else np.zeros(3)
+        q = q + 0.02 * (np.array([st.v * np.cos(q[2]), st.v * np.sin(q[2]), st.omega]) + drift)
+        if released_at is None and loop.progress.released:
+            released_at = 0.02 * k
+            level, message = loop.status()
+            assert level >= WARN and 'carried off the curve' in message
+            assert diagnostic_values(loop)['progress_released'] == 'true'
+    assert released_at is not None and released_at > 2.0 + 2.0
+    assert any('off the curve after 2 s of waiting' in m for _, m in loop.events)
+    assert loop.progress.releases >= 1

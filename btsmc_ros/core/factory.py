@@ -206,7 +206,8 @@ def make_progress(p):
         return None
     return Progress(p['gain.eps'], p['progress.free'], p['progress.headroom'],
                     p['progress.r_max'], p['progress.catch_up'], p['progress.rate'],
-                    p['progress.r_min'], p['progress.keep_time'])
+                    p['progress.r_min'], p['progress.keep_time'],
+                    p['progress.release'])
 
 
 def make_odometry_link(p, rng):

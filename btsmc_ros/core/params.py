@@ -184,6 +184,9 @@ SPECS = {p.name: p for p in [
        'and catch up (at or below progress.free: as when they cannot)', 0.0, 10.0),
     _p('progress.r_min', 'float', 'rate the barrier slows the reference to with the robot eps '
        'behind', 0.0, 1.0),
+    _p('progress.release', 'float', 's at r_min after which a robot carried off the curve '
+       '(2 gain.eps, and further than when the wait began) releases the barrier: on the '
+       'clock until it is back within gain.eps of the point (0 = never)', 0.0, 60.0),
     _p('progress.headroom', 'float', 'share of v_max and omega_max the reference may ask for',
        0.05, 1.0),
     _p('progress.r_max', 'float', 'largest rate of the reference time, to catch up', 1.0, 10.0),

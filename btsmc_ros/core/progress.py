@@ -28,9 +28,21 @@ clock (docs/method.md, section 6.5):
 
 r changes at most ``rate`` per second, so the reference's velocity feed-forward (scaled by
 r) stays smooth. With all three at 1 the reference runs on the clock, as without it.
+
+A reference that waits helps only a robot that comes. When the barrier has held the rate
+at ``r_min`` for ``release`` s and the robot is all the same further than 2 eps from the
+curve behind the waiting point, and further than when the wait began (a push the wheels
+cannot beat carries it off sideways), the barrier lets go (``released``): the
+reference runs on the clock, and catches up, until the robot is within eps of the point
+again. On a closed curve the clock brings the point back round to a robot that cannot go
+to it; a robot that stays on the curve, however late, is waited for.
 """
 
 import math
+
+# Share of eps off the curve that releases the barrier: at one eps a robot that holds the
+# curve at the edge of the band (a 250 ms servo under the push) would be let go.
+RELEASE_OFF = 2.0
 
 
 class Progress:
@@ -56,13 +68,17 @@ class Progress:
     keep_time : float
         Share of eps of along-track lag below which the reference is not slowed while the
         robot is ``able`` to keep up (0..; at or below ``free``: as when it is not).
+    release : float
+        Time at ``r_min`` (s) after which a robot 2 eps off the curve, and further than
+        when the wait began, releases the barrier (0: never).
 
     """
 
     def __init__(self, eps, free=0.3, headroom=0.9, r_max=1.2, catch_up=0.5, rate=2.0,
-                 r_min=0.3, keep_time=1.0):
+                 r_min=0.3, keep_time=1.0, release=0.0):
         self.eps, self.free, self.headroom = float(eps), float(free), float(headroom)
         self.r_min, self.keep_time = float(r_min), float(keep_time)
+        self.release = float(release)
         self.r_max, self.catch_up, self.rate = float(r_max), float(catch_up), float(rate)
         self.reset()
 
@@ -71,9 +87,20 @@ class Progress:
         self.s = 0.0      # the reference's time (s)
         self.r = 1.0      # its rate
         self.lag = 0.0    # nominal time minus s (s)
-        self.why = ''     # what slows it: 'limits', 'error', or '' (on time or catching up)
+        self.why = ''     # what slows it: 'limits', 'error', or '' (on time, catching up or
+        #                   released)
         self.able = False  # the wheels can keep up and catch up (the later barrier applies)
         self.nominal = None  # the clock's trajectory time at the last advance
+        self.released = False  # carried off the curve at r_min: on the clock until back
+        self.releases = 0      # how often
+        self.floor = None      # (clock time, m off the curve) when the barrier reached r_min
+        self.track = 1.0       # the barrier's last value
+
+    @property
+    def watching(self):
+        """Return True while :meth:`advance` needs ``apart`` (at r_min, or released)."""
+        return self.release > 0.0 and (self.released or self.floor is not None
+                                       or self.track <= self.r_min)
 
     def feasible(self, ref, limits):
         """Largest rate at which ReferenceSample ref keeps within the limits' headroom."""
@@ -120,13 +147,15 @@ class Progress:
         span = (1.0 - self.free) * self.eps
         return max(self.r_min, 1.0 - (1.0 - self.r_min) * (error - e0) / span)
 
-    def advance(self, nominal, error, ref, limits, f_hat=None):
+    def advance(self, nominal, error, ref, limits, f_hat=None, apart=None):
         """
         Advance the reference's time to the clock's ``nominal`` (s since the start); return it.
 
         ``error`` how far the robot is behind the reference along it (m, >= 0), ``ref`` the
         ReferenceSample at the current s (for its speed and turn rate), ``limits`` the
-        law's Limits, ``f_hat`` (3,) the disturbance estimate (world frame; None: none).
+        law's Limits, ``f_hat`` (3,) the disturbance estimate (world frame; None: none),
+        ``apart`` (m from the point, m from the curve behind it; None: not measured) while
+        :attr:`watching`.
         """
         # Never back: a late sample can follow a step coasted ahead of its stamp.
         tau = 0.0 if self.nominal is None else max(nominal - self.nominal, 0.0)
@@ -136,7 +165,9 @@ class Progress:
         # than the band covers at this speed (after that the curve comes first).
         self.able = self.net_rate(ref, limits, f_hat) >= self.r_max and (
             ref.speed <= 1e-9 or self.lag * ref.speed < self.eps)
-        track = self.tracking(error, self.able)
+        track = 1.0 if self.released else self.tracking(error, self.able)
+        self.track = track
+        self._watch_floor(track, apart)
         # Behind: faster; ahead (after catching up, r comes down at a bounded rate): slower.
         catch = min(self.r_max, max(0.0, 1.0 + self.catch_up * self.lag))
         target = min(feas, track * catch)
@@ -148,3 +179,39 @@ class Progress:
         self.s += self.r * tau
         self.lag = nominal - self.s
         return self.s
+
+    def _watch_floor(self, track, apart):
+        """Release the barrier: ``release`` s at r_min, 2 eps off the curve and further."""
+        if apart is None:
+            self.floor = None if track > self.r_min else self.floor
+            return
+        if self.released:
+            if apart[0] < self.eps:
+                self.released = False
+            return
+        if track > self.r_min:
+            self.floor = None
+            return
+        if self.floor is None:
+            self.floor = (self.nominal, apart[1])
+        elif (self.nominal - self.floor[0] >= self.release
+              and apart[1] > RELEASE_OFF * self.eps
+              and apart[1] > self.floor[1]):
+            self.released, self.floor = True, None
+            self.releases += 1
+
+
+def curve_distance(reference, q, s, back, spacing):
+    """
+    Return the distance (m) of position q from ``reference``'s curve over times [s - back, s].
+
+    Sampled every ``spacing`` s of the reference's own time (at most 400 samples, the
+    spacing widened to fit), from no earlier than time 0.
+    """
+    start = max(0.0, s - back)
+    n = max(2, min(400, int(math.ceil((s - start) / max(spacing, 1e-6))) + 1))
+    best = math.inf
+    for k in range(n):
+        p = reference.sample(start + (s - start) * k / (n - 1)).pos
+        best = min(best, math.hypot(q[0] - p[0], q[1] - p[1]))
+    return best

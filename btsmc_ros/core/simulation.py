@@ -48,6 +48,7 @@ class SimResult:
     ref_time: np.ndarray = None  # (N,) the reference's own time (progress control; else t)
     ref_rate: np.ndarray = None  # (N,) its rate (1 on the clock)
     settings: RunSettings = None
+    releases: int = 0  # times progress control let the reference go (progress.release)
 
     @property
     def errors(self):
@@ -208,7 +209,8 @@ def simulate(params, progress=None, robot=None):
                      heading[:m], f_all[:m], cols['f_hat'][:m], v_arr[:m], w_arr[:m],
                      cols['K'][:m], cols['phase'][:m], diverged, ctl.gain_caps,
                      ctl.barrier_exits, ctl.clips, dict(p), limited[:m], health[:m],
-                     ref_time[:m], ref_rate[:m], cfg)
+                     ref_time[:m], ref_rate[:m], cfg,
+                     0 if loop.progress is None else loop.progress.releases)
 
 
 def simulate_excitation(params, excitation, robot=None):

@@ -38,6 +38,7 @@ from .identification import travelled
 from .law import TrackingLaw
 from .odometry_watch import OdometryWatch
 from .pose_jump import Anchor, moved, RecentSpeeds
+from .progress import curve_distance
 from .references import ReferenceSample
 
 LATE = 'late sample dropped'
@@ -501,7 +502,20 @@ class TrackingLoop:
         sp = here.speed
         behind = 0.0 if sp < 1e-9 else -((q[0] - here.pos[0]) * here.vel[0]
                                          + (q[1] - here.pos[1]) * here.vel[1]) / sp
-        pg.advance(t - self.origin, max(behind, 0.0), here, self.ctl.limits, self.f_last)
+        apart = None
+        if pg.watching and sp > 1e-9:
+            # Off the curve behind the waiting point (the robot is behind it by 'behind'
+            # along it; twice that and a second more covers a curve that bends back).
+            gap = math.hypot(q[0] - here.pos[0], q[1] - here.pos[1])
+            back = 2.0 * gap / sp + 1.0
+            apart = (gap, curve_distance(self.ref, q, pg.s, back, 0.25 * pg.eps / sp))
+        releases = pg.releases
+        pg.advance(t - self.origin, max(behind, 0.0), here, self.ctl.limits, self.f_last,
+                   apart)
+        if pg.releases > releases:
+            self.events.append((WARN, f'{apart[1]:.2f} m off the curve after {pg.release:g} s '
+                                'of waiting (a disturbance beyond the limits?): the '
+                                'reference runs on the clock until the robot is back'))
         k = pg.r
 
         def scaled(s):
@@ -595,6 +609,9 @@ class TrackingLoop:
             gap = self._coast_message()
             return max(level, WARN), gap if level == OK else f'{message}; {gap}'
         pg = self.progress
+        if pg is not None and pg.released:
+            off = 'carried off the curve while the reference waited: on the clock until back'
+            return max(level, WARN), off if level == OK else f'{message}; {off}'
         if pg is not None and pg.lag > self.cfg.warn_lag and (
                 pg.why or pg.r < 1.0):
             why = {'limits': 'the trajectory asks for more than the limits',

@@ -54,7 +54,9 @@ def diagnostic_values(loop, q=None, out=None):
         pg = loop.progress
         vals.update(progress_rate=f'{pg.r:.3f}', progress_lag_s=f'{pg.lag:.2f}',
                     progress_slowed_by=pg.why or 'nothing',
-                    progress_can_catch_up=str(pg.able).lower())
+                    progress_can_catch_up=str(pg.able).lower(),
+                    progress_released=str(pg.released).lower(),
+                    progress_releases=str(pg.releases))
     if loop.model.fit is not None:
         vals.update(lag_v_s=f'{loop.model.lag[0]:.3f}', lag_omega_s=f'{loop.model.lag[1]:.3f}')
     if out is not None:
