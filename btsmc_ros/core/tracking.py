@@ -504,8 +504,9 @@ class TrackingLoop:
                                          + (q[1] - here.pos[1]) * here.vel[1]) / sp
         apart = None
         if pg.watching and sp > 1e-9:
-            # Off the curve behind the waiting point (the robot is behind it by 'behind'
-            # along it; twice that and a second more covers a curve that bends back).
+            # Off the curve behind the waiting point: searched as far back as the point
+            # takes to cover twice the robot's distance from it, and a second more (the
+            # curve may bend back towards the robot).
             gap = math.hypot(q[0] - here.pos[0], q[1] - here.pos[1])
             back = 2.0 * gap / sp + 1.0
             apart = (gap, curve_distance(self.ref, q, pg.s, back, 0.25 * pg.eps / sp))
