@@ -48,7 +48,14 @@ ROWS = {
               'odometry restarting at zero at 35 s'),
     'fast': ('all_fast', {'robot.servo_time_constant': 0.063},
              'v_max 0.25 m/s under references 1.75x as fast (circle 0.35 m/s)'),
+    'wheels': ('all_wheels', {'robot.servo_time_constant': 0.063},
+               'odometry from 4096-count wheel encoders (no pose noise), calibrated'),
+    'wheels130': ('all_wheels', {'robot.servo_time_constant': 0.132},
+                  "'wheels' with 132 ms P servos"),
 }
+# Wheel-encoder odometry is judged in its own section (docs/robustness.md "Odometry from
+# the wheels"): asked for by name, not in the default rows.
+DEFAULT_ROWS = tuple(r for r in ROWS if not r.startswith('wheels'))
 PUSH = {'push.force': [0.0, 40.0, 0.0]}
 CONTROLLERS = ('real_robot', 'kanayama_i', 'kanayama')
 REFERENCES = ('circle', 'lemniscate', 'path')
@@ -210,7 +217,7 @@ def targets(records, rows, controllers=CONTROLLERS, references=REFERENCES):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--seeds', type=int, default=3)
-    ap.add_argument('--rows', default=','.join(ROWS))
+    ap.add_argument('--rows', default=','.join(DEFAULT_ROWS))
     ap.add_argument('--jobs', type=int, default=os.cpu_count() or 1)
     ap.add_argument('--controllers', default=','.join(CONTROLLERS),
                     help='zoo columns, the first compared with the others; a column '
@@ -271,6 +278,10 @@ def main(argv=None):
             print(beyond)
             print()
             print('\n'.join(zoo.progress_targets(records)))
+        wheels = zoo.markdown_odometry(records)
+        if wheels:
+            print()
+            print(wheels)
     if a.json:
         with open(a.json, 'w') as f:
             json.dump(records, f, indent=1)

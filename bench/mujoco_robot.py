@@ -110,6 +110,8 @@ class MujocoDiffDrive:
         self.tyre_l = self.model.geom('tyre_l').id
         self.jl = self.model.joint('left').dofadr[0]
         self.jr = self.model.joint('right').dofadr[0]
+        self.pl = self.model.joint('left').qposadr[0]
+        self.pr = self.model.joint('right').qposadr[0]
         self.t = 0.0
         # Settle on the floor at rest.
         for _ in range(int(0.5 / dt)):
@@ -122,6 +124,11 @@ class MujocoDiffDrive:
         w, x, y, z = self.data.qpos[3:7]
         yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
         return np.array([self.data.qpos[0], self.data.qpos[1], yaw])
+
+    @property
+    def wheel_angles(self):
+        """Return the angles (rad) of the right and left wheel's hinges (encoders)."""
+        return float(self.data.qpos[self.pr]), float(self.data.qpos[self.pl])
 
     def step(self, t, u, dt):
         """Send command u = (v, omega) at time t (s), advance dt (s); return the pose."""

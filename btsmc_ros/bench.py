@@ -209,7 +209,8 @@ def zoo_main(a, ap):
         if val:
             sel[name] = _parse_list(val)
             for group, rows in (('stress', zoo.STRESS), ('faults', zoo.FAULTS),
-                                ('fast', zoo.FAST), ('plant', zoo.PLANT)):
+                                ('fast', zoo.FAST), ('plant', zoo.PLANT),
+                                ('wheels', zoo.WHEELS)):
                 if name == 'effects' and group in sel[name]:
                     sel[name] = tuple(x for x in sel[name] if x != group) + tuple(rows)
             bad = [x for x in sel[name] if x not in allowed]
@@ -256,6 +257,9 @@ def zoo_main(a, ap):
     if faults:
         print('\n### Under odometry faults: against the fault-free run and the baselines\n')
         print('\n'.join(faults))
+    wheels = zoo.markdown_odometry(records)
+    if wheels:
+        print('\n' + wheels)
     return _write_zoo_json(a, records, window)
 
 
@@ -298,7 +302,8 @@ def main(argv=None):
     ap.add_argument('--effects', default=None,
                     help='zoo: rows, comma separated; "stress" adds the harsher all_* rows, '
                     '"faults" the lossy-odometry rows, "fast" the rows faster than the robot, '
-                    '"plant" PI servos, friction, gripping tyres')
+                    '"plant" PI servos, friction, gripping tyres, "wheels" odometry from '
+                    'wheel encoders')
     ap.add_argument('--references', default=None, help='zoo: references, comma separated')
     ap.add_argument('--seeds', type=int, default=1,
                     help='zoo: odometry-noise seeds per cell (worst and median reported)')

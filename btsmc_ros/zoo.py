@@ -132,7 +132,29 @@ EFFECT_TEXT.update({
     'all_fast': "'all' with v_max 0.25 m/s under references 1.75x as fast (circle 0.35 m/s)",
     'all_fast_torque2': "'all_fast' with a 2 N m wheel torque limit (the push beyond it)",
 })
-ALL_EFFECTS = {**EFFECTS, **STRESS, **PLANT, **FAULTS, **FAST}
+# Odometry from the wheels, as diff_drive_controller publishes it (sim.odometry wheels,
+# 4096 counts per wheel revolution, no white noise): what the wheels do not turn for (the
+# zoo's tyres sliding under the push) does not show, and a calibration error drifts
+# (btsmc-bench --zoo --effects wheels).
+WHEEL_ODOMETRY = {'sim.odometry': 'wheels', 'sim.encoder_ticks': 4096,
+                  'sim.odom_noise_std': [0.0, 0.0, 0.0]}
+CALIBRATED = {'robot.radius_error': [0.0, 0.0], 'robot.track_error': 0.0}
+WHEELS = {
+    'all_wheels': {**ALL, **WHEEL_ODOMETRY, **CALIBRATED},
+    'all_wheels_servo150': {**ALL, **WHEEL_ODOMETRY, **CALIBRATED,
+                            'robot.servo_time_constant': 0.15},
+    'all_wheels_grip': {**ALL, **WHEEL_ODOMETRY, **CALIBRATED, **GRIP},
+    'all_wheels_calib': {**ALL, **WHEEL_ODOMETRY},
+}
+EFFECT_TEXT.update({
+    'all_wheels': "'all' with odometry from 4096-count wheel encoders instead of the pose "
+                  'and its noise, the wheels calibrated',
+    'all_wheels_servo150': "'all_wheels' with a 150 ms servo time constant",
+    'all_wheels_grip': "'all_wheels' with tyres that hold 155 N sideways before sliding",
+    'all_wheels_calib': "'all_wheels' with 'all's calibration error (radii +3 % / -1 %, "
+                        'track +3 %): the odometry drifts',
+})
+ALL_EFFECTS = {**EFFECTS, **STRESS, **PLANT, **FAULTS, **FAST, **WHEELS}
 REFERENCES = {
     'circle': {'reference.type': 'circle', 'reference.center': [0.0, 1.0],
                'reference.radius': 1.0, 'reference.phase': -math.pi / 2,
@@ -359,6 +381,10 @@ def run_one(run, robot=None, overrides=None):
     # rows: the robot leaves eps on the clock, or is followed late on purpose).
     if run['effect'] in FAST or e.max() > CONTOUR_FROM or rec.get('lag_s', 0.0) > 0.5:
         rec['contour_error_m'] = float(res.contour_error(win).max())
+    if p['sim.odometry'] == 'wheels':
+        # What the controller sees and can correct: the odometry against the reference.
+        rec['odom_error_m'] = float(np.hypot(res.q_meas[win, 0] - res.ref[win, 0],
+                                             res.q_meas[win, 1] - res.ref[win, 1]).max())
     rec.update(max_error_m=float(e.max()), rms_error_m=float(np.sqrt(np.mean(e * e))),
                tv_v=float(np.abs(np.diff(res.v[win])).sum() / span),
                tv_omega=float(np.abs(np.diff(res.omega[win])).sum() / span),
@@ -618,6 +644,36 @@ def markdown_progress(records):
         e, rate, ref, d = cell
         out.append(f'| {e} | {int(rate)} | {ref} | {d} | ' + ' | '.join(line) + ' |')
     return '\n'.join(out)
+
+
+def markdown_odometry(records):
+    """
+    Render the runs whose odometry came from the wheels: truth and odometry frame.
+
+    Each cell: the max position error of the true pose over the window, then of the
+    odometry (what the controller sees and can correct), mm, worst of the seeds. '' when
+    no record has ``odom_error_m``.
+    """
+    recs = [r for r in records if r.get('odom_error_m') is not None]
+    if not recs:
+        return ''
+    ctls = _columns(sorted({r['controller'] for r in recs}))
+    cells = {}
+    for r in recs:
+        key = (r['effect'], r['rate_hz'], r['reference'], r['disturbance'], r['controller'])
+        old = cells.get(key, (0.0, 0.0))
+        cells[key] = (max(old[0], r['max_error_m']), max(old[1], r['odom_error_m']))
+    lines = ['### Odometry from the wheels: against the true pose / in the odometry frame, '
+             'mm, worst of the seeds', '',
+             '| effect | rate | reference | disturbance | ' + ' | '.join(ctls) + ' |',
+             '|' + '---|' * (len(ctls) + 4)]
+    for e, rate, ref, d in sorted({k[:4] for k in cells}):
+        row = []
+        for c in ctls:
+            v = cells.get((e, rate, ref, d, c))
+            row.append('-' if v is None else f'{1e3 * v[0]:.1f} / {1e3 * v[1]:.1f}')
+        lines.append(f'| {e} | {rate:g} | {ref} | {d} | ' + ' | '.join(row) + ' |')
+    return '\n'.join(lines)
 
 
 def progress_targets(records, eps=0.05):

@@ -91,6 +91,9 @@
       initial_pose: [-2.0, 2.0, 0.0]
       max_step: 0.001
       odom_noise_std: [0.0, 0.0, 0.0]
+      odometry: pose        # pose (true pose + noise) | wheels (dead-reckoned, as
+                            # diff_drive_controller; needs robot.model diff_drive)
+      encoder_ticks: 0      # counts per wheel revolution for wheels (0 = exact)
       seed: 0
     robot:                  # the simulated robot (sim_robot, offline runs)
       model: unicycle       # unicycle | diff_drive

@@ -156,7 +156,8 @@ def make_run_settings(p):
     """Build a simulated run's settings (run_settings.RunSettings) from sim.* and the rest."""
     return RunSettings(
         rate=p['sim.rate'], duration=p['sim.duration'],
-        noise_std=tuple(p['sim.odom_noise_std']), seed=p['sim.seed'],
+        noise_std=tuple(p['sim.odom_noise_std']), odometry=p['sim.odometry'],
+        encoder_ticks=int(p['sim.encoder_ticks']), seed=p['sim.seed'],
         onset=p['disturbance.start'], eps=p['gain.eps'],
         path_errors=str(p['controller.type']).startswith('kanayama'))
 
@@ -354,3 +355,10 @@ def params_file(ident, base, source):
             '--params-file <this file>.']
     head += summary(ident) + [f'NOTE: {n}' for n in notes]
     return params_yaml(params, head), notes
+
+
+def make_odometer(p, robot):
+    """Return the simulated robot's odometry pose source (wheel_odometry.make_odometer)."""
+    from .wheel_odometry import make_odometer as odometer
+    return odometer(p['sim.odometry'], robot, p['robot.wheel_radius'], p['robot.track'],
+                    int(p['sim.encoder_ticks']))

@@ -251,6 +251,12 @@ SPECS = {p.name: p for p in [
     _p('sim.initial_pose', 'float[3]', 'initial pose [x (m), y (m), theta (rad)]', -1e6, 1e6),
     _p('sim.max_step', 'float', 'largest plant integration sub-step (s)', 1e-6, 1.0),
     _p('sim.odom_noise_std', 'float[3]', 'odometry noise std [m, m, rad]', 0.0, 1e3),
+    _p('sim.odometry', 'str', 'odometry pose: the true pose (pose, plus the noise: a '
+       'localisation) or dead-reckoned from the wheels with the nominal radius and track '
+       '(wheels, as diff_drive_controller: calibration error drifts, a slide does not '
+       'show)', choices=('pose', 'wheels'), default='pose'),
+    _p('sim.encoder_ticks', 'int', 'encoder counts per wheel revolution for wheels (0 = '
+       'exact angles)', 0, 10**7, default=0),
     _p('sim.seed', 'int', 'seed for odometry noise', 0, 2**31 - 1),
     # A lossy odometry link (faults.py), for sim_robot and the offline simulation.
     _p('faults.drop', 'float', 'probability that an odometry sample is lost', 0.0, 1.0,

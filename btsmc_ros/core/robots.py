@@ -169,6 +169,12 @@ class DiffDriveRobot:
         self.q = np.array(q0, dtype=float)
         self.v = self.omega = self.v_lat = 0.0
         self.u_acting = (0.0, 0.0)
+        self.phi = [0.0, 0.0]  # wheel angles turned, right and left (rad)
+
+    @property
+    def wheel_angles(self):
+        """Return the angles (rad) the right and left wheel have turned since the start."""
+        return tuple(self.phi)
 
     def _push_at(self, t):
         return self.push if self.push_start <= t < self.push_end else None
@@ -241,6 +247,8 @@ class DiffDriveRobot:
                     load = math.copysign(max(abs(load) - self.lateral_static, 0.0), load)
                 v_inf = load / self.c_lat
                 v_lat = v_inf + (v_lat - v_inf) * lat_decay
+            self.phi[0] += h * (v + 0.5 * bt * w) / r_r
+            self.phi[1] += h * (v - 0.5 * bt * w) / r_l
             f = fs[i]
             x += h * (v * c - v_lat * s + f[0])
             y += h * (v * s + v_lat * c + f[1])

@@ -110,7 +110,7 @@ class SimResult:
 
 
 def measured(q, rng, noise_std):
-    """Return the odometry of the true pose q: plus white noise (none drawn when zero)."""
+    """Return the odometry pose q plus white noise (none drawn when zero)."""
     if not np.any(noise_std > 0.0):
         return q
     qm = q + rng.normal(0.0, noise_std)
@@ -136,6 +136,7 @@ def simulate(params, progress=None, robot=None):
     n = int(round(cfg.duration * cfg.rate)) + 1
     robot = factory.make_robot(p) if robot is None else robot
     loop = factory.make_tracking_loop(p)
+    odometer = factory.make_odometer(p, robot)
     noise_std = np.asarray(cfg.noise_std, dtype=float)
     rng = np.random.default_rng(cfg.seed)
     ts = np.arange(n) * tau
@@ -157,7 +158,7 @@ def simulate(params, progress=None, robot=None):
     for k in range(n):
         t = ts[k]
         now = int(round(t * 1e9))
-        qm = measured(q, rng, noise_std)
+        qm = measured(odometer(), rng, noise_std)
         if link.active:
             link.send(now, qm)
             arrivals = link.deliver(now)
@@ -229,6 +230,7 @@ def simulate_excitation(params, excitation, robot=None):
     n = int(round((excitation.duration + 1.0) / tau)) + 1
     robot = factory.make_robot(params) if robot is None else robot
     limits = factory.make_limits(params)
+    odometer = factory.make_odometer(params, robot)
     noise_std = np.asarray(cfg.noise_std, dtype=float)
     rng = np.random.default_rng(cfg.seed)
     t_ns = np.round(np.arange(n) * tau * 1e9).astype(np.int64)
@@ -236,7 +238,7 @@ def simulate_excitation(params, excitation, robot=None):
     u = (0.0, 0.0)
     for k in range(n):
         t = k * tau
-        q_meas[k] = measured(robot.q, rng, noise_std)
+        q_meas[k] = measured(odometer(), rng, noise_std)
         v, w = excitation.command(t)
         v, w, _ = limits.apply(v, w, u[0], u[1], tau)
         u = (v, w)

@@ -3,7 +3,8 @@ sim_robot: the core's disturbed unicycle behind standard cmd_vel/odom topics.
 
 Subscribes cmd_vel (Twist, or TwistStamped with cmd_vel_stamped), integrates the plant at
 sim.max_step with the latest command held, and publishes odom (nav_msgs/Odometry, frame
-`odom`, child `base_link`, twist in `base_link`, REP-105; with sim.odom_noise_std), the
+`odom`, child `base_link`, twist in `base_link`, REP-105; the true pose or, with
+sim.odometry wheels, dead-reckoned from the wheels; plus sim.odom_noise_std), the
 noise-free `ground_truth` (same type) and the true `disturbance` at sim.rate.
 robot.model picks the paper's unicycle or the wheel-level differential drive
 (core/robots.py: servos, torque limit, calibration error, delay, push). ``faults.*``
@@ -54,6 +55,7 @@ class SimRobot(BtsmcNode):
               'lockstep.min_clock_subscribers', 'lockstep.start_timeout',
               'lockstep.settle_time', 'lockstep.wait_for_recorder', 'diagnostics_period',
               'frame_id', 'child_frame_id', 'cmd_vel_stamped', 'sim.odom_noise_std', 'sim.seed',
+              'sim.odometry', 'sim.encoder_ticks',
               'robot.model', 'robot.delay', 'robot.wheel_radius', 'robot.track',
               'robot.radius_error', 'robot.track_error', 'robot.mass', 'robot.inertia',
               'robot.servo_time_constant', 'robot.torque_max', 'robot.lateral_damping',
@@ -67,6 +69,10 @@ class SimRobot(BtsmcNode):
         self.period_ns = int(round(1e9 / p['sim.rate']))
         self.n_steps = int(round(p['sim.duration'] * 1e9 / self.period_ns))
         self.robot = factory.make_robot(p)
+        try:
+            self.odometer = factory.make_odometer(p, self.robot)
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from exc
         self.link = factory.make_odometry_link(p, np.random.default_rng([p['sim.seed'], 1]))
         if self.link.active and self.mode == 'lockstep':
             raise ParameterError('faults.* need clock.mode realtime or scaled (lockstep waits '
@@ -157,9 +163,9 @@ class SimRobot(BtsmcNode):
         return self.k * self.period_ns
 
     def _measured(self):
-        """Return the odometry pose of this step: the true pose plus noise, drawn once per step."""
+        """Return the odometry pose of this step (sim.odometry) plus noise, once per step."""
         if self._meas_k != self.k:
-            q = self.robot.q.copy()
+            q = self.odometer()
             if np.any(self.noise > 0.0):
                 q = q + self.rng.normal(0.0, self.noise)
                 q[2] = wrap(q[2])
