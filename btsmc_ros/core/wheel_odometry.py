@@ -50,7 +50,9 @@ class WheelOdometry:
             d_r, d_l = now[0] - self.last[0], now[1] - self.last[1]
             ds = 0.5 * self.r * (d_r + d_l)
             dth = self.r * (d_r - d_l) / self.b
-            mid = self.q[2] + 0.5 * dth  # second-order (midpoint) as diff_drive_controller
+            # Along the midpoint heading: diff_drive_controller's exact arc differs from
+            # it by ds dth^2 / 24, at most about 1e-7 m a 20 ms step at these limits.
+            mid = self.q[2] + 0.5 * dth
             self.q = np.array([self.q[0] + ds * math.cos(mid), self.q[1] + ds * math.sin(mid),
                                wrap(self.q[2] + dth)])
         self.last = now
