@@ -145,6 +145,7 @@ WHEELS = {
                             'robot.servo_time_constant': 0.15},
     'all_wheels_grip': {**ALL, **WHEEL_ODOMETRY, **CALIBRATED, **GRIP},
     'all_wheels_calib': {**ALL, **WHEEL_ODOMETRY},
+    'all_wheels_gyro': {**ALL, **WHEEL_ODOMETRY, 'sim.gyro_yaw': True},
 }
 EFFECT_TEXT.update({
     'all_wheels': "'all' with odometry from 4096-count wheel encoders instead of the pose "
@@ -153,6 +154,8 @@ EFFECT_TEXT.update({
     'all_wheels_grip': "'all_wheels' with tyres that hold 155 N sideways before sliding",
     'all_wheels_calib': "'all_wheels' with 'all's calibration error (radii +3 % / -1 %, "
                         'track +3 %): the odometry drifts',
+    'all_wheels_gyro': "'all_wheels_calib' with the heading from a gyro: the radii's "
+                       'scale error is left',
 })
 ALL_EFFECTS = {**EFFECTS, **STRESS, **PLANT, **FAULTS, **FAST, **WHEELS}
 REFERENCES = {

@@ -94,6 +94,7 @@
       odometry: pose        # pose (true pose + noise) | wheels (dead-reckoned, as
                             # diff_drive_controller; needs robot.model diff_drive)
       encoder_ticks: 0      # counts per wheel revolution for wheels (0 = exact)
+      gyro_yaw: false       # wheels: heading from a gyro (the true yaw) instead
       seed: 0
     robot:                  # the simulated robot (sim_robot, offline runs)
       model: unicycle       # unicycle | diff_drive

@@ -29,6 +29,15 @@ def test_encoder_counts_quantise_the_angles():
     assert odo.update(1.1 * tick, 1.1 * tick)[0] == pytest.approx(0.1 * tick)
 
 
+def test_a_gyro_gives_the_heading_change():
+    odo = WheelOdometry([0.0, 0.0, 0.0], wheel_radius=0.1, track=0.5)
+    odo.update(0.0, 0.0, yaw=3.0)
+    # The wheels say 0.75 rad, the gyro -0.1 (from 3.0 to 2.9): the gyro's is taken.
+    q = odo.update(3.75, 0.0, yaw=2.9)
+    assert q[2] == pytest.approx(-0.1)
+    assert q[:2] == pytest.approx([0.1875 * math.cos(-0.05), 0.1875 * math.sin(-0.05)])
+
+
 def test_a_robot_without_wheels_has_no_wheel_odometry():
     class Unicycle:
         q = np.zeros(3)
@@ -56,6 +65,10 @@ def test_what_the_wheels_see_and_what_they_do_not():
     # Miscalibrated wheels drift: every law alike, the odometry on the reference.
     drift = _run('all_wheels_calib', 'none', 'real_robot')
     assert drift['odom_error_m'] < 1e-3 and drift['max_error_m'] > 0.3
+    # The heading from a gyro: the track error no longer turns the pose, the radii's
+    # 1 % scale error is left (a few mm on the 1 m circle).
+    gyro = _run('all_wheels_gyro', 'none', 'real_robot')
+    assert gyro['max_error_m'] < 0.02
 
 
 def test_without_the_noise_floor_the_learned_load_shows():

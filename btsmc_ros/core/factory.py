@@ -361,4 +361,4 @@ def make_odometer(p, robot):
     """Return the simulated robot's odometry pose source (wheel_odometry.make_odometer)."""
     from .wheel_odometry import make_odometer as odometer
     return odometer(p['sim.odometry'], robot, p['robot.wheel_radius'], p['robot.track'],
-                    int(p['sim.encoder_ticks']))
+                    int(p['sim.encoder_ticks']), bool(p['sim.gyro_yaw']))

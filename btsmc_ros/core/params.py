@@ -257,6 +257,8 @@ SPECS = {p.name: p for p in [
        'show)', choices=('pose', 'wheels'), default='pose'),
     _p('sim.encoder_ticks', 'int', 'encoder counts per wheel revolution for wheels (0 = '
        'exact angles)', 0, 10**7, default=0),
+    _p('sim.gyro_yaw', 'bool', 'wheels: the heading change from a gyro (the true yaw, no '
+       'drift) instead of the wheels', default=False),
     _p('sim.seed', 'int', 'seed for odometry noise', 0, 2**31 - 1),
     # A lossy odometry link (faults.py), for sim_robot and the offline simulation.
     _p('faults.drop', 'float', 'probability that an odometry sample is lost', 0.0, 1.0,

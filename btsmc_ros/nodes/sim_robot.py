@@ -55,7 +55,7 @@ class SimRobot(BtsmcNode):
               'lockstep.min_clock_subscribers', 'lockstep.start_timeout',
               'lockstep.settle_time', 'lockstep.wait_for_recorder', 'diagnostics_period',
               'frame_id', 'child_frame_id', 'cmd_vel_stamped', 'sim.odom_noise_std', 'sim.seed',
-              'sim.odometry', 'sim.encoder_ticks',
+              'sim.odometry', 'sim.encoder_ticks', 'sim.gyro_yaw',
               'robot.model', 'robot.delay', 'robot.wheel_radius', 'robot.track',
               'robot.radius_error', 'robot.track_error', 'robot.mass', 'robot.inertia',
               'robot.servo_time_constant', 'robot.torque_max', 'robot.lateral_damping',
