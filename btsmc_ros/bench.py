@@ -158,7 +158,7 @@ def identify_main(a, sel, rates):
     push; prints both tables, writes JSON.
     """
     from . import zoo
-    effects = [e for e in sel.get('effects', zoo.IDENTIFY_ROBOTS) if e in zoo.IDENTIFY_ROBOTS]
+    effects = [e for e in sel.get('effects', zoo.IDENTIFY_ROBOTS) if e in zoo.IDENTIFIABLE]
     rates = rates or zoo.RATES
     jobs = [{'effect': e, 'rate_hz': r, 'seed': s, 'name': f'{e}/{int(r)}Hz/seed{s}'}
             for e in effects for r in rates for s in range(a.seeds)]

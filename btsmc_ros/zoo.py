@@ -714,6 +714,7 @@ def progress_targets(records, eps=0.05):
 
 # -- identification against the robots' known values -------------------------------------
 IDENTIFY_ROBOTS = tuple(EFFECTS) + tuple(STRESS) + tuple(PLANT)
+IDENTIFIABLE = IDENTIFY_ROBOTS + tuple(WHEELS)  # the wheel-odometry rows when asked for
 IDENTIFY_DURATION = 30.0  # s of excitation, as the identify node's default
 IDENTIFY_SEED = 100       # the excitations' noise seeds are not the tracking runs'
 IDENTIFY_REFERENCES = ('circle', 'lemniscate', 'path')  # the paper's curve is infeasible

@@ -80,3 +80,20 @@ def test_without_the_noise_floor_the_learned_load_shows():
     assert ours['max_error_m'] <= 0.5 * base['max_error_m']
     lines = zoo.markdown_odometry([ours, base])
     assert '| all_wheels_grip | 50 | circle | push |' in lines
+
+
+def test_the_command_path_is_identified_from_encoder_odometry():
+    # No white pose noise to fit through: the known delay and lags come back to the ms
+    # (docs/robustness.md "Odometry from the wheels"; with the 2 mm pose noise 24 / 46 /
+    # 22 ms for the same robot).
+    from btsmc_ros.core.excitation import Excitation
+    from btsmc_ros.core.identification import identify
+    from btsmc_ros.core.simulation import simulate_excitation
+    p = zoo.excitation_params('all_wheels', 50.0, 0)
+    ex = Excitation(zoo.IDENTIFY_DURATION, p['limits.v_max'], p['limits.omega_max'])
+    found = identify(simulate_excitation(p, ex))
+    assert found.delay == pytest.approx(0.020, abs=1e-3)
+    assert found.v.lag == pytest.approx(0.050, abs=2e-3)
+    omega_lag = 4 * 0.8 * 0.05 / (22.6 * 0.5 ** 2)  # 4 I T / (m b^2), 28 ms
+    assert found.omega.lag == pytest.approx(omega_lag, abs=2e-3)
+    assert not found.warnings
