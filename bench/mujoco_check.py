@@ -227,16 +227,11 @@ def main(argv=None):
     ap.add_argument('--from-json', help='render the tables of records written before')
     ap.add_argument('--identify', action='store_true',
                     help="identify each row's robot, then track with the preset and its file")
-    ap.add_argument('--window', default=None, metavar='START,END',
+    ap.add_argument('--window', default=None, metavar='START,END', type=zoo.window_arg,
                     help='take the errors over [START, END) s instead of the last 10 s '
                          '(the push starts at 10 s)')
     a = ap.parse_args(argv)
-    window = None
-    if a.window:
-        try:
-            window = zoo.parse_window(a.window)
-        except ValueError as exc:
-            ap.error(f'--window: {exc}')
+    window = a.window
     rows = [r for r in a.rows.split(',') if r]
     bad = [r for r in rows if r not in ROWS]
     if bad:

@@ -229,12 +229,7 @@ def zoo_main(a, ap):
         rates = _parse_list(a.rates, float)
     if a.identify:
         return identify_main(a, sel, rates)
-    window = None
-    if a.window:
-        try:
-            window = zoo.parse_window(a.window)
-        except ValueError as exc:
-            ap.error(f'--window: {exc}')
+    window = a.window
     runs = zoo.plan(rates=rates, controllers=ctl, seeds=tuple(range(a.seeds)), window=window,
                     **sel)
     t0 = time.perf_counter()
@@ -261,6 +256,12 @@ def zoo_main(a, ap):
     if wheels:
         print('\n' + wheels)
     return _write_zoo_json(a, records, window)
+
+
+def zoo_window(text):
+    """--window's type: zoo.window_arg, the zoo imported only when the option is given."""
+    from . import zoo
+    return zoo.window_arg(text)
 
 
 def _write_zoo_json(a, records, window):
@@ -308,7 +309,7 @@ def main(argv=None):
     ap.add_argument('--seeds', type=int, default=1,
                     help='zoo: odometry-noise seeds per cell (worst and median reported)')
     ap.add_argument('--disturbances', default=None, help='zoo: disturbances, comma separated')
-    ap.add_argument('--window', default=None, metavar='START,END',
+    ap.add_argument('--window', default=None, metavar='START,END', type=zoo_window,
                     help='zoo: take the errors over [START, END) s instead of the last 10 s '
                          '(the push starts at 10 s)')
     ap.add_argument('--identify', action='store_true',

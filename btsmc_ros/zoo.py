@@ -457,6 +457,15 @@ def parse_window(text):
     return window
 
 
+def window_arg(text):
+    """:func:`parse_window` as an argparse ``type`` (--window of btsmc-bench and mujoco_check)."""
+    import argparse
+    try:
+        return parse_window(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
+
+
 def window_text(records):
     """Say over which window the records' errors were taken ('the last 10 s' by default)."""
     windows = {tuple(r['window_s']) for r in records if r.get('window_s')}

@@ -156,8 +156,7 @@ def make_run_settings(p):
     """Build a simulated run's settings (run_settings.RunSettings) from sim.* and the rest."""
     return RunSettings(
         rate=p['sim.rate'], duration=p['sim.duration'],
-        noise_std=tuple(p['sim.odom_noise_std']), odometry=p['sim.odometry'],
-        encoder_ticks=int(p['sim.encoder_ticks']), seed=p['sim.seed'],
+        noise_std=tuple(p['sim.odom_noise_std']), seed=p['sim.seed'],
         onset=p['disturbance.start'], eps=p['gain.eps'],
         path_errors=str(p['controller.type']).startswith('kanayama'))
 

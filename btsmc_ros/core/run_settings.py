@@ -10,8 +10,6 @@ class RunSettings:
     rate: float             # Hz: odometry and control rate
     duration: float         # s
     noise_std: tuple        # (3,) odometry noise std, m, m, rad
-    odometry: str           # 'pose' (true pose + noise) or 'wheels' (dead reckoning)
-    encoder_ticks: int      # counts per wheel revolution for 'wheels' (0: exact)
     seed: int               # of the noise (the lossy link draws from [seed, 1])
     onset: float            # s: where the disturbance's metrics start
     eps: float              # m: the band the metrics count against

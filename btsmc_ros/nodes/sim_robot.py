@@ -41,8 +41,8 @@ from .common import BtsmcNode, CONTROL_QOS, LATCHED_QOS, PUBLISH_QOS, run, STEAD
 from .convert import cmd_vel_type, fill_pose, fill_rates, ns_to_stamp, set_stamp
 from .wire import subscribe
 from ..core import factory
-from ..core.model import wrap
 from ..core.params import group, ParameterError
+from ..core.simulation import measured
 
 
 class SimRobot(BtsmcNode):
@@ -165,11 +165,7 @@ class SimRobot(BtsmcNode):
     def _measured(self):
         """Return the odometry pose of this step (sim.odometry) plus noise, once per step."""
         if self._meas_k != self.k:
-            q = self.odometer()
-            if np.any(self.noise > 0.0):
-                q = q + self.rng.normal(0.0, self.noise)
-                q[2] = wrap(q[2])
-            self._meas_k, self._meas_q = self.k, q
+            self._meas_k, self._meas_q = self.k, measured(self.odometer(), self.rng, self.noise)
         return self._meas_q
 
     def _publish_step(self):
