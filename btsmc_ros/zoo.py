@@ -202,6 +202,8 @@ CONTROLLERS = {
 # (btsmc-bench --zoo --controllers real_robot,no_body_frame,...).
 ABLATIONS = {
     'no_body_frame': ('diff_drive_robot', {'observer.frame': 'world'}),
+    # The full learning rate always (the preset before observer.calm_gain).
+    'no_calm_gain': ('diff_drive_robot', {'observer.calm_gain': 1.0}),
     'no_split': ('diff_drive_robot', {'control.split': False}),
     'no_along_floor': ('diff_drive_robot', {'control.along_floor': 0.0}),
     'no_observer': ('diff_drive_robot', {'observer.type': 'none'}),

@@ -29,6 +29,8 @@
       K3: [0.05, 0.05, 0.05]
       k1: 1.0
       frame: body                # a wheel servo's speed loss is along the heading
+      calm_gain: 0.25            # a quarter of K2, K3 while the innovations look like
+                                 # noise: learning the noise moved the robot (docs/method.md)
     reference:
       source: internal           # no reference node: follow this trajectory
       type: circle               # from the robot's start pose (0, 0, 0) heading +x

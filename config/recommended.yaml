@@ -12,6 +12,7 @@
       K3: [1.0, 1.0, 1.0]
       k1: 1.0
       frame: world          # world (the paper) | body
+      calm_gain: 1.0        # share of K2, K3 while the innovations look like noise
     gain:
       law: barrier          # barrier | classic (ASMC baseline) | fixed
       adaptation_rate: 1000.0

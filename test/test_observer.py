@@ -85,3 +85,75 @@ def test_tlo_is_k3_zero_and_null_observer_is_zero():
     f = np.array([0.5, 0.5, 0.05])
     assert run_observer(tlo, f, u=(0.0, 0.0)) == pytest.approx(ratio * f, rel=1e-6)
     assert NullObserver().update([1, 2, 3], (1, 1), 0.01) == pytest.approx([0, 0, 0])
+
+
+PRESET_GAINS = ([3.0] * 3, [0.1] * 3, [0.05] * 3, 1.0)  # config/diff_drive_robot.yaml
+
+
+def noisy_rest(obs, f, load_from, samples=1500, sd=0.002, tau=0.02, seed=3):
+    """Feed a robot at rest (zero command) with f (m/s) acting from a sample on; noisy."""
+    rng = np.random.default_rng(seed)
+    q_true = np.zeros(3)
+    f_hats, shares, est = [], [], []
+    for k in range(samples):
+        if k >= load_from:
+            q_true = q_true + tau * np.asarray(f)
+        f_hats.append(obs.update(q_true + rng.normal(0.0, sd, 3), (0.0, 0.0), tau))
+        shares.append(obs.share.copy())
+        if obs.samples > 1:
+            est.append((obs.estimate(0.2, 1.0, unbiased=True) - q_true,
+                        obs.estimate(0.2, 1.0) - q_true))
+    return np.array(f_hats), np.array(shares), est
+
+
+def test_calm_gain_is_validated():
+    for bad in (0.0, -0.1, 1.5):
+        with pytest.raises(ValueError, match='calm_gain'):
+            LearningObserver(*PRESET_GAINS, calm_gain=bad)
+
+
+def test_calm_gain_learns_noise_slower_and_a_load_at_the_full_rate():
+    # Odometry noise alone: the learning rate sits near calm_gain, and f_hat's own noise
+    # (what it feeds into the command) is well below the full-rate observer's.
+    full, _, _ = noisy_rest(LearningObserver(*PRESET_GAINS), [0.0] * 3, load_from=10**9)
+    calm, share, _ = noisy_rest(LearningObserver(*PRESET_GAINS, calm_gain=0.25), [0.0] * 3,
+                                load_from=10**9)
+    assert share[200:, :2].mean() < 0.4  # 0.31 measured
+    assert calm[200:, :2].std() < 0.75 * full[200:, :2].std()  # 0.65 measured
+    # A 0.05 m/s drift from sample 500: the rate goes to the full one within 10 samples
+    # (0.2 s) and f_hat has it within 5 % after 4 s, as the full-rate observer does.
+    f = [0.05, -0.05, 0.0]
+    full, _, _ = noisy_rest(LearningObserver(*PRESET_GAINS), f, load_from=500)
+    calm, share, _ = noisy_rest(LearningObserver(*PRESET_GAINS, calm_gain=0.25), f,
+                                load_from=500)
+    assert share[505:515, :2].max() == pytest.approx(1.0)
+    for got in (full, calm):
+        assert got[700:, :2].mean(axis=0) == pytest.approx(f[:2], rel=0.05)
+    late = np.abs(calm[500:700, :2] - f[:2]).mean()
+    assert late < 1.3 * np.abs(full[500:700, :2] - f[:2]).mean()
+
+
+def test_unbiased_estimate_filters_the_noise_not_the_lag():
+    # While the observer learns a drift its prediction lags: the plain estimate carries 0.8
+    # of that lag, the unbiased one takes the innovation's recent mean off it (that mean
+    # lags too, so later it overshoots a little). Both halve the 2 mm odometry noise or better.
+    _, _, est = noisy_rest(LearningObserver(*PRESET_GAINS, calm_gain=0.25), [0.1, 0.0, 0.0],
+                           load_from=500)
+    unbiased = np.abs([e[0][0] for e in est])
+    plain = np.abs([e[1][0] for e in est])
+    assert unbiased[520:560].mean() < 0.6 * plain[520:560].mean()  # 0.4-1.2 s after onset
+    assert unbiased[499:700].max() < 0.75 * plain[499:700].max()  # the transient's peak
+    for filtered in (unbiased, plain):
+        assert filtered[100:490].std() < 0.001 and filtered[800:].max() < 0.003
+
+
+def test_urgent_learns_at_the_full_rate():
+    # The loop sets urgent while the robot is more than half the band off: not noise.
+    obs = LearningObserver(*PRESET_GAINS, calm_gain=0.25)
+    rng = np.random.default_rng(0)
+    for k in range(300):
+        obs.urgent = k >= 200
+        obs.update(rng.normal(0.0, 0.002, 3), (0.0, 0.0), 0.02)
+        if k == 199:
+            assert obs.share[:2].min() < 1.0
+    assert obs.share == pytest.approx(np.ones(3))

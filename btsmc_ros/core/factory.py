@@ -36,7 +36,7 @@ def make_observer(p):
         return NullObserver()
     k3 = [0.0, 0.0, 0.0] if kind == 'tlo' else p['observer.K3']
     return LearningObserver(p['observer.L'], p['observer.K2'], k3, p['observer.k1'],
-                            p['observer.frame'])
+                            p['observer.frame'], p['observer.calm_gain'])
 
 
 def make_command_model(p):
@@ -117,7 +117,7 @@ def make_loop_settings(p):
     """Build the tracking loop's own settings (tracking.LoopSettings) from parameters."""
     return LoopSettings(
         expected_rate=p['expected_rate'], observer_max_tau=p['observer.max_tau'],
-        use_estimate=p['control.state'] == 'estimate', blend=p['control.blend'],
+        state=p['control.state'], blend=p['control.blend'],
         heading_blend=p['control.heading_blend'], jump_action=p['odom_jump.action'],
         eps=p['gain.eps'], warn_lag=p['progress.warn_lag'], coast=p['odom_gap.coast'])
 

@@ -37,6 +37,13 @@ def steady_state_ratio(L, K2, K3, k1):
 
 FRAMES = ('world', 'body')
 E_MEAN_SHARE = 0.03  # per sample: the innovation's running mean over about 30 samples
+# Load evidence (LearningObserver's calm_gain): the innovation's mean over about 10
+# samples against its noise, in standard deviations of that mean. Below LOAD_Z0 the
+# innovations look white (the learning rate drops to calm_gain), above LOAD_Z1 a load
+# is being missed (the full rate); 10 samples see a push's onset within 0.2 s at 50 Hz.
+LOAD_SHARE = 0.1
+NOISE_SHARE = 0.01  # the noise variance from sample-to-sample differences, over 2 s
+LOAD_Z0, LOAD_Z1 = 1.0, 2.5
 
 
 def to_body(v, theta):
@@ -60,10 +67,14 @@ class LearningObserver:
     m/s, rad/s (world frame).
     """
 
-    def __init__(self, L, K2, K3, k1, frame='world'):
+    def __init__(self, L, K2, K3, k1, frame='world', calm_gain=1.0):
         if frame not in FRAMES:
             raise ValueError(f'frame must be one of {FRAMES}, got {frame!r}')
+        if not 0.0 < calm_gain <= 1.0:
+            raise ValueError(f'calm_gain must be in (0, 1], got {calm_gain!r}')
         self.frame = frame
+        self.calm_gain = float(calm_gain)
+        self.urgent = False  # set by the loop: the robot is well off, learn at the full rate
         self.L = np.broadcast_to(np.asarray(L, dtype=float), (3,)).copy()
         self.K2 = np.broadcast_to(np.asarray(K2, dtype=float), (3,)).copy()
         self.K3 = np.broadcast_to(np.asarray(K3, dtype=float), (3,)).copy()
@@ -88,6 +99,10 @@ class LearningObserver:
         self.e = np.zeros(3)
         self.e_mean = np.zeros(3)
         self.samples = 0
+        self.e_load = np.zeros(3)     # innovation mean over ~10 samples, learning frame
+        self.e_last = None            # last innovation in the learning frame
+        self.noise_var = None         # its noise variance per channel
+        self.share = np.ones(3)       # learning rate in use / the full one, per channel
 
     def update(self, q, u_prev, tau):
         """
@@ -121,16 +136,44 @@ class LearningObserver:
         self.e[2] = wrap(self.e[2])
         self.e_mean += E_MEAN_SHARE * (self.e - self.e_mean)
         if self.frame == 'world':
-            self.f_hat = self.k1 * self.f_hat + self.K2 * self.e + self.K3 * e_prev
+            k = self._learning_share(self.e)
+            self.f_hat = self.k1 * self.f_hat + k * (self.K2 * self.e + self.K3 * e_prev)
         else:
             # Learn in the robot's frame: a speed lost along the heading stays along the
             # heading when the robot turns, instead of leaking into a sideways estimate.
             e_b, e_prev_b = to_body(self.e, q[2]), to_body(e_prev, th)
-            self.f_body = self.k1 * self.f_body + self.K2 * e_b + self.K3 * e_prev_b
+            k = self._learning_share(e_b)
+            self.f_body = self.k1 * self.f_body + k * (self.K2 * e_b + self.K3 * e_prev_b)
             self.f_hat = to_world(self.f_body, q[2])
         self.q_prev = q.copy()
         self.samples += 1
         return self.f_hat.copy()
+
+    def _learning_share(self, e):
+        """
+        Return the share of the full learning rate for this sample, shape (3,).
+
+        calm_gain while the innovations e (learning frame) look like noise, 1 while their
+        recent mean stands out of it: learning the noise moves the robot as much as the
+        law's own feedback does, and a slower rate halves that but learns a load late.
+        While ``urgent`` the full rate is used and the statistics are held.
+        """
+        if self.calm_gain >= 1.0 or self.urgent:
+            self.share = np.ones(3)
+            return self.share
+        if self.e_last is None:
+            self.e_last = e.copy()
+            return self.share
+        d2 = 0.5 * (e - self.e_last) ** 2  # white noise: the variance; a slow load: ~0
+        self.e_last = e.copy()
+        self.noise_var = d2 if self.noise_var is None else \
+            self.noise_var + NOISE_SHARE * (d2 - self.noise_var)
+        self.e_load += LOAD_SHARE * (e - self.e_load)
+        sd = np.sqrt(np.maximum(self.noise_var, 1e-18) * LOAD_SHARE / (2.0 - LOAD_SHARE))
+        z = np.abs(self.e_load) / sd
+        up = np.clip((z - LOAD_Z0) / (LOAD_Z1 - LOAD_Z0), 0.0, 1.0)
+        self.share = self.calm_gain + (1.0 - self.calm_gain) * up
+        return self.share
 
     def predict(self, u_prev, tau):
         """
@@ -168,7 +211,7 @@ class LearningObserver:
             q_hat[2] = wrap(q_hat[2])
         return q_hat
 
-    def estimate(self, blend=0.0, heading_blend=1.0):
+    def estimate(self, blend=0.0, heading_blend=1.0, unbiased=False):
         """
         Return the filtered pose q_hat_k + (blend, blend, heading_blend) e_k; shape (3,).
 
@@ -177,9 +220,16 @@ class LearningObserver:
         noise filtered by L tau). Heading noise goes into omega through the stiff heading
         loop, so a heading share of about 0.2 halves the command's total variation; at 0
         the heading would lag by the observer's time constant.
+
+        ``unbiased``: the prediction corrected by the innovation's recent mean first,
+        q_k - (1 - share) (e_k - e_mean): only the sample-to-sample part of the innovation
+        (the noise) is filtered out, not the lag a load the observer is still learning
+        gives its prediction.
         """
         share = np.array([blend, blend, heading_blend])
         q = self.q_hat + share * self.e
+        if unbiased:
+            q = q + (1.0 - share) * self.e_mean
         q[2] = wrap(q[2])
         return q
 
@@ -188,6 +238,7 @@ class NullObserver:
     """No observer: f_hat = 0 (the 'no observer' baseline)."""
 
     samples = 0
+    urgent = False
 
     def reset(self):
         """Nothing to forget."""

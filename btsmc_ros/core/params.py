@@ -108,6 +108,8 @@ SPECS = {p.name: p for p in [
     _p('observer.k1', 'float', 'learning forgetting factor k1 (1 removes the bias)', 0.0, 1.0),
     _p('observer.frame', 'str', 'frame f is learned in: world (the paper) or body (a speed '
        'lost along the heading stays there when the robot turns)', choices=('world', 'body')),
+    _p('observer.calm_gain', 'float', 'share of K2, K3 used while the innovations look like '
+       'noise (1: always the full rate)', POS, 1.0),
     # Adaptive barrier gain (docs/method.md, section 3).
     _p('gain.law', 'str', 'barrier (proposed), classic adaptive SMC (ASMC baseline) or '
        'fixed (K = K_a0, no adaptation)', choices=('barrier', 'classic', 'fixed')),
@@ -131,12 +133,13 @@ SPECS = {p.name: p for p in [
     _p('control.theta_d', 'str', 'desired heading from the full (u1, u2) with v = hypot '
        '(the paper) or from the smooth part with a signed v along the heading',
        choices=('full', 'smooth')),
-    _p('control.state', 'str', 'pose the law acts on: the measured odometry, or the '
-       "learning observer's estimate (odometry noise filtered)",
-       choices=('measured', 'estimate')),
-    _p('control.blend', 'float', 'estimate: share of the measurement in the pose '
+    _p('control.state', 'str', 'pose the law acts on: the measured odometry, the '
+       "learning observer's estimate (odometry noise filtered), or the measurement with "
+       "only the noise part of the observer's innovation filtered (filtered)",
+       choices=('measured', 'estimate', 'filtered')),
+    _p('control.blend', 'float', 'estimate, filtered: share of the measurement in the pose '
        '(q_hat + blend (q - q_hat)); 1 = measured', 0.0, 1.0),
-    _p('control.heading_blend', 'float', 'estimate: share of the measurement in the '
+    _p('control.heading_blend', 'float', 'estimate, filtered: share of the measurement in the '
        'heading; 1 = measured, smaller filters heading noise out of omega', 0.0, 1.0),
     _p('control.split', 'bool', "smooth form: only f_hat's sideways part turns the "
        'desired heading; its part along the heading goes into v alone'),

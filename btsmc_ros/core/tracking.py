@@ -72,7 +72,7 @@ class LoopSettings:
 
     expected_rate: float  # Hz: tau of the first sample
     observer_max_tau: float  # s: a longer interval restarts the pose estimate
-    use_estimate: bool  # the law on the observer's estimate, not the pose
+    state: str  # measured | estimate | filtered: the pose the law acts on
     blend: float  # ... how much of it, position
     heading_blend: float  # ... and heading
     jump_action: str  # reanchor | stop
@@ -138,7 +138,6 @@ class TrackingLoop:
         self.origin = None
         self.last_t = None
         self._forget_coast()
-        self.use_estimate = self.cfg.use_estimate
         # Constant for the loop's life: the cap health compares each gain with.
         self.gain_cap = min((g.K_max for g in self.ctl.gains), default=math.inf)
         self.events = []  # (health level, text) to log, since the caller last looked
@@ -348,8 +347,8 @@ class TrackingLoop:
                 return Step(*turn, ALIGNING, None, f_hat, self.ref.sample(0.0))
         horizon = self.model.delay
         q_ctl = q
-        if self.use_estimate and self.obs.samples > 1:
-            q_ctl = self.obs.estimate(cfg.blend, cfg.heading_blend)
+        if cfg.state != 'measured' and self.obs.samples > 1:
+            q_ctl = self.obs.estimate(cfg.blend, cfg.heading_blend, cfg.state == 'filtered')
         q_pred = self.model.predict(q_ctl, f_hat)
         if ref is None:
             r, now = self._reference(t, q, tau, horizon)
@@ -392,6 +391,8 @@ class TrackingLoop:
         self.model.send((out.v, out.omega))
         self.counts['steps'] += 1
         self.health.update(t, out.s, out.held_back, out.K, self.gain_cap)
+        # A robot half the band off is not at the noise floor: learn at the full rate.
+        self.obs.urgent = math.hypot(out.s[0], out.s[1]) > 0.5 * cfg.eps
         return Step(out.v, out.omega, 'ok', out, f_hat, r, now)
 
     def _law_tau(self, t, tau, coasted):
