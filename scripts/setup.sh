@@ -19,8 +19,14 @@ stamp_of() {
     -o -path 'resource/*' \) | sort | xargs sha256sum) | sha256sum | cut -d' ' -f1
 }
 want="$(stamp_of)"
-if [ -x "$venv/bin/python" ] && [ "$(cat "$venv/.btsmc_stamp" 2>/dev/null)" = "$want" ]; then
-  exit 0
+ready() { [ -x "$venv/bin/python" ] && [ "$(cat "$venv/.btsmc_stamp" 2>/dev/null)" = "$want" ]; }
+ready && exit 0
+# Two scripts started at once on a stale venv (the tests start node sets side by side)
+# would build the wheel in the same build/ directory: the second waits for the first.
+if command -v flock >/dev/null; then
+  exec 9>"$root/.setup.lock"
+  flock 9
+  ready && exit 0
 fi
 
 echo "setup: preparing $venv" >&2
