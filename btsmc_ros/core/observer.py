@@ -99,9 +99,9 @@ class LearningObserver:
         self.e = np.zeros(3)
         self.e_mean = np.zeros(3)
         self.samples = 0
-        self.e_load = np.zeros(3)     # innovation mean over ~10 samples, learning frame
-        self.e_last = None            # last innovation in the learning frame
-        self.noise_var = None         # its noise variance per channel
+        self.e_load = [0.0, 0.0, 0.0]  # innovation mean over ~10 samples, learning frame
+        self.e_last = None             # last innovation in the learning frame
+        self.noise_var = None          # its noise variance per channel
         self.share = np.ones(3)       # learning rate in use / the full one, per channel
 
     def update(self, q, u_prev, tau):
@@ -161,18 +161,25 @@ class LearningObserver:
         if self.calm_gain >= 1.0 or self.urgent:
             self.share = np.ones(3)
             return self.share
+        # Per channel in plain floats: three numbers a sample, numpy's overhead would
+        # double the observer's cost.
+        e = [float(x) for x in e]
         if self.e_last is None:
-            self.e_last = e.copy()
+            self.e_last = e
             return self.share
-        d2 = 0.5 * (e - self.e_last) ** 2  # white noise: the variance; a slow load: ~0
-        self.e_last = e.copy()
-        self.noise_var = d2 if self.noise_var is None else \
-            self.noise_var + NOISE_SHARE * (d2 - self.noise_var)
-        self.e_load += LOAD_SHARE * (e - self.e_load)
-        sd = np.sqrt(np.maximum(self.noise_var, 1e-18) * LOAD_SHARE / (2.0 - LOAD_SHARE))
-        z = np.abs(self.e_load) / sd
-        up = np.clip((z - LOAD_Z0) / (LOAD_Z1 - LOAD_Z0), 0.0, 1.0)
-        self.share = self.calm_gain + (1.0 - self.calm_gain) * up
+        share, var_new = [], []
+        for i in range(3):
+            d = e[i] - self.e_last[i]
+            d2 = 0.5 * d * d  # white noise: the variance; a slow load: ~0
+            var = d2 if self.noise_var is None else \
+                self.noise_var[i] + NOISE_SHARE * (d2 - self.noise_var[i])
+            var_new.append(var)
+            self.e_load[i] += LOAD_SHARE * (e[i] - self.e_load[i])
+            sd = math.sqrt(max(var, 1e-18) * LOAD_SHARE / (2.0 - LOAD_SHARE))
+            up = min(max((abs(self.e_load[i]) / sd - LOAD_Z0) / (LOAD_Z1 - LOAD_Z0), 0.0), 1.0)
+            share.append(self.calm_gain + (1.0 - self.calm_gain) * up)
+        self.noise_var, self.e_last = var_new, e
+        self.share = np.array(share)
         return self.share
 
     def predict(self, u_prev, tau):
