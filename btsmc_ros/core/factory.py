@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from . import disturbances, references
+from . import disturbances, references, wheel_odometry
 from . import reference_spec as reference_spec_module
 from .actuation import CommandModel
 from .barrier_gain import AdaptiveBarrierGain, ClassicAdaptiveGain, FixedGain
@@ -358,6 +358,6 @@ def params_file(ident, base, source):
 
 def make_odometer(p, robot):
     """Return the simulated robot's odometry pose source (wheel_odometry.make_odometer)."""
-    from .wheel_odometry import make_odometer as odometer
-    return odometer(p['sim.odometry'], robot, p['robot.wheel_radius'], p['robot.track'],
-                    int(p['sim.encoder_ticks']), bool(p['sim.gyro_yaw']))
+    return wheel_odometry.make_odometer(
+        p['sim.odometry'], robot, p['robot.wheel_radius'], p['robot.track'],
+        int(p['sim.encoder_ticks']), bool(p['sim.gyro_yaw']))

@@ -44,6 +44,8 @@ E_MEAN_SHARE = 0.03  # per sample: the innovation's running mean over about 30 s
 LOAD_SHARE = 0.1
 NOISE_SHARE = 0.01  # the noise variance from sample-to-sample differences, over 2 s
 LOAD_Z0, LOAD_Z1 = 1.0, 2.5
+FULL_RATE = np.ones(3)
+FULL_RATE.setflags(write=False)  # shared by every observer: the share while learning fully
 
 
 def to_body(v, theta):
@@ -102,7 +104,7 @@ class LearningObserver:
         self.e_load = [0.0, 0.0, 0.0]  # innovation mean over ~10 samples, learning frame
         self.e_last = None             # last innovation in the learning frame
         self.noise_var = None          # its noise variance per channel
-        self.share = np.ones(3)       # learning rate in use / the full one, per channel
+        self.share = FULL_RATE  # learning rate in use / the full one, per channel
 
     def update(self, q, u_prev, tau):
         """
@@ -159,7 +161,7 @@ class LearningObserver:
         While ``urgent`` the full rate is used and the statistics are held.
         """
         if self.calm_gain >= 1.0 or self.urgent:
-            self.share = np.ones(3)
+            self.share = FULL_RATE
             return self.share
         # Per channel in plain floats: three numbers a sample, numpy's overhead would
         # double the observer's cost.
