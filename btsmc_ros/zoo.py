@@ -190,20 +190,29 @@ CONTROLLERS = {
     'asmc': ('diff_drive_robot', {'gain.law': 'classic'}),
     'fixed_gain': ('diff_drive_robot', {'gain.law': 'fixed', 'gain.K_a0': 1.0}),
     'kanayama': ('diff_drive_robot', {'controller.type': 'kanayama', 'control.state': 'measured',
-                                      'progress.enable': False}),
+                                      'progress.enable': False, 'compensation.predict': 'pose'}),
     # The strong simple baseline: Kanayama gain-scheduled for 2.5 rad/s with integral action
-    # on the position (anti-windup), on the raw odometry (btsmc_ros/core/baselines.py).
+    # on the position (anti-windup), on the raw odometry (btsmc_ros/core/baselines.py). The
+    # baselines act on the whole pose predicted over the delay, whatever it is: better for
+    # them than the feedforward form (docs/method.md 6.8).
     'kanayama_i': ('diff_drive_robot', {'controller.type': 'kanayama_i',
-                                        'control.state': 'measured', 'progress.enable': False}),
+                                        'control.state': 'measured', 'progress.enable': False,
+                                        'compensation.predict': 'pose'}),
     'kanayama_ff': ('diff_drive_robot', {'controller.type': 'kanayama_ff',
-                                         'control.state': 'measured', 'progress.enable': False}),
+                                         'control.state': 'measured', 'progress.enable': False,
+                                         'compensation.predict': 'pose'}),
 }
 # What each part of the real-robot law contributes: the preset with one part taken out
 # (btsmc-bench --zoo --controllers real_robot,no_body_frame,...).
 ABLATIONS = {
     'no_body_frame': ('diff_drive_robot', {'observer.frame': 'world'}),
-    # The full learning rate always (the preset before observer.calm_gain).
+    # The full learning rate always (observer.calm_gain off).
     'no_calm_gain': ('diff_drive_robot', {'observer.calm_gain': 1.0}),
+    # The whole pose predicted over the delay whatever it is (the preset before
+    # compensation.predict; the preset's auto gives the same up to 0.03 s), and the
+    # feedforward form whatever it is.
+    'pose_prediction': ('diff_drive_robot', {'compensation.predict': 'pose'}),
+    'feedforward': ('diff_drive_robot', {'compensation.predict': 'feedforward'}),
     'no_split': ('diff_drive_robot', {'control.split': False}),
     'no_along_floor': ('diff_drive_robot', {'control.along_floor': 0.0}),
     'no_observer': ('diff_drive_robot', {'observer.type': 'none'}),
@@ -217,13 +226,14 @@ ABLATIONS = {
     # The preset before the integral surface (k_p 2, layer slope 4).
     'before_integral': ('diff_drive_robot', {'control.k_i': 0.0, 'control.k_p': 2.0,
                                              'switching.max_slope': 4.0,
-                                             'progress.enable': False}),
+                                             'progress.enable': False,
+                                             'compensation.predict': 'pose'}),
     # The preset before the body-frame observer, the split and the floor as well.
     'previous_preset': ('diff_drive_robot', {
         'observer.frame': 'world', 'control.split': False, 'control.along_floor': 0.0,
         'control.state': 'estimate', 'control.heading_blend': 0.2, 'control.k_theta': 4.0,
         'switching.max_slope': 3.0, 'control.k_i': 0.0, 'control.k_p': 2.0,
-        'progress.enable': False}),
+        'progress.enable': False, 'compensation.predict': 'pose'}),
 }
 # The real-robot preset with the file btsmc-identify writes for the row's robot, at the
 # row's rate (btsmc-bench --zoo --identify).
@@ -614,14 +624,18 @@ def beyond_limits(records):
     Return the (effect, rate, reference, disturbance) rows beyond the robot's limits.
 
     Every row on which each law on the clock (the baselines, and the preset with progress
-    control off) ends BEYOND or more off: a trajectory faster than the robot, a
-    disturbance beyond what its wheels can take.
+    control off; on a path every law: progress control does not act there) ends BEYOND
+    or more off: a trajectory faster than the robot, a disturbance beyond what its wheels
+    can take.
     """
     by = aggregate(records)
     rows = set()
     clock = BASELINES + ('no_progress',)
     for cell in {k[:4] for k in by}:
-        on_clock = [by.get((*cell, c)) for c in clock]
+        if REFERENCES.get(cell[2], {}).get('reference.type') == 'path':
+            on_clock = [a for k, a in by.items() if k[:4] == cell]
+        else:
+            on_clock = [by.get((*cell, c)) for c in clock]
         on_clock = [a for a in on_clock if a is not None]
         if on_clock and all(a['diverged'] or a['worst_m'] >= BEYOND for a in on_clock):
             rows.add(cell)

@@ -218,6 +218,16 @@ def test_rows_beyond_the_limits_are_judged_by_the_contour_error():
     assert '| all |' not in table
 
 
+def test_on_a_path_every_law_is_on_the_clock():
+    # Progress control does not act on a path: the preset's own record counts there.
+    recs = [dict(_rec('all_servo250', 'real_robot', 0.04), reference='path'),
+            dict(_rec('all_servo250', 'kanayama_i', 0.41), reference='path'),
+            dict(_rec('all_servo250', 'kanayama', 0.35), reference='path'),
+            dict(_rec('all_torque2', 'real_robot', 0.48), reference='path'),
+            dict(_rec('all_torque2', 'kanayama_i', 0.92), reference='path')]
+    assert zoo.beyond_limits(recs) == [('all_torque2', 50.0, 'path', 'push')]
+
+
 def test_a_push_the_robot_cannot_beat_lets_the_reference_go_and_says_so():
     # An ideal unicycle carried sideways at 0.3 m/s, more than its 0.25 m/s: a reference
     # that waits for it would wait for ever.

@@ -6,6 +6,7 @@ from btsmc_ros.core.actuation import CommandModel
 from btsmc_ros.core.factory import make_tracking_loop
 from btsmc_ros.core.health import ERROR, Health, OK, WARN
 from btsmc_ros.core.params import load_preset
+from btsmc_ros.core.tracking import prediction_form
 import numpy as np
 import pytest
 
@@ -52,6 +53,45 @@ def test_prediction_drives_the_commands_in_flight():
     assert q == pytest.approx([0.1, 0.0, 0.0])  # rest to 200 ms, then 1 m/s to 300 ms
     assert m.predict([0.0, 0.0, 0.0], np.array([0.5, 0.0, 0.0])) == pytest.approx(
         [0.2, 0.0, 0.0])  # f_hat over the 200 ms ahead
+    # Over a coasted gap alone (not the delay ahead): rest to 200 ms, 1 m/s to 250 ms.
+    assert m.predict([0.0, 0.0, 0.0], np.zeros(3), 150 * MS, ahead=False) == pytest.approx(
+        [0.05, 0.0, 0.0])
+    assert m.predict([0.0, 0.0, 0.0], np.zeros(3), 0, ahead=False) == pytest.approx(
+        [0.0, 0.0, 0.0])
+
+
+def test_auto_predicts_the_pose_over_one_sample_only():
+    assert prediction_form('auto', 0.02) == 'pose'
+    assert prediction_form('auto', 0.06) == 'feedforward'
+    assert prediction_form('pose', 0.06) == 'pose'
+    assert _loop(**{'compensation.delay': 0.1}).cfg.predict == 'feedforward'  # the preset
+
+
+@pytest.mark.parametrize('predict', ['pose', 'feedforward'])
+def test_what_the_law_takes_the_delay_ahead(predict):
+    # 100 ms of delay, no lag, no integral: the law's position error is the predicted one
+    # against the reference 100 ms ahead (pose), or the one measured now (feedforward);
+    # the reference the law follows (its velocity) is 100 ms ahead in both.
+    loop = _loop(**{'compensation.delay': 0.1, 'compensation.lag': 0.0,
+                    'compensation.lag_omega': 0.0, 'compensation.fit_lag': False,
+                    'control.k_i': 0.0, 'compensation.predict': predict,
+                    'progress.enable': False})
+    q = np.zeros(3)
+    for k in range(25):
+        t = k * 0.02
+        st = loop.step(t, q)
+        assert st.ok
+        assert st.ref.t == pytest.approx(st.now.t + 0.1)
+        here = q[:2] - st.now.pos
+        # The law predicted before this step's command went into the model: without it.
+        sent = loop.model.in_flight.pop()
+        ahead = loop.model.predict(q, st.f_hat)[:2] - st.ref.pos
+        # The reference moves 20 mm in 100 ms, the prediction almost as far on the
+        # commands in flight: the two errors differ, by 1 mm or more.
+        assert np.hypot(*(here - ahead)) > 5e-4
+        assert st.out.s[:2] == pytest.approx(here if predict == 'feedforward' else ahead,
+                                             abs=1e-12)
+        loop.model.in_flight.append(sent)
 
 
 def test_disabled_loop_learns_nothing_and_restarts_from_rest():

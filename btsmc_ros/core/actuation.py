@@ -152,19 +152,21 @@ class CommandModel:
         self.in_flight.clear()
         self.acting = np.array([float(u[0]), float(u[1])])
 
-    def predict(self, q, f_hat, extra_ns=0):
+    def predict(self, q, f_hat, extra_ns=0, ahead=True):
         """
         Predict the pose at the time the next command starts acting, ``delay`` ahead.
 
         Integrates the unicycle with the commands in flight through the lag and f_hat
-        (world frame, shape (3,)). Returns q_pred, shape (3,).
+        (world frame, shape (3,)), from the model's time over ``extra_ns`` (int ns, a
+        coasted step's gap) and, with ``ahead``, the delay. Returns q_pred, shape (3,).
         """
         q = np.array(q, dtype=float)
-        if self.delay_ns + extra_ns == 0 or self.t_ns is None:
+        horizon = extra_ns + (self.delay_ns if ahead else 0)
+        if horizon <= 0 or self.t_ns is None:
             return q
         u_act = self.velocity.copy()
         queue = collections.deque(self.in_flight)
-        for dt, cmd in self._segments(self.t_ns, self.t_ns + self.delay_ns + extra_ns, queue):
+        for dt, cmd in self._segments(self.t_ns, self.t_ns + horizon, queue):
             u_end, mean = self._evolve(u_act, cmd, dt)
             # Midpoint heading over the step keeps the arc right to second order.
             th_mid = q[2] + 0.5 * dt * (mean[1] + f_hat[2])

@@ -24,7 +24,7 @@ from .pose_jump import Anchor
 from .progress import Progress
 from .robots import DiffDriveRobot, UnicycleRobot
 from .run_settings import RunSettings
-from .tracking import LoopParts, LoopSettings, TrackingLoop
+from .tracking import LoopParts, LoopSettings, prediction_form, TrackingLoop
 
 GAIN_LAWS = {'barrier': AdaptiveBarrierGain, 'classic': ClassicAdaptiveGain, 'fixed': FixedGain}
 
@@ -119,7 +119,8 @@ def make_loop_settings(p):
         expected_rate=p['expected_rate'], observer_max_tau=p['observer.max_tau'],
         state=p['control.state'], blend=p['control.blend'],
         heading_blend=p['control.heading_blend'], jump_action=p['odom_jump.action'],
-        eps=p['gain.eps'], warn_lag=p['progress.warn_lag'], coast=p['odom_gap.coast'])
+        eps=p['gain.eps'], warn_lag=p['progress.warn_lag'], coast=p['odom_gap.coast'],
+        predict=prediction_form(p['compensation.predict'], p['compensation.delay']))
 
 
 def make_goal_settings(p):

@@ -170,6 +170,12 @@ SPECS = {p.name: p for p in [
     _p('compensation.delay', 'float', 'transport delay of cmd_vel to the wheels (s): '
        'the observer uses the command that acted, the pose is predicted over the commands '
        'in flight', 0.0, 10.0),
+    _p('compensation.predict', 'str', 'what the law takes delay ahead: the whole pose '
+       'against the reference there (pose, a Smith predictor), or the heading and the '
+       "reference's velocity only, the position error being the one measured now "
+       '(feedforward: the disturbance estimate is not extrapolated over the delay); '
+       'auto: pose up to 0.03 s of delay, feedforward beyond',
+       choices=('auto', 'pose', 'feedforward')),
     _p('compensation.lag', 'float', "time constant of v through the robot's servos (s), "
        'for the same model; 0 = none', 0.0, 10.0),
     _p('compensation.lag_omega', 'float', 'time constant of omega (s); negative = the same as '

@@ -46,6 +46,10 @@ COUNTERS = ('pose_jumps', 'nonfinite_cmd', 'observer_restarts', 'disabled_steps'
             'coasted_steps')
 COAST_AFTER = 1.5  # sample periods of silence before the law runs on the prediction
 COAST_WARN = 0.1   # s of coasting before the status says so
+# compensation.predict 'auto': the whole pose predicted up to this delay (s), feedforward
+# beyond. Over one 50 Hz sample the two forms were within a few per cent of each other on
+# both plants; over three the pose's prediction cost 10-20 % under a load (method.md 6.8).
+POSE_PREDICTION_MAX = 0.03
 
 
 @dataclass
@@ -79,6 +83,14 @@ class LoopSettings:
     eps: float  # m: the band /diagnostics reports |s| against
     warn_lag: float  # s behind schedule that gives a WARN
     coast: bool  # run the law on the predicted pose while a sample is overdue
+    predict: str  # pose | feedforward (prediction_form): what is taken the delay ahead
+
+
+def prediction_form(setting, delay):
+    """Return 'pose' or 'feedforward' for compensation.predict ``setting`` at ``delay`` (s)."""
+    if setting != 'auto':
+        return setting
+    return 'pose' if delay <= POSE_PREDICTION_MAX else 'feedforward'
 
 
 def shifted(ref, h):
@@ -355,7 +367,8 @@ class TrackingLoop:
         else:
             r, now = shifted(ref, horizon), ref
         sent = (self.ctl.v_prev, self.ctl.omega_prev)  # the law's own is sent only if used
-        out = self.ctl.compute(q_pred, r, f_hat, self._law_tau(t, tau, coasted))
+        out = self.ctl.compute(*self._aim(q_ctl, q_pred, r, now), f_hat,
+                               self._law_tau(t, tau, coasted))
         self.last_law_t, self.law_rx = t, self.watch.last_rx
         # An external reference has no sample for a time the node did not send.
         # Carried over a gap with the drift the observer's prediction has in steady state
@@ -394,6 +407,22 @@ class TrackingLoop:
         # A robot half the band off is not at the noise floor: learn at the full rate.
         self.obs.urgent = math.hypot(out.s[0], out.s[1]) > 0.5 * cfg.eps
         return Step(out.v, out.omega, 'ok', out, f_hat, r, now)
+
+    def _aim(self, q_now, q_pred, r, now):
+        """
+        Return the (pose, reference) the law acts on, by ``compensation.predict``.
+
+        pose: the pose predicted over the delay against the reference there. feedforward:
+        the position now against the reference now, with the predicted heading and the
+        reference's velocity and acceleration from the time the command acts. The second
+        does not extrapolate the disturbance estimate over the delay: under a load that
+        estimate lags, and the error it makes over the horizon is one the law cannot see
+        (docs/method.md 6.8).
+        """
+        if self.cfg.predict == 'pose':
+            return q_pred, r
+        return (np.array([q_now[0], q_now[1], q_pred[2]]),
+                ReferenceSample(r.t, now.pos, r.vel, r.acc))
 
     def _law_tau(self, t, tau, coasted):
         """
@@ -454,9 +483,12 @@ class TrackingLoop:
         t = t_ns * 1e-9
         tau = t - self.last_law_t
         q_ctl, f_hat, drift = self.coast_from
-        q_pred = self.model.predict(q_ctl, drift, t_ns - self.model.t_ns)
+        gap = t_ns - self.model.t_ns
+        q_pred = self.model.predict(q_ctl, drift, gap)
         r, now = self._reference(t, q_pred, tau, self.model.delay)
-        out = self.ctl.compute(q_pred, r, f_hat, tau)
+        q_now = q_pred if self.cfg.predict == 'pose' else \
+            self.model.predict(q_ctl, drift, gap, ahead=False)
+        out = self.ctl.compute(*self._aim(q_now, q_pred, r, now), f_hat, tau)
         self.last_law_t = t
         if not (math.isfinite(out.v) and math.isfinite(out.omega)):
             return None  # the next sample (or the time-out) decides
