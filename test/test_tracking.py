@@ -64,7 +64,11 @@ def test_auto_predicts_the_pose_over_one_sample_only():
     assert prediction_form('auto', 0.02) == 'pose'
     assert prediction_form('auto', 0.06) == 'feedforward'
     assert prediction_form('pose', 0.06) == 'pose'
-    assert _loop(**{'compensation.delay': 0.1}).cfg.predict == 'feedforward'  # the preset
+    loop = _loop(**{'compensation.delay': 0.1})  # the preset's auto
+    assert loop.cfg.predict == 'feedforward'
+    from btsmc_ros.nodes.loop_report import diagnostic_values
+    vals = diagnostic_values(loop)
+    assert vals['predicted'] == 'feedforward' and vals['delay_s'] == '0.100'
 
 
 @pytest.mark.parametrize('predict', ['pose', 'feedforward'])

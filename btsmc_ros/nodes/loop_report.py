@@ -57,6 +57,8 @@ def diagnostic_values(loop, q=None, out=None):
                     progress_can_catch_up=str(pg.able).lower(),
                     progress_released=str(pg.released).lower(),
                     progress_releases=str(pg.releases))
+    # What the law takes the delay ahead (compensation.predict, 'auto' resolved).
+    vals.update(delay_s=f'{loop.model.delay:.3f}', predicted=loop.cfg.predict)
     if loop.model.fit is not None:
         vals.update(lag_v_s=f'{loop.model.lag[0]:.3f}', lag_omega_s=f'{loop.model.lag[1]:.3f}')
     if out is not None:
