@@ -18,7 +18,9 @@ both behave alike and the safety behaviour is tested without DDS:
 - f_hat from the loop's own learning observer, driven by the velocity that acted over
   the interval (actuation.py), or from outside (an observer node);
 - the reference from outside, or from reference.* with time starting at the first
-  sample; both sampled ``compensation.delay`` samples ahead, where the pose is predicted;
+  sample; both sampled ``compensation.delay`` s ahead, where the command will act, and
+  the pose (or only its heading: ``compensation.predict``, :meth:`TrackingLoop._aim`)
+  predicted as far;
 - the control law (controller.py or a baseline) and its limits;
 - enable/disable: while disabled (and on every refused sample) zero is sent, and the
   command model, the rate limits and the observer are told so, so that nothing learned
