@@ -628,15 +628,16 @@ def beyond_limits(records):
     or more off: a trajectory faster than the robot, a disturbance beyond what its wheels
     can take.
     """
-    by = aggregate(records)
+    cells = {}
+    for k, a in aggregate(records).items():
+        cells.setdefault(k[:4], {})[k[4]] = a
     rows = set()
     clock = BASELINES + ('no_progress',)
-    for cell in {k[:4] for k in by}:
+    for cell, laws in cells.items():
         if REFERENCES.get(cell[2], {}).get('reference.type') == 'path':
-            on_clock = [a for k, a in by.items() if k[:4] == cell]
+            on_clock = list(laws.values())
         else:
-            on_clock = [by.get((*cell, c)) for c in clock]
-        on_clock = [a for a in on_clock if a is not None]
+            on_clock = [laws[c] for c in clock if c in laws]
         if on_clock and all(a['diverged'] or a['worst_m'] >= BEYOND for a in on_clock):
             rows.add(cell)
     return sorted(rows)

@@ -15,7 +15,7 @@ import sys
 
 import yaml
 
-from . import disturbances, references
+from . import disturbances, references, wheel_odometry
 from .. import topics
 
 
@@ -263,7 +263,7 @@ SPECS = {p.name: p for p in [
     _p('sim.odometry', 'str', 'odometry pose: the true pose (pose, plus the noise: a '
        'localisation) or dead-reckoned from the wheels with the nominal radius and track '
        '(wheels, as diff_drive_controller: calibration error drifts, a slide does not '
-       'show)', choices=('pose', 'wheels'), default='pose'),
+       'show)', choices=wheel_odometry.ODOMETRY, default='pose'),
     _p('sim.encoder_ticks', 'int', 'encoder counts per wheel revolution for wheels (0 = '
        'exact angles)', 0, 10**7, default=0),
     _p('sim.gyro_yaw', 'bool', 'wheels: the heading change from a gyro (the true yaw, no '
