@@ -157,3 +157,48 @@ def test_urgent_learns_at_the_full_rate():
         if k == 199:
             assert obs.share[:2].min() < 1.0
     assert obs.share == pytest.approx(np.ones(3))
+
+
+def _noise_drift(restart, seed, windows=200, sigma=0.002, tau=0.02):
+    """RMS change of f_hat (m/s) over 1 s windows of odometry noise alone, shape ()."""
+    rng = np.random.default_rng(seed)
+    obs = LearningObserver(3.0, 0.1, 0.05, 1.0, frame='body', calm_gain=0.25)
+    for _ in range(500):
+        obs.update(rng.normal(0.0, sigma, 3) * [1, 1, 0], (0.0, 0.0), tau)
+    d = []
+    for _ in range(windows):
+        f0 = obs.f_hat.copy()
+        if restart:
+            obs.restart()
+        for _ in range(int(1.0 / tau)):
+            obs.update(rng.normal(0.0, sigma, 3) * [1, 1, 0], (0.0, 0.0), tau)
+        d.append(obs.f_hat[:2] - f0[:2])
+    return float(np.sqrt(np.mean(np.square(d))))
+
+
+@pytest.mark.parametrize('seed', [0, 1])
+def test_a_restart_learns_no_drift_from_its_first_noisy_sample(seed):
+    # q_hat restarts at one noisy measurement; learning that offset's decay moved f_hat
+    # 2.8x as much as the noise alone does (the weight 1 / n on the innovation: 1.3x,
+    # the learning statistics starting again).
+    calm, restarted = _noise_drift(False, seed), _noise_drift(True, seed)
+    assert 0.5e-3 < calm < 1.5e-3
+    assert restarted < 1.6 * calm
+
+
+def test_a_restart_keeps_the_lag_under_a_load_it_has_not_learned():
+    # No learning (K2 = K3 = 0): a drift d is carried by L e alone, e = d / L in steady
+    # state. Restarted at q - e_mean, the innovation stays there instead of starting at 0.
+    d, L, tau = np.array([0.05, -0.02, 0.01]), 3.0, 0.02
+    obs = LearningObserver(L, 0.0, 0.0, 1.0)
+    q = np.zeros(3)
+    for _ in range(1000):
+        obs.update(q, (0.0, 0.0), tau)
+        q = q + tau * d
+    assert obs.e == pytest.approx(d / L, rel=1e-6)
+    obs.restart()
+    q = q + 0.3 * d  # a gap of 0.3 s
+    for _ in range(20):
+        obs.update(q, (0.0, 0.0), tau)
+        q = q + tau * d
+        assert obs.e == pytest.approx(d / L, rel=1e-3)

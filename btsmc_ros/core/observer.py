@@ -81,30 +81,44 @@ class LearningObserver:
         self.K2 = np.broadcast_to(np.asarray(K2, dtype=float), (3,)).copy()
         self.K3 = np.broadcast_to(np.asarray(K3, dtype=float), (3,)).copy()
         self.k1 = float(k1)
+        # A channel with L = 0 keeps no prediction to average into; the others set the end.
+        self._slowest = float(self.L[self.L > 0.0].min()) if (self.L > 0.0).any() else np.inf
         self.reset()
 
     def reset(self):
         """Forget the state; the next update re-initialises q_hat at the measurement."""
         self.f_hat = np.zeros(3)
         self.f_body = np.zeros(3)
+        self.e_mean = np.zeros(3)
         self.restart()
+        self.averaging = False  # at the start the robot stands at its first pose
 
     def restart(self):
         """
         Start the pose estimate again at the next measurement, keeping f_hat.
 
         After a gap in the odometry: the disturbance learned is usually still there, the
-        innovation over the gap is not a measure of it.
+        innovation over the gap is not a measure of it. Kept too is the innovation's
+        recent mean e_mean, the lag of q_hat behind q under a load (L e_mean is the part
+        of the drift f_hat has not learned yet): q_hat restarts at the measurement less
+        that lag.
+
+        That start holds one sample's noise; with the gain L alone the offset would decay
+        as exp(-L t), and learned, the decay would become a drift in f_hat that moves the
+        robot for about a second. So until 1 / n falls below L tau, the n-th innovation's
+        part beyond e_mean is taken in with the weight 1 / n: q_hat is the mean of the
+        measurements so far carried along by the model (a Kalman filter's gain after a
+        vague start), and the offset shrinks as 1 / sqrt(n) instead.
         """
         self.q_hat = None
         self.q_prev = None
-        self.e = np.zeros(3)
-        self.e_mean = np.zeros(3)
+        self.e = self.e_mean.copy()
         self.samples = 0
         self.e_load = [0.0, 0.0, 0.0]  # innovation mean over ~10 samples, learning frame
         self.e_last = None             # last innovation in the learning frame
         self.noise_var = None          # its noise variance per channel
         self.share = FULL_RATE  # learning rate in use / the full one, per channel
+        self.averaging = True   # the weight 1 / n on the innovation's news (see above)
 
     def update(self, q, u_prev, tau):
         """
@@ -126,8 +140,8 @@ class LearningObserver:
         """
         q = np.asarray(q, dtype=float)
         if self.q_hat is None:
-            # First sample: start at the measurement, nothing learned yet.
-            self.q_hat = q.copy()
+            # First sample: start at the measurement (less the lag kept by a restart).
+            self.q_hat = q - self.e_mean
             self.q_prev = q.copy()
             self.samples = 1
             return self.f_hat.copy()
@@ -149,6 +163,8 @@ class LearningObserver:
             self.f_hat = to_world(self.f_body, q[2])
         self.q_prev = q.copy()
         self.samples += 1
+        if self.averaging and 1.0 / self.samples <= self._slowest * tau:
+            self.averaging = False
         return self.f_hat.copy()
 
     def _learning_share(self, e):
@@ -196,7 +212,12 @@ class LearningObserver:
         th = self.q_prev[2]
         v, w = float(u_prev[0]), float(u_prev[1])
         drive = np.array([v * math.cos(th), v * math.sin(th), w])
-        q_hat = self.q_hat + tau * (drive + self.L * self.e + self.f_hat)
+        if self.averaging:
+            gain = np.maximum(self.L * tau, 1.0 / self.samples)
+            q_hat = self.q_hat + tau * (drive + self.f_hat + self.L * self.e_mean) + \
+                gain * (self.e - self.e_mean)
+        else:
+            q_hat = self.q_hat + tau * (drive + self.L * self.e + self.f_hat)
         q_hat[2] = wrap(q_hat[2])
         return q_hat
 
