@@ -157,8 +157,9 @@ class CommandModel:
         Predict the pose at the time the next command starts acting, ``delay`` ahead.
 
         Integrates the unicycle with the commands in flight through the lag and f_hat
-        (world frame, shape (3,)), from the model's time over ``extra_ns`` (int ns, a
-        coasted step's gap) and, with ``ahead``, the delay. Returns q_pred, shape (3,).
+        (world frame, shape (3,), or a function of the heading that returns it), from the
+        model's time over ``extra_ns`` (int ns, a coasted step's gap) and, with ``ahead``,
+        the delay. Returns q_pred, shape (3,).
         """
         q = np.array(q, dtype=float)
         horizon = extra_ns + (self.delay_ns if ahead else 0)
@@ -166,10 +167,15 @@ class CommandModel:
             return q
         u_act = self.velocity.copy()
         queue = collections.deque(self.in_flight)
+        drift_at = f_hat if callable(f_hat) else None
+        if drift_at is not None:
+            f_hat = drift_at(q[2])
         for dt, cmd in self._segments(self.t_ns, self.t_ns + horizon, queue):
             u_end, mean = self._evolve(u_act, cmd, dt)
             # Midpoint heading over the step keeps the arc right to second order.
             th_mid = q[2] + 0.5 * dt * (mean[1] + f_hat[2])
+            if drift_at is not None:
+                f_hat = drift_at(th_mid)
             q[0] += dt * (mean[0] * math.cos(th_mid) + f_hat[0])
             q[1] += dt * (mean[0] * math.sin(th_mid) + f_hat[1])
             q[2] = wrap(q[2] + dt * (mean[1] + f_hat[2]))

@@ -35,6 +35,7 @@ import numpy as np
 
 from .actuation import CommandModel
 from .goal import ALIGNING, GOAL, GoalKeeper, GoalSettings, TURNING
+from .heading_drift import HeadingDrift
 from .health import ERROR, Health, OK, WARN
 from .identification import travelled
 from .law import TrackingLaw
@@ -151,6 +152,7 @@ class TrackingLoop:
         self.enabled = True
         self.origin = None
         self.last_t = None
+        self.drift_by_heading = HeadingDrift()  # the drift carried over a gap
         self._forget_coast()
         # Constant for the loop's life: the cap health compares each gain with.
         self.gain_cap = min((g.K_max for g in self.ctl.gains), default=math.inf)
@@ -163,7 +165,9 @@ class TrackingLoop:
     def _forget_coast(self):
         self.last_law_t = None     # stamp time (s) the law last ran: a sample or a coast
         self.law_rx = None         # node-clock time (ns) it did
-        self.coast_from = None     # (q the law saw, f_hat, drift) at the last sample stepped
+        # (q the law saw, f_hat, drift, the drift by heading once a gap asked) at the last
+        # sample stepped
+        self.coast_from = None
         self.coasting = 0.0        # s since that sample, while coasting (0: not)
 
     def clean_start(self, why, restart_reference=False):
@@ -179,6 +183,7 @@ class TrackingLoop:
         self.health.reset()
         self.last_t = None
         self._forget_coast()
+        self.drift_by_heading.reset()
         if restart_reference:
             self.origin = None
             self.anchor.reset()
@@ -375,7 +380,9 @@ class TrackingLoop:
         # An external reference has no sample for a time the node did not send.
         # Carried over a gap with the drift the observer's prediction has in steady state
         # (f_hat alone lags a push that turns in the robot's frame round a circle).
-        self.coast_from = (q_ctl, f_hat, self.obs.steady_drift(f_hat)) if ref is None else None
+        drift = self.obs.steady_drift(f_hat)
+        self.coast_from = (q_ctl, f_hat, drift, None) if ref is None else None
+        self.drift_by_heading.add(t, q_ctl[2], drift)
         # The goal from the loop's own path, also when a reference node publishes the same
         # path's samples (both follow plan).
         goal = self.goal.check(self.ref, self.elapsed(t), q, tau, sent[1])
@@ -484,12 +491,19 @@ class TrackingLoop:
             return None
         t = t_ns * 1e-9
         tau = t - self.last_law_t
-        q_ctl, f_hat, drift = self.coast_from
+        q_ctl, f_hat, drift, drift_at = self.coast_from
+        if drift_at is None:  # once a gap: the drift as the heading turns, if known
+            drift_at = self.drift_by_heading.model() or drift
+            self.coast_from = (q_ctl, f_hat, drift, drift_at)
         gap = t_ns - self.model.t_ns
-        q_pred = self.model.predict(q_ctl, drift, gap)
+        q_pred = self.model.predict(q_ctl, drift_at, gap)
         r, now = self._reference(t, q_pred, tau, self.model.delay)
-        q_now = q_pred if self.cfg.predict == 'pose' else \
-            self.model.predict(q_ctl, drift, gap, ahead=False)
+        q_now = self.model.predict(q_ctl, drift_at, gap, ahead=False)
+        if callable(drift_at):
+            # The feed-forward follows the drift to the heading the robot has turned to.
+            f_hat = f_hat + (drift_at(q_now[2]) - drift)
+        if self.cfg.predict == 'pose':
+            q_now = q_pred
         out = self.ctl.compute(*self._aim(q_now, q_pred, r, now), f_hat, tau)
         self.last_law_t = t
         if not (math.isfinite(out.v) and math.isfinite(out.omega)):
