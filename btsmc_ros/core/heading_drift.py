@@ -58,7 +58,8 @@ class HeadingDrift:
             The observer's steady drift there, world frame (m/s, m/s, rad/s).
 
         """
-        self.samples.append((float(t), float(theta), to_body(drift, theta)))
+        # Kept as given: the robot's frame is only needed at a gap (model), not each sample.
+        self.samples.append((float(t), float(theta), np.array(drift, dtype=float)))
         while self.samples and self.samples[0][0] < t - self.window:
             self.samples.popleft()
 
@@ -75,7 +76,7 @@ class HeadingDrift:
         theta = np.unwrap([s[1] for s in self.samples])
         if theta.max() - theta.min() < self.span:
             return None
-        body = np.array([s[2] for s in self.samples])
+        body = np.array([to_body(s[2], s[1]) for s in self.samples])
         basis = np.column_stack([np.cos(theta), np.sin(theta), np.ones_like(theta)])
         coef = np.linalg.lstsq(basis, body[:, :2], rcond=None)[0]  # (3, 2)
         last = body[-1]

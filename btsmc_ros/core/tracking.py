@@ -382,7 +382,8 @@ class TrackingLoop:
         # (f_hat alone lags a push that turns in the robot's frame round a circle).
         drift = self.obs.steady_drift(f_hat)
         self.coast_from = (q_ctl, f_hat, drift, None) if ref is None else None
-        self.drift_by_heading.add(t, q_ctl[2], drift)
+        if ref is None:  # only the loop's own reference is coasted over
+            self.drift_by_heading.add(t, q_ctl[2], drift)
         # The goal from the loop's own path, also when a reference node publishes the same
         # path's samples (both follow plan).
         goal = self.goal.check(self.ref, self.elapsed(t), q, tau, sent[1])
@@ -498,12 +499,13 @@ class TrackingLoop:
         gap = t_ns - self.model.t_ns
         q_pred = self.model.predict(q_ctl, drift_at, gap)
         r, now = self._reference(t, q_pred, tau, self.model.delay)
-        q_now = self.model.predict(q_ctl, drift_at, gap, ahead=False)
-        if callable(drift_at):
+        turned = callable(drift_at)
+        q_here = self.model.predict(q_ctl, drift_at, gap, ahead=False) \
+            if turned or self.cfg.predict != 'pose' else None
+        if turned:
             # The feed-forward follows the drift to the heading the robot has turned to.
-            f_hat = f_hat + (drift_at(q_now[2]) - drift)
-        if self.cfg.predict == 'pose':
-            q_now = q_pred
+            f_hat = f_hat + (drift_at(q_here[2]) - drift)
+        q_now = q_pred if self.cfg.predict == 'pose' else q_here
         out = self.ctl.compute(*self._aim(q_now, q_pred, r, now), f_hat, tau)
         self.last_law_t = t
         if not (math.isfinite(out.v) and math.isfinite(out.omega)):
