@@ -6,7 +6,7 @@ from btsmc_ros import zoo
 from btsmc_ros.core import factory
 from btsmc_ros.core.factory import make_tracking_loop
 from btsmc_ros.core.health import ERROR, WARN
-from btsmc_ros.core.observer import LearningObserver
+from btsmc_ros.core.observer import LearningObserver, to_world
 from btsmc_ros.core.params import load_preset
 from btsmc_ros.core.pose_jump import Anchor, compose, inverse, REFINE
 from btsmc_ros.core.tracking import LATE
@@ -62,6 +62,46 @@ def test_a_gap_restarts_the_observer_keeping_what_it_learned():
     assert learned[0] == pytest.approx(-0.1, abs=5e-3)
     obs.restart()
     assert obs.update(q + [1.0, 0.0, 0.0], (0.5, 0.0), 0.5) == pytest.approx(learned)
+
+
+def test_a_restart_goes_on_from_the_drift_it_is_given():
+    obs = LearningObserver(2.0, 0.1, 0.05, 1.0, frame='body')
+    q = np.zeros(3)
+    for _ in range(100):
+        obs.update(q, (0.0, 0.0), 0.02)
+    obs.restart([0.0, 0.04, 0.0], 0.5)  # world frame, at the heading 0.5 rad
+    assert obs.update([0.0, 0.0, 0.5], (0.0, 0.0), 0.3) == pytest.approx([0.0, 0.04, 0.0])
+    assert obs.f_body == pytest.approx([0.04 * math.sin(0.5), 0.04 * math.cos(0.5), 0.0])
+
+
+def test_after_a_coasted_gap_the_observer_goes_on_from_the_drift_carried():
+    """A slide fixed in the world turns in the robot's frame while the robot turns."""
+    loop = make_tracking_loop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
+    drift = np.array([0.0, 0.04, 0.0])  # world frame, across the circle
+
+    def move(q, v, w, h):
+        return q + h * (np.array([v * math.cos(q[2]), v * math.sin(q[2]), w]) + drift)
+    q = np.zeros(3)
+    for k in range(750):  # 15 s round the preset's circle: the heading turns 3 rad
+        st = loop.step(k * 0.02, q.copy())
+        q = move(q, st.v, st.omega, 0.02)
+    last, cmd = 749 * 20 * MS, (st.v, st.omega)
+    for now in range(last + 10 * MS, last + 460 * MS, 10 * MS):  # 0.44 s without odometry
+        q = move(q, *cmd, 0.01)
+        got = loop.tick(now)
+        if got is not None:
+            cmd = (got[1].v, got[1].omega)
+    assert loop.counts['coasted_steps'] > 15
+    _, f_hat, steady, drift_at = loop.coast_from
+    assert callable(drift_at)  # fitted by heading
+    kept = to_world(loop.obs.f_body, q[2])  # what a restart keeping f_hat goes on from
+    loop.step((last + 460 * MS) * 1e-9, q.copy())
+    assert loop.counts['observer_restarts'] == 1
+    carried = loop.obs.f_hat
+    assert carried == pytest.approx(f_hat + drift_at(q[2]) - steady)
+    # Off the slide by f_hat's own lag only, not also by the turn over the gap.
+    off = np.linalg.norm(carried[:2] - drift[:2])
+    assert off < 0.6 * np.linalg.norm(kept[:2] - drift[:2]) and off < 0.005
 
 
 def _unicycle_run(loop, seconds, reset_at=None, dt=0.02):

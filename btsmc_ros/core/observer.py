@@ -93,7 +93,7 @@ class LearningObserver:
         self.restart()
         self.averaging = False  # at the start the robot stands at its first pose
 
-    def restart(self):
+    def restart(self, f_hat=None, theta=None):
         """
         Start the pose estimate again at the next measurement, keeping f_hat.
 
@@ -109,7 +109,15 @@ class LearningObserver:
         part beyond e_mean is taken in with the weight 1 / n: q_hat is the mean of the
         measurements so far carried along by the model (a Kalman filter's gain after a
         vague start), and the offset shrinks as 1 / sqrt(n) instead.
+
+        ``f_hat`` (world frame, shape (3,)) at the heading ``theta`` (rad) replaces the
+        learned one when the caller knows better: the drift the loop carried over the gap
+        as the robot turned (tracking.TrackingLoop.coast), which a push fixed in the world
+        changes while a body-frame f_hat would be kept as it was.
         """
+        if f_hat is not None:
+            self.f_hat = np.array(f_hat, dtype=float)
+            self.f_body = to_body(self.f_hat, theta)
         self.q_hat = None
         self.q_prev = None
         self.e = self.e_mean.copy()

@@ -343,7 +343,7 @@ class TrackingLoop:
                                                           self.ctl.omega_prev])))
         if tau > cfg.observer_max_tau and self.obs.samples:
             self.counts['observer_restarts'] += 1
-            self.obs.restart()
+            self.obs.restart(*self._carried(q[2]))
         own = self.obs.update(q, acted, tau)
         f_hat = own if f_hat is None else np.asarray(f_hat, dtype=float)
         self.f_last = f_hat
@@ -519,6 +519,21 @@ class TrackingLoop:
         st = Step(out.v, out.omega, 'ok', out, f_hat, r, now)
         self.last_step = st
         return st
+
+    def _carried(self, theta):
+        """
+        Return (f_hat, theta): the drift the coast carried to heading theta (rad), or ().
+
+        Only when the coast fitted the drift by heading (HeadingDrift): the feed-forward
+        the law drove on over the gap is what the observer goes on from after it. Held as
+        it was before the gap, its f_hat is as stale as the turn is long (a 0.5 s gap on a
+        lemniscate: 15 mm/s along the heading, relearnt with an overshoot over 2 s).
+        """
+        c = self.coast_from
+        if c is None or not callable(c[3]):
+            return ()
+        _, f_hat, drift, drift_at = c
+        return f_hat + (drift_at(theta) - drift), theta
 
     def _coast_message(self):
         return (f'no odometry for {self.coasting:.2f} s: driving on the predicted pose until '
