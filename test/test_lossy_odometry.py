@@ -104,14 +104,19 @@ def test_after_a_coasted_gap_the_observer_goes_on_from_the_drift_carried():
     assert off < 0.6 * np.linalg.norm(kept[:2] - drift[:2]) and off < 0.005
 
 
-def _unicycle_run(loop, seconds, reset_at=None, dt=0.02):
-    """Close the loop on an ideal unicycle; the odometry restarts at zero at reset_at."""
+def _unicycle_run(loop, seconds, reset_at=None, dt=0.02, shift=None):
+    """
+    Close the loop on an ideal unicycle; the odometry restarts at zero at reset_at.
+
+    With ``shift`` (3,) it restarts at the pose it had plus shift instead.
+    """
     q, origin, errors, steps = np.zeros(3), None, [], []
     for k in range(int(seconds / dt)):
         t = k * dt
         if reset_at is not None and t >= reset_at and origin is None:
             origin = q.copy()
-        meas = q if origin is None else compose(inverse(origin), q)
+            start = np.zeros(3) if shift is None else q + shift
+        meas = q if origin is None else compose(start, compose(inverse(origin), q))
         st = loop.step(t, meas)
         steps.append(st)
         r = loop.ref.sample(t - loop.origin)
@@ -127,6 +132,24 @@ def test_an_odometry_reset_keeps_the_robot_on_the_same_physical_path():
     assert loop.events[-1][0] == WARN and 're-anchored' in loop.events[-1][1]
     before, after = err[500:750].max(), err[750:].max()
     assert after < 2.0 * before + 2e-3, (before, after)
+
+
+def test_a_reset_that_turns_the_heading_alone_is_a_jump():
+    """An odometry restart near its origin: the position hardly moves, the heading does."""
+    loop = make_tracking_loop(load_preset('diff_drive_robot', {'expected_rate': 50.0}))
+    err, _ = _unicycle_run(loop, 30.0, reset_at=15.0, shift=np.array([0.02, -0.01, 1.2]))
+    assert loop.counts['pose_jumps'] == 1 and 're-anchored' in loop.events[-1][1]
+    assert 'rad' in loop.events[-1][1] and '1.2' in loop.events[-1][1]
+    before, after = err[500:750].max(), err[750:].max()
+    assert after < 2.0 * before + 2e-3, (before, after)
+
+
+def test_an_unlimited_robot_quicker_than_the_model_makes_no_jump():
+    """The paper's curve from 2 m off, no limits: the first commands move metres a second."""
+    run = {'effect': 'ideal', 'rate_hz': 50.0, 'reference': 'paper', 'disturbance': 'none',
+           'controller': 'real_robot', 'seed': 0}
+    rec = zoo.run_one(run)
+    assert rec['max_error_m'] < 0.01  # a false jump at the start re-anchored 0.1 m off: 2 m
 
 
 def test_a_reset_anchor_averages_the_samples_after_the_jump():

@@ -362,7 +362,7 @@ SPECS = {p.name: p for p in [
     _p('odom_jump.distance', 'float', 'position change beyond the modelled motion and the '
        'limits that counts as a jump (m)', POS, 1e6, default=0.1),
     _p('odom_jump.angle', 'float', 'heading change beyond the modelled motion and the limits '
-       'reported with a position jump (rad; a heading change alone is not a jump)', POS,
+       'that counts as a jump (rad), with or without a position jump', POS,
        2 * math.pi, default=0.3),
     _p('input_wait', 'float', 'longest wait (s, wall) for the estimate or reference that '
        'matches an odometry stamp before the latest one is used', 0.0, 10.0, default=0.05),

@@ -139,14 +139,17 @@ class Anchor:
         Return (position jump m, heading jump rad) of q against the expected pose.
 
         Both in the loop's frame; (0, 0) unless the position is further than ``distance`` +
-        ``extra_distance`` off. A heading change alone is not taken for a reset (a turn the
-        command model did not foresee looks the same); with a position jump, the heading's
-        beyond ``angle`` + ``extra_angle`` is reported with it.
+        ``extra_distance`` off or the heading further than ``angle`` + ``extra_angle``. The
+        heading alone counts too: a reset near the odometry's origin moves the position
+        less than ``distance`` but can turn the heading by any angle. The extras are what
+        the robot can move beyond the model (RecentSpeeds: a command acting early or late
+        is within them), so a turn the model did not foresee stays inside.
         """
         d = math.hypot(q[0] - expected[0], q[1] - expected[1])
         a = abs(wrap(q[2] - expected[2]))
-        if d > self.distance + extra_distance:
-            return d, (a if a > self.angle + extra_angle else 0.0)
+        turned = a > self.angle + extra_angle
+        if d > self.distance + extra_distance or turned:
+            return d, (a if turned else 0.0)
         return 0.0, 0.0
 
     def take_up(self, q_odom, expected, drift=(0.0, 0.0, 0.0)):

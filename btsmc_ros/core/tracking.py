@@ -323,7 +323,9 @@ class TrackingLoop:
             # command allow (a gap after a time-out, a command it did not follow).
             expected = moved(self.q_prev, acted, tau, self.f_last)
             lim = self.ctl.limits
-            near = self.recent.margin(acted)
+            # The last command sent too: a robot quicker than the model runs it already.
+            last = np.maximum(np.abs(acted), np.abs([self.ctl.v_prev, self.ctl.omega_prev]))
+            near = self.recent.margin(last)
             jump = self.anchor.jump(q, expected, max(lim.v_max, near[0]) * tau,
                                     max(lim.omega_max, near[1]) * tau)
             if jump[0] or jump[1]:
@@ -525,9 +527,9 @@ class TrackingLoop:
         Return (f_hat, theta): the drift the coast carried to heading theta (rad), or ().
 
         Only when the coast fitted the drift by heading (HeadingDrift): the feed-forward
-        the law drove on over the gap is what the observer goes on from after it. Held as
-        it was before the gap, its f_hat is as stale as the turn is long (a 0.5 s gap on a
-        lemniscate: 15 mm/s along the heading, relearnt with an overshoot over 2 s).
+        the law drove on over the gap is what the observer goes on from after it. Kept as
+        it was before the gap, f_hat would be off by what the turn changed, and relearning
+        that overshoots (docs/method.md 6.4).
         """
         c = self.coast_from
         if c is None or not callable(c[3]):
