@@ -188,6 +188,8 @@ def targets(records, rows, controllers=CONTROLLERS, references=REFERENCES):
 
     Rows beyond the limits (zoo.beyond_limits) are left to the contour-error check.
     """
+    if len(controllers) < 2:
+        return '(one column: nothing to compare it with)'
     by = zoo.aggregate(records)
     beyond = set(zoo.beyond_limits(records))
     lines = []
@@ -254,6 +256,9 @@ def main(argv=None):
         with ProcessPoolExecutor(max_workers=max(1, a.jobs)) as pool:
             records = list(pool.map(one, jobs, chunksize=2))
         wall = time.perf_counter() - t0
+        if a.json:  # before anything is rendered: the runs are kept whatever follows
+            with open(a.json, 'w') as f:
+                json.dump(records, f, indent=1)
         print(f'MuJoCo differential drive, {len(jobs)} runs, {a.seeds} seeds, {wall:.0f} s on '
               f'{platform.machine()} ({os.cpu_count()} cores), Python '
               f'{platform.python_version()}')
@@ -277,9 +282,6 @@ def main(argv=None):
         if wheels:
             print()
             print(wheels)
-    if a.json:
-        with open(a.json, 'w') as f:
-            json.dump(records, f, indent=1)
 
 
 if __name__ == '__main__':
