@@ -318,14 +318,14 @@ class TrackingLoop:
             self.anchor.refine(q_odom, acted, tau)
         q = self.anchor.into(q_odom)
         jumped = False
+        # Acted or sent last: a robot quicker than the model already runs the latter.
+        speeds = np.maximum(np.abs(acted), np.abs([self.ctl.v_prev, self.ctl.omega_prev]))
         if self.q_prev is not None:
             # Beyond the model the robot may have moved as far as its limits or the
             # command allow (a gap after a time-out, a command it did not follow).
             expected = moved(self.q_prev, acted, tau, self.f_last)
             lim = self.ctl.limits
-            # The last command sent too: a robot quicker than the model runs it already.
-            last = np.maximum(np.abs(acted), np.abs([self.ctl.v_prev, self.ctl.omega_prev]))
-            near = self.recent.margin(last)
+            near = self.recent.margin(speeds)
             jump = self.anchor.jump(q, expected, max(lim.v_max, near[0]) * tau,
                                     max(lim.omega_max, near[1]) * tau)
             if jump[0] or jump[1]:
@@ -341,8 +341,7 @@ class TrackingLoop:
                 jumped = True
         self._learn_lag(None if self.q_prev is None or jumped else travelled(self.q_prev, q))
         self.q_prev = q
-        self.recent.add(np.maximum(np.abs(acted), np.abs([self.ctl.v_prev,
-                                                          self.ctl.omega_prev])))
+        self.recent.add(speeds)
         if tau > cfg.observer_max_tau and self.obs.samples:
             self.counts['observer_restarts'] += 1
             self.obs.restart(*self._carried(q[2]))
@@ -506,7 +505,7 @@ class TrackingLoop:
             if turned or self.cfg.predict != 'pose' else None
         if turned:
             # The feed-forward follows the drift to the heading the robot has turned to.
-            f_hat = f_hat + (drift_at(q_here[2]) - drift)
+            f_hat = self._carried(q_here[2])[0]
         q_now = q_pred if self.cfg.predict == 'pose' else q_here
         out = self.ctl.compute(*self._aim(q_now, q_pred, r, now), f_hat, tau)
         self.last_law_t = t
@@ -526,8 +525,8 @@ class TrackingLoop:
         """
         Return (f_hat, theta): the drift the coast carried to heading theta (rad), or ().
 
-        Only when the coast fitted the drift by heading (HeadingDrift): the feed-forward
-        the law drove on over the gap is what the observer goes on from after it. Kept as
+        Only when the coast fitted the drift by heading (HeadingDrift): the law's
+        feed-forward over the gap, and what the observer goes on from after it. Kept as
         it was before the gap, f_hat would be off by what the turn changed, and relearning
         that overshoots (docs/method.md 6.4).
         """
