@@ -37,8 +37,12 @@ ROWS = {
            '63 ms PI servos (integral time 0.1 s)'),
     'pi_servo150': ('all', {'robot.servo_time_constant': 0.15, 'robot.servo_integral': 0.3},
                     '150 ms PI servos (integral time 0.3 s)'),
+    'pi_servo250': ('all', {'robot.servo_time_constant': 0.25, 'robot.servo_integral': 0.5},
+                    '250 ms PI servos (integral time 0.5 s)'),
     'delay3': ('all', {'robot.servo_time_constant': 0.063, 'robot.delay': 3},
                '3 samples of command delay'),
+    'delay8': ('all', {'robot.servo_time_constant': 0.063, 'robot.delay': 8},
+               '8 samples (160 ms) of command delay'),
     'noise5mm': ('all', {'robot.servo_time_constant': 0.063,
                          'sim.odom_noise_std': [0.005, 0.005, 0.005]}, '5 mm, 5 mrad noise'),
     'push_x': ('all', {'robot.servo_time_constant': 0.063}, 'the push along +x'),
@@ -88,7 +92,7 @@ def one(job):
 
 # Rows whose robot differs (faults and the push's direction do not change the robot).
 IDENTIFY_ROWS = ('spec', 'servo40', 'servo130', 'servo250', 'servo300', 'pi', 'pi_servo150',
-                 'delay3', 'noise5mm')
+                 'pi_servo250', 'delay3', 'delay8', 'noise5mm')
 
 
 def identify_row(job):

@@ -73,6 +73,8 @@
       lag_omega: 0.05            # s, of omega (btsmc-identify measures both)
       fit_lag: true              # and fit both while driving: a slower servo than these
                                  # made the loop ring (docs/method.md 6.7)
+      fit_delay: true            # and the delay: 160 ms of it against these 20 ms set
+                                 # the heading ringing (docs/method.md 6.7)
     limits:                      # the robot's, not the paper's
       v_max: 0.5
       omega_max: 1.5

@@ -55,6 +55,7 @@
       lag: 0.0              # time constant of v through the servos (s)
       lag_omega: -1.0       # of omega (s); negative: the same as lag
       fit_lag: false        # fit both lags online from the odometry
+      fit_delay: false      # and the delay
     theta_d_rate:
       method: filter        # filter | levant | analytic | none
       time_constant: 0.02

@@ -65,7 +65,7 @@ def test_auto_predicts_the_pose_over_one_sample_only():
     assert prediction_form('auto', 0.06) == 'feedforward'
     assert prediction_form('pose', 0.06) == 'pose'
     loop = _loop(**{'compensation.delay': 0.1})  # the preset's auto
-    assert loop.cfg.predict == 'feedforward'
+    assert loop.predict_form == 'feedforward'
     from btsmc_ros.nodes.loop_report import diagnostic_values
     vals = diagnostic_values(loop)
     assert vals['predicted'] == 'feedforward' and vals['delay_s'] == '0.100'

@@ -19,8 +19,9 @@ sample (no command sent for it) leaves the commands in flight where they were in
 and the interval after it is integrated over its true length.
 
 With delay 0 and lag 0 the model is the identity: the observer sees the previous
-command, as in the paper. With a :class:`~.lag_fit.LagFit` the lags are fitted while the
-robot drives (:meth:`CommandModel.learn`), starting from the configured ones.
+command, as in the paper. With a :class:`~.lag_fit.LagFit` the lags, and optionally the
+delay, are fitted while the robot drives (:meth:`CommandModel.learn`), starting from the
+configured ones; a fitted delay applies to the commands sent from then on.
 """
 
 import collections
@@ -46,10 +47,12 @@ class CommandModel:
         Time constant of omega (s); None = the same as ``lag``.
     fit : bool
         Fit both lags online from the odometry (lag_fit.py), starting from these.
+    fit_delay : bool
+        Fit the delay online too (lag_fit.py), starting from ``delay``.
 
     """
 
-    def __init__(self, delay=0.0, lag=0.0, lag_omega=None, fit=False):
+    def __init__(self, delay=0.0, lag=0.0, lag_omega=None, fit=False, fit_delay=False):
         lag_omega = lag if lag_omega is None else lag_omega
         if not delay >= 0.0:
             raise ValueError(f'delay must be >= 0 s, got {delay}')
@@ -58,7 +61,7 @@ class CommandModel:
         self.delay = float(delay)
         self.delay_ns = int(round(self.delay * 1e9))
         self.lag = np.array([float(lag), float(lag_omega)])
-        self.fit = LagFit(self.lag) if fit else None
+        self.fit = LagFit(self.lag, self.delay, fit, fit_delay) if fit or fit_delay else None
         self.reset()
 
     def reset(self):
@@ -67,7 +70,7 @@ class CommandModel:
         self.acting = np.zeros(2)    # command acting now
         self.velocity = np.zeros(2)  # modelled (v, omega) now
         self.t_ns = None             # the time the model stands at
-        self.pieces = []             # (s, command) acting over the last interval
+        self.interval = (0, 0)       # (t0, t1) ns: the interval advance() last integrated
         if self.fit is not None:
             self.fit.restart()
 
@@ -104,28 +107,30 @@ class CommandModel:
         """
         if self.t_ns is None or t_ns <= self.t_ns:
             self.t_ns = t_ns if self.t_ns is None else self.t_ns
-            self.pieces = []
+            self.interval = (self.t_ns, self.t_ns)
             return self.velocity.copy()
         total = (t_ns - self.t_ns) * 1e-9
         acc = np.zeros(2)
-        self.pieces = []
+        self.interval = (self.t_ns, t_ns)
         for dt, cmd in self._segments(self.t_ns, t_ns, self.in_flight):
             self.velocity, mean = self._evolve(self.velocity, cmd, dt)
             acc += dt * mean
-            self.pieces.append((dt, cmd))
         self.acting = self._last_acting
         self.t_ns = t_ns
         return acc / total
 
     def learn(self, measured):
         """
-        Fit the lags to the odometry's motion over the interval advance() last integrated.
+        Fit the command path to the motion over the interval advance() last integrated.
 
         ``measured`` (2,): the distance along the heading (m) and the heading change (rad)
         over it; None when it is not to be compared (a pose jump). No-op without a fit.
         """
         if self.fit is not None:
-            self.lag = self.fit.update(self.pieces, measured).copy()
+            self.lag = self.fit.update(*self.interval, measured).copy()
+            if self.fit.delay != self.delay:
+                self.delay = self.fit.delay
+                self.delay_ns = int(round(self.delay * 1e9))
 
     def send(self, u):
         """Record the command sent now (after the limits: what really went out)."""
@@ -134,6 +139,8 @@ class CommandModel:
         if self.in_flight and self.in_flight[-1][0] > t + self.delay_ns:
             # After a coasted send stamped later (send_at): this one went out after it.
             t = self.in_flight[-1][0] - self.delay_ns
+        if self.fit is not None:
+            self.fit.sent(t, u)
         if self.delay_ns == 0:
             self.in_flight.clear()
             self.acting = u
@@ -145,12 +152,17 @@ class CommandModel:
         if self.t_ns is None or t_ns <= self.t_ns:
             self.send(u)
             return
-        self.in_flight.append((t_ns + self.delay_ns, np.array([float(u[0]), float(u[1])])))
+        u = np.array([float(u[0]), float(u[1])])
+        if self.fit is not None:
+            self.fit.sent(t_ns, u)
+        self.in_flight.append((t_ns + self.delay_ns, u))
 
     def hold(self, u):
         """Overwrite everything in flight with u (a stop: zeros went out and will act)."""
         self.in_flight.clear()
         self.acting = np.array([float(u[0]), float(u[1])])
+        if self.fit is not None:
+            self.fit.hold(self.acting)
 
     def predict(self, q, f_hat, extra_ns=0, ahead=True):
         """

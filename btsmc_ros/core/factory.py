@@ -24,7 +24,7 @@ from .pose_jump import Anchor
 from .progress import Progress
 from .robots import DiffDriveRobot, UnicycleRobot
 from .run_settings import RunSettings
-from .tracking import LoopParts, LoopSettings, prediction_form, TrackingLoop
+from .tracking import LoopParts, LoopSettings, TrackingLoop
 
 GAIN_LAWS = {'barrier': AdaptiveBarrierGain, 'classic': ClassicAdaptiveGain, 'fixed': FixedGain}
 
@@ -43,7 +43,8 @@ def make_command_model(p):
     """Build the controller's model of the robot's command path (compensation.*)."""
     lag_omega = p['compensation.lag_omega']
     return CommandModel(p['compensation.delay'], p['compensation.lag'],
-                        None if lag_omega < 0.0 else lag_omega, p['compensation.fit_lag'])
+                        None if lag_omega < 0.0 else lag_omega, p['compensation.fit_lag'],
+                        p['compensation.fit_delay'])
 
 
 def make_limits(p):
@@ -120,7 +121,7 @@ def make_loop_settings(p):
         state=p['control.state'], blend=p['control.blend'],
         heading_blend=p['control.heading_blend'], jump_action=p['odom_jump.action'],
         eps=p['gain.eps'], warn_lag=p['progress.warn_lag'], coast=p['odom_gap.coast'],
-        predict=prediction_form(p['compensation.predict'], p['compensation.delay']))
+        predict=p['compensation.predict'])
 
 
 def make_goal_settings(p):

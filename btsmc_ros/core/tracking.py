@@ -86,7 +86,7 @@ class LoopSettings:
     eps: float  # m: the band /diagnostics reports |s| against
     warn_lag: float  # s behind schedule that gives a WARN
     coast: bool  # run the law on the predicted pose while a sample is overdue
-    predict: str  # pose | feedforward (prediction_form): what is taken the delay ahead
+    predict: str  # compensation.predict: auto | pose | feedforward (prediction_form)
 
 
 def prediction_form(setting, delay):
@@ -160,6 +160,7 @@ class TrackingLoop:
         self.goal = GoalKeeper(parts.goal, self.ctl.limits)
         self.goal.follow(self.ref)
         self.lag_said = np.maximum(self.model.lag.copy(), 1e-3)  # the lags last logged
+        self.delay_said = self.model.delay  # the delay last logged (None: moving)
 
     # -- state -----------------------------------------------------------------------------
     def _forget_coast(self):
@@ -419,6 +420,11 @@ class TrackingLoop:
         self.obs.urgent = math.hypot(out.s[0], out.s[1]) > 0.5 * cfg.eps
         return Step(out.v, out.omega, 'ok', out, f_hat, r, now)
 
+    @property
+    def predict_form(self):
+        """'pose' or 'feedforward': compensation.predict at the delay modelled now."""
+        return prediction_form(self.cfg.predict, self.model.delay)
+
     def _aim(self, q_now, q_pred, r, now):
         """
         Return the (pose, reference) the law acts on, by ``compensation.predict``.
@@ -430,7 +436,7 @@ class TrackingLoop:
         estimate lags, and the error it makes over the horizon is one the law cannot see
         (docs/method.md 6.8).
         """
-        if self.cfg.predict == 'pose':
+        if self.predict_form == 'pose':
             return q_pred, r
         return (np.array([q_now[0], q_now[1], q_pred[2]]),
                 ReferenceSample(r.t, now.pos, r.vel, r.acc))
@@ -502,11 +508,11 @@ class TrackingLoop:
         r, now = self._reference(t, q_pred, tau, self.model.delay)
         turned = callable(drift_at)
         q_here = self.model.predict(q_ctl, drift_at, gap, ahead=False) \
-            if turned or self.cfg.predict != 'pose' else None
+            if turned or self.predict_form != 'pose' else None
         if turned:
             # The feed-forward follows the drift to the heading the robot has turned to.
             f_hat = self._carried(q_here[2])[0]
-        q_now = q_pred if self.cfg.predict == 'pose' else q_here
+        q_now = q_pred if self.predict_form == 'pose' else q_here
         out = self.ctl.compute(*self._aim(q_now, q_pred, r, now), f_hat, tau)
         self.last_law_t = t
         if not (math.isfinite(out.v) and math.isfinite(out.omega)):
@@ -598,6 +604,14 @@ class TrackingLoop:
         if m.fit is None:
             return
         m.learn(measured)
+        if m.fit.delay_moving:
+            self.delay_said = None  # on its way: say where it settles
+        elif self.delay_said is None:
+            self.delay_said = m.delay
+            self.events.append((OK, f'command delay fitted at {m.delay:.3f} s '
+                                f'(compensation.delay says {m.fit.configured_delay:.3f} s): '
+                                'modelled from now on; btsmc-identify measures it for a '
+                                'params file'))
         for i, name in enumerate(('v', 'omega')):
             if m.fit.moving[i]:
                 continue  # on its way: say where it settles
