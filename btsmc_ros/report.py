@@ -164,6 +164,7 @@ def reestimate(s, variants, onset):
     [onset + 1, end].
     """
     from .core.factory import make_command_model, make_observer
+    from .core.identification import travelled
     t_ns, q, u = commands_per_sample(s)
     t = (t_ns - t_ns[0]) * 1e-9
     rec = _at(t_ns, s['disturbance_estimate_t'], s['disturbance_estimate']) \
@@ -173,13 +174,17 @@ def reestimate(s, variants, onset):
     out, series = {}, {}
     for name, p in variants.items():
         # As the controller does: the observer driven by the velocity that acted over each
-        # interval, through the same command model (delay and lag), not the command sent.
+        # interval, through the same command model (delay and lag, fitted as it fits them
+        # with compensation.fit_*), not the command sent.
         obs = make_observer(p)
         model = make_command_model(p)
         f_hat = np.zeros((t_ns.size, 3))
         for k in range(t_ns.size):
             tau = 0.0 if k == 0 else (t_ns[k] - t_ns[k - 1]) * 1e-9
-            f_hat[k] = obs.update(q[k], model.advance(int(t_ns[k])), tau)
+            acted = model.advance(int(t_ns[k]))
+            if k > 0:
+                model.learn(travelled(q[k - 1], q[k]))
+            f_hat[k] = obs.update(q[k], acted, tau)
             model.send(u[k])
         fig = {}
         if rec is not None:

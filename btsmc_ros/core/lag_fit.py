@@ -28,8 +28,8 @@ best candidate's residual is below ``1 - contrast`` times that of the lag modell
 and then towards the best at a bounded pace (ln T moves at most ``pace`` per second). The
 delay, one for both channels, moves one grid step at a time, at most every
 ``delay_every`` s, toward the delay that, each delay at its best lags, explains the two
-channels together (the product of their residual ratios) by that contrast better than
-the delay modelled now. What is found is kept when
+channels together (the product of their residual ratios) by ``delay_contrast`` better
+than the delay modelled now. What is found is kept when
 the excitation that showed it has been forgotten: it is a property of the robot, and going
 back to a wrong one would bring back the ringing that showed it.
 """
@@ -62,16 +62,20 @@ class LagFit:
     memory : float
         Time constant of the forgetting (s).
     contrast : float
-        Least relative improvement over what is modelled that moves the estimate.
+        Least relative improvement over what is modelled that moves a lag.
     pace : float
         Largest change of ln(lag) per second.
     delay_every : float
         Least time between two steps of the delay (s).
+    delay_contrast : float
+        Least relative improvement that moves the delay: more than a lag needs, since a
+        delay moves the whole prediction (a 300 ms servo under a push beyond its torque,
+        which no first-order model explains, showed a 0.15 s delay 25 % better).
 
     """
 
     def __init__(self, lag, delay=0.0, fit_lag=True, fit_delay=False, window=0.2,
-                 memory=10.0, contrast=0.25, pace=1.0, delay_every=0.5):
+                 memory=10.0, contrast=0.25, pace=1.0, delay_every=0.5, delay_contrast=0.5):
         self.configured = np.asarray(lag, dtype=float).reshape(2)
         self.configured_delay = float(delay)
         grid = np.concatenate([GRID, self.configured[self.configured > 0.0]])
@@ -84,6 +88,7 @@ class LagFit:
         self.window, self.memory = float(window), float(memory)
         self.contrast, self.pace = float(contrast), float(pace)
         self.delay_every = float(delay_every)
+        self.delay_contrast = float(delay_contrast)
         self.lag = self.configured.copy()
         self.i_delay = self._i_configured
         self.delay = self.configured_delay
@@ -281,7 +286,7 @@ class LagFit:
             return
         score = (best / best[i]).prod(axis=1)
         j = int(np.argmin(score))
-        if j != i and score[j] < 1.0 - self.contrast:
+        if j != i and score[j] < 1.0 - self.delay_contrast:
             self._delay_target = j
         if self._delay_target is None or self._delay_target == i:
             self._delay_target = None
