@@ -12,9 +12,9 @@ limit, 30 mm off a circle). This fit finds both while the robot drives.
 
 It is the output-error fit of identification.py, made recursive. For each candidate
 (delay D_i, lag T_j) of a fixed grid (lags log-spaced 0.02-0.5 s plus the configured one;
-delays 0-0.25 s plus the configured one, or the configured delay alone) the command sent
-is taken to act D_i after it went out and passes through a first-order lag, exactly over
-each piece of held command, giving the distance x_ij it predicts over each odometry
+the configured delay and the longer ones of 0-0.25 s, or the configured delay alone) the
+command sent is taken to act D_i after it went out and passes through a first-order lag,
+exactly over each piece of held command, giving the distance x_ij it predicts over each odometry
 interval. Over windows of ``window`` s, the measured distance along the heading (or the
 heading change) y is regressed on x_ij and the window's length (a gain for calibration
 error, a rate for a load) by least squares with exponential forgetting (``memory`` s); the
@@ -29,9 +29,9 @@ and then towards the best at a bounded pace (ln T moves at most ``pace`` per sec
 delay, one for both channels, moves one grid step at a time, at most every
 ``delay_every`` s, toward the delay that, each delay at its best lags, explains the two
 channels together (the product of their residual ratios) by ``delay_contrast`` better
-than the delay modelled now. What is found is kept when
-the excitation that showed it has been forgotten: it is a property of the robot, and going
-back to a wrong one would bring back the ringing that showed it.
+than the delay modelled now, and only upward from the configured one. What is found is
+kept when the excitation that showed it has been forgotten: it is a property of the robot,
+and going back to a wrong one would bring back the ringing that showed it.
 """
 
 import math
@@ -56,7 +56,8 @@ class LagFit:
     delay : float
         The configured delay (s), likewise.
     fit_lag, fit_delay : bool
-        Which of the two to fit (the other is kept as configured).
+        Which of the two to fit (the other is kept as configured). The delay is fitted
+        upward only: the configured delay is taken as the least the robot has.
     window : float
         Length of the compared windows (s).
     memory : float
@@ -80,7 +81,11 @@ class LagFit:
         self.configured_delay = float(delay)
         grid = np.concatenate([GRID, self.configured[self.configured > 0.0]])
         self.grid = np.unique(np.round(grid, 6))
-        delays = np.concatenate([DELAYS, [delay]]) if fit_delay else np.array([delay])
+        # Only longer than configured: a delay the model lacks sets the loop ringing, one
+        # it has too much of costs little; and a lag-free robot is explained by a shorter
+        # delay plus the grid's least lag, which moved a right delay down.
+        delays = np.concatenate([DELAYS[DELAYS > delay], [delay]]) if fit_delay \
+            else np.array([delay])
         self.delays = np.unique(np.round(delays, 6))
         self._delays_ns = np.round(self.delays * 1e9).astype(np.int64)
         self._i_configured = int(np.argmin(np.abs(self.delays - self.configured_delay)))

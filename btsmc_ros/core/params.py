@@ -182,8 +182,8 @@ SPECS = {p.name: p for p in [
        'compensation.lag', -1.0, 10.0),
     _p('compensation.fit_lag', 'bool', 'fit both lags online from the odometry (0.02-0.5 s), '
        'starting from the values above, which are kept without enough evidence'),
-    _p('compensation.fit_delay', 'bool', 'fit the delay online too (0-0.25 s), starting from '
-       'compensation.delay, which is kept without enough evidence'),
+    _p('compensation.fit_delay', 'bool', 'fit the delay online too, upward from '
+       'compensation.delay (the least the robot has) to 0.25 s; kept without enough evidence'),
     # Progress control (progress.py): the reference's time slowed when the robot cannot keep up.
     _p('progress.enable', 'bool', 'advance the reference at a rate set by the limits and the '
        'tracking error (stay on the curve, late), instead of on the clock (on time, cutting '
