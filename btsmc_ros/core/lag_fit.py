@@ -14,13 +14,13 @@ It is the output-error fit of identification.py, made recursive. For each candid
 (delay D_i, lag T_j) of a fixed grid (lags log-spaced 0.02-0.5 s plus the configured one;
 the configured delay and the longer ones of 0-0.25 s, or the configured delay alone) the
 command sent is taken to act D_i after it went out and passes through a first-order lag,
-exactly over each piece of held command, giving the distance x_ij it predicts over each odometry
-interval. Over windows of ``window`` s, the measured distance along the heading (or the
-heading change) y is regressed on x_ij and the window's length (a gain for calibration
-error, a rate for a load) by least squares with exponential forgetting (``memory`` s); the
-lag with the least residual wins, refined by a parabola in log T. Window sums telescope,
-so odometry noise enters only at the window's two ends, and a lost sample only lengthens
-one interval (both sides are integrated over the same time).
+exactly over each piece of held command, giving the distance x_ij it predicts over each
+odometry interval. Over windows of ``window`` s, the measured distance along the heading
+(or the heading change) y is regressed on x_ij and the window's length (a gain for
+calibration error, a rate for a load) by least squares with exponential forgetting
+(``memory`` s); the lag with the least residual wins, refined by a parabola in log T.
+Window sums telescope, so odometry noise enters only at the window's two ends, and a lost
+sample only lengthens one interval (both sides are integrated over the same time).
 
 With too little excitation every candidate explains the motion about equally well; the
 fit then keeps what it models (at first the configured values). A lag moves only where the
