@@ -31,6 +31,8 @@
       frame: body                # a wheel servo's speed loss is along the heading
       calm_gain: 0.25            # a quarter of K2, K3 while the innovations look like
                                  # noise: learning the noise moved the robot (docs/method.md)
+      calm_at_goal: true         # and always while a goal is held: at rest on a slow PI
+                                 # servo the learning loop rang (docs/method.md 6a)
     reference:
       source: internal           # no reference node: follow this trajectory
       type: circle               # from the robot's start pose (0, 0, 0) heading +x
@@ -44,6 +46,8 @@
       state: measured            # the observer's prediction lags a load that changes
       split: true                # f_hat along the heading into v, sideways into theta_d
       along_floor: 0.5           # ahead of the reference: slow down, do not turn away
+      stop_fade: 0.2             # m/s: at a path's ends the heading turns to the path, not
+                                 # to a few mm of error it has no travel left to remove
       k_p: 1.5                   # 1/s
       k_i: 1.0                   # 1/s: integral sliding surface, s = e + k_i int e
       i_max: 0.3                 # m
@@ -75,6 +79,7 @@
                                  # made the loop ring (docs/method.md 6.7)
       fit_delay: true            # and the delay: 160 ms of it against these 20 ms set
                                  # the heading ringing (docs/method.md 6.7)
+      fit_warmup: 2.0            # s of driving before either fit moves anything
     limits:                      # the robot's, not the paper's
       v_max: 0.5
       omega_max: 1.5

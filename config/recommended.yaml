@@ -13,6 +13,7 @@
       k1: 1.0
       frame: world          # world (the paper) | body
       calm_gain: 1.0        # share of K2, K3 while the innovations look like noise
+      calm_at_goal: false   # at calm_gain while a path's goal is held
     gain:
       law: barrier          # barrier | classic (ASMC baseline) | fixed
       adaptation_rate: 1000.0
@@ -34,6 +35,7 @@
       reverse: true         # smooth form: drive backwards rather than turn round
       split: false          # smooth form: f_hat along the heading into v only
       along_floor: 0.0      # smooth form: heading direction kept >= this share of the speed
+      stop_fade: 0.0        # smooth form, on a path: sideways correction fades below this speed
       k_p: 0.0
       k_i: 0.0              # integral sliding surface (0: the paper's s = e)
       i_max: 0.3            # m, bound on the integral shift
@@ -56,6 +58,7 @@
       lag_omega: -1.0       # of omega (s); negative: the same as lag
       fit_lag: false        # fit both lags online from the odometry
       fit_delay: false      # and the delay
+      fit_warmup: 2.0       # s of driving the fits take in before they move anything
     theta_d_rate:
       method: filter        # filter | levant | analytic | none
       time_constant: 0.02

@@ -37,7 +37,7 @@ def _drive(fit, true_lag, commands, noise=0.002, seed=0, vel=(0.0, 0.0), delay=0
         meas = q + rng.normal(0.0, noise, 3)
         step = int(round(DT * 1e9))
         out.append(fit.update(t_ns, t_ns + step,
-                              None if q_prev is None else travelled(q_prev, meas)))
+                              None if q_prev is None else travelled(q_prev, meas)).copy())
         t_ns += step
         q_prev = meas
         if trace is not None:
@@ -62,6 +62,17 @@ def test_a_slower_servo_is_found(true_lag):
     lags = _drive(fit, true_lag, _steps(int(30 * RATE)))
     # Within 20 % of the truth, from a configured value 3-6 times too small.
     assert lags[-1] == pytest.approx(true_lag, rel=0.2)
+
+
+def test_nothing_moves_before_the_warmup():
+    # A 300 ms servo against 50 ms configured: after 3 s of data the 2 s warm-up has
+    # moved the lags, a 5 s one (reached after 7 s with the 10 s memory) has not.
+    cmds = _steps(int(3 * RATE))
+    early = _drive(LagFit((0.05, 0.05), warmup=2.0), (0.3, 0.3), cmds)
+    late = _drive(LagFit((0.05, 0.05), warmup=5.0), (0.3, 0.3), cmds)
+    assert np.all(late == 0.05)
+    assert np.all(early[:int(2 * RATE)] == 0.05)
+    assert np.all(early[-1] > 0.1)
 
 
 def test_the_configured_lag_stays_when_it_is_right():
@@ -131,21 +142,24 @@ def test_the_delay_grid_alone_reproduces_the_lag_fit():
     assert np.array_equal(alone, both)
 
 
-def _path_on_a_slow_servo(fit_lag):
+def _path_on_a_slow_servo(fit_lag, calm_at_goal):
     run = {'effect': 'all', 'rate_hz': RATE, 'reference': 'path', 'disturbance': 'none',
            'controller': 'real_robot', 'seed': 0}
     return zoo.run_one(run, overrides={'robot.servo_time_constant': 0.3,
-                                       'compensation.fit_lag': fit_lag})
+                                       'compensation.fit_lag': fit_lag,
+                                       'observer.calm_at_goal': calm_at_goal})
 
 
 def test_a_300_ms_servo_no_longer_rings_on_the_path():
     # The real-robot preset models 50 ms servos. On 300 ms ones the learning observer took
-    # the unmodelled lag for a disturbance and the heading rang at +-0.6 rad after the
-    # corner (0.12 m off the goal over the last 10 s); with the fit it holds the goal.
-    fitted = _path_on_a_slow_servo(True)
+    # the unmodelled lag for a disturbance and, learning at the full rate at the goal, the
+    # heading rang at +-0.6 rad (0.12 m off the goal over the last 10 s); with the fit it
+    # holds the goal, and so does the calm learning rate at the goal without the fit.
+    fitted = _path_on_a_slow_servo(True, False)
     assert not fitted['diverged'] and fitted['max_error_m'] < 0.01
-    fixed = _path_on_a_slow_servo(False)
+    fixed = _path_on_a_slow_servo(False, False)
     assert fixed['max_error_m'] > 5 * fitted['max_error_m']
+    assert _path_on_a_slow_servo(False, True)['max_error_m'] < 0.01
 
 
 def _lemniscate_late(fit_delay):

@@ -202,3 +202,14 @@ def test_a_restart_keeps_the_lag_under_a_load_it_has_not_learned():
         obs.update(q, (0.0, 0.0), tau)
         q = q + tau * d
         assert obs.e == pytest.approx(d / L, rel=1e-3)
+
+
+def test_a_held_goal_learns_at_the_calm_rate_with_calm_at_goal():
+    # A load from sample 500 would take the rate to the full one; while the loop says the
+    # goal is held (resting) it stays at calm_gain, urgent or not, with calm_at_goal only.
+    f = [0.05, -0.05, 0.0]
+    for calm_at_goal in (True, False):
+        obs = LearningObserver(*PRESET_GAINS, calm_gain=0.25, calm_at_goal=calm_at_goal)
+        obs.resting = obs.urgent = True
+        _, share, _ = noisy_rest(obs, f, load_from=500)
+        assert share[505:] == pytest.approx(0.25 if calm_at_goal else 1.0)

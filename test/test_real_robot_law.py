@@ -86,6 +86,35 @@ def test_along_floor_keeps_the_heading_when_the_robot_is_ahead():
     assert held.v == pytest.approx(0.2 - 0.3)  # slows (backs) through v alone
 
 
+def test_stop_fade_keeps_the_heading_on_a_path_as_it_stops():
+    # 3 mm to the left of a reference that is stopping (0.02 m/s): w = (0.02, -k_p e),
+    # below SPEED_FLOOR, so the tangent is blended in by 0.05 - |w|. Without the fade the
+    # heading turns 0.12 rad toward the path; with it the sideways part is scaled by
+    # max(0.02, |w|) / 0.2, a tenth.
+    q = np.array([0.0, 0.003, 0.0])
+    ref = _ref(vel=(0.02, 0.0))
+    free = _smc(stop_fade=0.2)
+    free.to_rest = False
+    faded = _smc(stop_fade=0.2)
+    faded.to_rest = True
+    a = free.compute(q, ref, np.zeros(3), TAU).theta_d
+    b = faded.compute(q, ref, np.zeros(3), TAU).theta_d
+    w = math.hypot(0.02, 2.0 * 0.003)
+    along = 0.02 + 0.05 - w
+    assert a == pytest.approx(-math.atan2(2.0 * 0.003, along), rel=1e-9)
+    assert b == pytest.approx(-math.atan2(w / 0.2 * 2.0 * 0.003, along), rel=1e-9)
+    # Far off the path (0.3 m: |w| = 0.6 m/s above stop_fade), the robot is turned
+    # toward it as before: a goal it was pushed off is driven back to.
+    far = np.array([0.0, 0.3, 0.0])
+    assert faded.compute(far, ref, np.zeros(3), TAU).theta_d == pytest.approx(
+        _smc().compute(far, ref, np.zeros(3), TAU).theta_d, abs=1e-12)
+    # At speed the fade does nothing.
+    fast = _smc(stop_fade=0.2)
+    fast.to_rest = True
+    assert fast.compute(q, _ref(vel=(0.3, 0.0)), np.zeros(3), TAU).theta_d == pytest.approx(
+        _smc().compute(q, _ref(vel=(0.3, 0.0)), np.zeros(3), TAU).theta_d, abs=1e-12)
+
+
 def test_scheduled_gains_place_the_lateral_loop():
     k_x, k_y, k_th = scheduled_gains(2.5, 0.7, 0.2, 0.1)
     assert (k_x, k_y, k_th) == pytest.approx((3.5, 156.25, 17.5))

@@ -1,6 +1,7 @@
 """The tracking loop, command model and health monitor, without DDS."""
 
 import math
+from pathlib import Path
 
 from btsmc_ros.core.actuation import CommandModel
 from btsmc_ros.core.factory import make_tracking_loop
@@ -235,3 +236,14 @@ def test_a_run_time_parameter_is_applied_in_place_and_keeps_what_was_learned(nam
     assert np.array_equal(loop.obs.f_hat, f_hat) and [g.K for g in loop.ctl.gains] == gains
     st = loop.step_ns(20 * MS * 150, np.array([0.0, 0.1, 0.0]))
     assert np.all(np.isfinite([st.v, st.omega]))
+
+
+def test_the_sideways_fade_acts_on_a_path_only():
+    # The law's stop_fade is for references that end at rest: the loop turns it on for
+    # a path (it has a goal) and leaves it off on a trajectory.
+    waypoints = str(Path(__file__).resolve().parents[1] / 'config' / 'waypoints_example.yaml')
+    for kind, to_rest in (('path', True), ('circle', False)):
+        loop = _loop(**{'reference.type': kind, 'reference.waypoints_file': waypoints})
+        loop.step_ns(0, np.zeros(3))
+        loop.step_ns(20 * MS, np.zeros(3))
+        assert loop.ctl.to_rest is to_rest and loop.ctl.stop_fade == 0.2

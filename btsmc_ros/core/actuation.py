@@ -49,10 +49,13 @@ class CommandModel:
         Fit both lags online from the odometry (lag_fit.py), starting from these.
     fit_delay : bool
         Fit the delay online too (lag_fit.py), starting from ``delay``.
+    warmup : float
+        Seconds of data the fits take in before they move anything (lag_fit.LagFit).
 
     """
 
-    def __init__(self, delay=0.0, lag=0.0, lag_omega=None, fit=False, fit_delay=False):
+    def __init__(self, delay=0.0, lag=0.0, lag_omega=None, fit=False, fit_delay=False,
+                 warmup=2.0):
         lag_omega = lag if lag_omega is None else lag_omega
         if not delay >= 0.0:
             raise ValueError(f'delay must be >= 0 s, got {delay}')
@@ -61,7 +64,8 @@ class CommandModel:
         self.delay = float(delay)
         self.delay_ns = int(round(self.delay * 1e9))
         self.lag = np.array([float(lag), float(lag_omega)])
-        self.fit = LagFit(self.lag, self.delay, fit, fit_delay) if fit or fit_delay else None
+        self.fit = LagFit(self.lag, self.delay, fit, fit_delay, warmup=warmup) \
+            if fit or fit_delay else None
         self.reset()
 
     def reset(self):

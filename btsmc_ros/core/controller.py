@@ -124,12 +124,20 @@ class BarrierSMC:
     reverse : bool
         Smooth form: drive backwards when w points back along the path, instead of
         turning round (hysteresis of SPEED_FLOOR / 2).
+    stop_fade : float
+        Smooth form, while ``to_rest`` is set (the tracking loop sets it on a path, which
+        starts and ends at rest): below this reference speed (m/s) the part of the
+        direction across the path, and the heading rate with it, is scaled by
+        max(speed, |w|) / stop_fade. As the reference stops, a few mm of error across it
+        would otherwise turn the heading by tens of degrees with no travel left to take
+        it out; a robot far off (|w| above stop_fade) is still turned toward the path.
+        0 = off.
 
     """
 
     def __init__(self, gains, switching, phi, rate, limits=None, theta_d='full', k_p=0.0,
                  k_lat=-1.0, k_theta=0.0, max_slope=0.0, freeze_when_limited=False, reverse=True,
-                 split=False, along_floor=0.0, k_i=0.0, i_max=0.0):
+                 split=False, along_floor=0.0, k_i=0.0, i_max=0.0, stop_fade=0.0):
         if switching not in MODES:
             raise ValueError(f'switching mode must be one of {MODES}, got {switching!r}')
         if theta_d not in THETA_D_FORMS:
@@ -150,6 +158,9 @@ class BarrierSMC:
         self.split = bool(split)
         self.along_floor = float(along_floor)
         self.k_i, self.i_max = float(k_i), float(i_max)
+        self.stop_fade = float(stop_fade)
+        self.to_rest = False  # the reference is a path (ends at rest): stop_fade acts
+        self.fade = 1.0       # the last step's scale of the sideways part
         self.reset()
 
     def reset(self):
@@ -314,8 +325,17 @@ class BarrierSMC:
         # is not along the path, and a flip there would make the robot turn round.
         if self.reverse and along * self.sigma < -0.5 * SPEED_FLOOR and behind * self.sigma < 0:
             self.sigma = -self.sigma
-        beta = max(0.0, SPEED_FLOOR - math.hypot(w1, w2))
-        return self.sigma * w1 + beta * t1, self.sigma * w2 + beta * t2
+        size = math.hypot(w1, w2)
+        beta = max(0.0, SPEED_FLOOR - size)
+        a1, a2 = self.sigma * w1 + beta * t1, self.sigma * w2 + beta * t2
+        self.fade = 1.0
+        if self.to_rest and self.stop_fade > 0.0:
+            self.fade = min(1.0, max(sp, size) / self.stop_fade)
+            if self.fade < 1.0:
+                along = a1 * t1 + a2 * t2
+                across = (a2 * t1 - a1 * t2) * self.fade
+                a1, a2 = along * t1 - across * t2, along * t2 + across * t1
+        return a1, a2
 
     def _feedback(self, e1, e2, t1, t2):
         """Return k_p e along the direction (t1, t2) plus k_lat e across it."""
@@ -353,4 +373,5 @@ class BarrierSMC:
             want = self.sigma * self.along_floor * (ref.acc[0] * t1 + ref.acc[1] * t2)
             da1 += (want - d_along) * t1
             da2 += (want - d_along) * t2
-        return (a1 * da2 - a2 * da1) / n2
+        # Faded (stop_fade): the rate of the unfaded angle, scaled as the angle is.
+        return self.fade * (a1 * da2 - a2 * da1) / n2

@@ -36,7 +36,8 @@ def make_observer(p):
         return NullObserver()
     k3 = [0.0, 0.0, 0.0] if kind == 'tlo' else p['observer.K3']
     return LearningObserver(p['observer.L'], p['observer.K2'], k3, p['observer.k1'],
-                            p['observer.frame'], p['observer.calm_gain'])
+                            p['observer.frame'], p['observer.calm_gain'],
+                            p['observer.calm_at_goal'])
 
 
 def make_command_model(p):
@@ -44,7 +45,7 @@ def make_command_model(p):
     lag_omega = p['compensation.lag_omega']
     return CommandModel(p['compensation.delay'], p['compensation.lag'],
                         None if lag_omega < 0.0 else lag_omega, p['compensation.fit_lag'],
-                        p['compensation.fit_delay'])
+                        p['compensation.fit_delay'], p['compensation.fit_warmup'])
 
 
 def make_limits(p):
@@ -84,7 +85,7 @@ def _barrier_smc(p):
                       freeze_when_limited=p['gain.freeze_when_limited'],
                       reverse=p['control.reverse'], split=p['control.split'],
                       along_floor=p['control.along_floor'], k_i=p['control.k_i'],
-                      i_max=p['control.i_max'])
+                      i_max=p['control.i_max'], stop_fade=p['control.stop_fade'])
 
 
 # controller.type -> the law's builder (params.py offers these names).

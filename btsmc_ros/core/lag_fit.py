@@ -72,11 +72,16 @@ class LagFit:
         Least relative improvement that moves the delay: more than a lag needs, since a
         delay moves the whole prediction (a 300 ms servo under a push beyond its torque,
         which no first-order model explains, showed a 0.15 s delay 25 % better).
+    warmup : float
+        Seconds of data (after forgetting) before anything moves. Half the memory (5 s,
+        reached after 7 s of driving) left a 250 ms PI servo's path to turn its first
+        corner on the configured 50 ms, and it still rang when pushed on the last leg.
 
     """
 
     def __init__(self, lag, delay=0.0, fit_lag=True, fit_delay=False, window=0.2,
-                 memory=10.0, contrast=0.25, pace=1.0, delay_every=0.5, delay_contrast=0.5):
+                 memory=10.0, contrast=0.25, pace=1.0, delay_every=0.5, delay_contrast=0.5,
+                 warmup=2.0):
         self.configured = np.asarray(lag, dtype=float).reshape(2)
         self.configured_delay = float(delay)
         grid = np.concatenate([GRID, self.configured[self.configured > 0.0]])
@@ -94,6 +99,7 @@ class LagFit:
         self.contrast, self.pace = float(contrast), float(pace)
         self.delay_every = float(delay_every)
         self.delay_contrast = float(delay_contrast)
+        self.warmup = float(warmup)
         self.lag = self.configured.copy()
         self.i_delay = self._i_configured
         self.delay = self.configured_delay
@@ -229,7 +235,7 @@ class LagFit:
         self._since += total
         self._since_delay += total
         # Moved every 0.1 s: the residuals change slowly (a 10 s memory).
-        if self.weight >= 0.5 * self.memory and self._since >= 0.1:
+        if self.weight >= self.warmup and self._since >= 0.1:
             self._follow(self._since)
             self._since = 0.0
         return self.lag

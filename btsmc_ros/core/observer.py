@@ -69,7 +69,7 @@ class LearningObserver:
     m/s, rad/s (world frame).
     """
 
-    def __init__(self, L, K2, K3, k1, frame='world', calm_gain=1.0):
+    def __init__(self, L, K2, K3, k1, frame='world', calm_gain=1.0, calm_at_goal=False):
         if frame not in FRAMES:
             raise ValueError(f'frame must be one of {FRAMES}, got {frame!r}')
         if not 0.0 < calm_gain <= 1.0:
@@ -77,6 +77,8 @@ class LearningObserver:
         self.frame = frame
         self.calm_gain = float(calm_gain)
         self.urgent = False  # set by the loop: the robot is well off, learn at the full rate
+        self.calm_at_goal = bool(calm_at_goal)
+        self.resting = False  # set by the loop: a goal is held (calm_at_goal: at calm_gain)
         self.L = np.broadcast_to(np.asarray(L, dtype=float), (3,)).copy()
         self.K2 = np.broadcast_to(np.asarray(K2, dtype=float), (3,)).copy()
         self.K3 = np.broadcast_to(np.asarray(K3, dtype=float), (3,)).copy()
@@ -182,8 +184,15 @@ class LearningObserver:
         calm_gain while the innovations e (learning frame) look like noise, 1 while their
         recent mean stands out of it: learning the noise moves the robot as much as the
         law's own feedback does, and a slower rate halves that but learns a load late.
-        While ``urgent`` the full rate is used and the statistics are held.
+        While ``urgent`` the full rate is used and the statistics are held; while
+        ``resting`` (a goal held, with calm_at_goal), calm_gain before all: the load to
+        hold at rest is constant, and on a 250 ms PI servo the learning loop rang along
+        the heading at rest (+-5 mm, 1.8 s) at the full rate (a robot pushed out of the
+        goal has left it, and learns at the full rate again).
         """
+        if self.resting and self.calm_at_goal:
+            self.share = np.full(3, self.calm_gain)
+            return self.share
         if self.calm_gain >= 1.0 or self.urgent:
             self.share = FULL_RATE
             return self.share
@@ -277,6 +286,7 @@ class NullObserver:
 
     samples = 0
     urgent = False
+    resting = False
 
     def reset(self):
         """Nothing to forget."""

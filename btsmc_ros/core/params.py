@@ -110,6 +110,8 @@ SPECS = {p.name: p for p in [
        'lost along the heading stays there when the robot turns)', choices=('world', 'body')),
     _p('observer.calm_gain', 'float', 'share of K2, K3 used while the innovations look like '
        'noise (1: always the full rate)', POS, 1.0),
+    _p('observer.calm_at_goal', 'bool', "while a path's goal is held, learn at calm_gain "
+       'whatever the innovations look like'),
     # Adaptive barrier gain (docs/method.md, section 3).
     _p('gain.law', 'str', 'barrier (proposed), classic adaptive SMC (ASMC baseline) or '
        'fixed (K = K_a0, no adaptation)', choices=('barrier', 'classic', 'fixed')),
@@ -146,6 +148,9 @@ SPECS = {p.name: p for p in [
     _p('control.along_floor', 'float', 'smooth form: the along-track error may slow the '
        'heading direction to no less than this share of the reference speed (0 = off)',
        0.0, 1.0),
+    _p('control.stop_fade', 'float', 'smooth form, on a path: below this reference speed '
+       "the heading's sideways correction fades with the larger of the reference speed and "
+       'the correction (m/s; 0 = off)', 0.0, 10.0),
     _p('control.k_p', 'float', 'linear position gain k_p (1/s)', 0.0, 1e4),
     _p('control.k_lat', 'float', "smooth form: k_p for the part of s across the reference's "
        'direction, which sets the heading (1/s); -1 = k_p', -1.0, 1e4, default=-1.0),
@@ -184,6 +189,8 @@ SPECS = {p.name: p for p in [
        'starting from the values above, which are kept without enough evidence'),
     _p('compensation.fit_delay', 'bool', 'fit the delay online too, upward from '
        'compensation.delay (the least the robot has) to 0.25 s; kept without enough evidence'),
+    _p('compensation.fit_warmup', 'float', 'seconds of driving the fits take in before '
+       'either moves anything (s)', 0.2, 100.0),
     # Progress control (progress.py): the reference's time slowed when the robot cannot keep up.
     _p('progress.enable', 'bool', 'advance the reference at a rate set by the limits and the '
        'tracking error (stay on the curve, late), instead of on the clock (on time, cutting '

@@ -376,6 +376,8 @@ class TrackingLoop:
         else:
             r, now = shifted(ref, horizon), ref
         sent = (self.ctl.v_prev, self.ctl.omega_prev)  # the law's own is sent only if used
+        if hasattr(self.ctl, 'to_rest'):
+            self.ctl.to_rest = self.ref.goal is not None  # a path: it ends at rest
         out = self.ctl.compute(*self._aim(q_ctl, q_pred, r, now), f_hat,
                                self._law_tau(t, tau, coasted))
         self.last_law_t, self.law_rx = t, self.watch.last_rx
@@ -389,6 +391,7 @@ class TrackingLoop:
         # The goal from the loop's own path, also when a reference node publishes the same
         # path's samples (both follow plan).
         goal = self.goal.check(self.ref, self.elapsed(t), q, tau, sent[1])
+        self.obs.resting = goal == 'reached'
         if self.goal.left:
             self.ctl.reset()  # driven back from rest, with fresh gains
         if goal == 'reached':
