@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from .lag_fit import LagFit
+from .lag_fit import LagFit, WARMUP
 from .model import wrap
 
 
@@ -55,7 +55,7 @@ class CommandModel:
     """
 
     def __init__(self, delay=0.0, lag=0.0, lag_omega=None, fit=False, fit_delay=False,
-                 warmup=2.0):
+                 warmup=WARMUP):
         lag_omega = lag if lag_omega is None else lag_omega
         if not delay >= 0.0:
             raise ValueError(f'delay must be >= 0 s, got {delay}')

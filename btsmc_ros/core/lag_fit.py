@@ -42,6 +42,7 @@ GRID = np.geomspace(0.02, 0.5, 15)  # s
 # Candidate delays (s): a sample or two at 50-100 Hz, then coarser up to 0.25 s.
 DELAYS = np.array([0.0, 0.01, 0.02, 0.03, 0.045, 0.06, 0.08, 0.1, 0.125, 0.15, 0.175, 0.2,
                    0.25])
+WARMUP = 2.0  # s of data before the fit moves anything (LagFit's warmup)
 
 
 class LagFit:
@@ -81,7 +82,7 @@ class LagFit:
 
     def __init__(self, lag, delay=0.0, fit_lag=True, fit_delay=False, window=0.2,
                  memory=10.0, contrast=0.25, pace=1.0, delay_every=0.5, delay_contrast=0.5,
-                 warmup=2.0):
+                 warmup=WARMUP):
         self.configured = np.asarray(lag, dtype=float).reshape(2)
         self.configured_delay = float(delay)
         grid = np.concatenate([GRID, self.configured[self.configured > 0.0]])

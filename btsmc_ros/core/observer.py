@@ -78,6 +78,8 @@ class LearningObserver:
         self.calm_gain = float(calm_gain)
         self.urgent = False  # set by the loop: the robot is well off, learn at the full rate
         self.calm_at_goal = bool(calm_at_goal)
+        self._calm_share = np.full(3, self.calm_gain)  # the share while a goal is held
+        self._calm_share.setflags(write=False)
         self.resting = False  # set by the loop: a goal is held (calm_at_goal: at calm_gain)
         self.L = np.broadcast_to(np.asarray(L, dtype=float), (3,)).copy()
         self.K2 = np.broadcast_to(np.asarray(K2, dtype=float), (3,)).copy()
@@ -191,7 +193,7 @@ class LearningObserver:
         goal has left it, and learns at the full rate again).
         """
         if self.resting and self.calm_at_goal:
-            self.share = np.full(3, self.calm_gain)
+            self.share = self._calm_share
             return self.share
         if self.calm_gain >= 1.0 or self.urgent:
             self.share = FULL_RATE

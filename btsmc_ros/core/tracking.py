@@ -346,6 +346,7 @@ class TrackingLoop:
         if tau > cfg.observer_max_tau and self.obs.samples:
             self.counts['observer_restarts'] += 1
             self.obs.restart(*self._carried(q[2]))
+        self.obs.resting = self.goal.reached  # held since the last check (goal.py)
         own = self.obs.update(q, acted, tau)
         f_hat = own if f_hat is None else np.asarray(f_hat, dtype=float)
         self.f_last = f_hat
@@ -391,7 +392,6 @@ class TrackingLoop:
         # The goal from the loop's own path, also when a reference node publishes the same
         # path's samples (both follow plan).
         goal = self.goal.check(self.ref, self.elapsed(t), q, tau, sent[1])
-        self.obs.resting = goal == 'reached'
         if self.goal.left:
             self.ctl.reset()  # driven back from rest, with fresh gains
         if goal == 'reached':
