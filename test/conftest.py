@@ -86,53 +86,101 @@ def pytest_collection_modifyitems(config, items):
     _keep_this_shard(config, items)
 
 
-# Seconds the files' tests that do not start DDS take alone on 2 cores (x86_64): only to
-# balance the shards that scripts/test.sh runs side by side (a wrong figure unbalances
-# them, nothing more). Files not listed count 3 s.
+# Seconds a test takes alone on 2 cores (x86_64), by file for the tests that do not start
+# DDS and by test for those that do: only to balance the shards that scripts/test.sh runs
+# side by side (a wrong figure unbalances them, nothing more). Not listed: 3 s a file,
+# 2 s a test.
 COST = {
     'test_closed_loop.py': 62, 'test_identification.py': 39, 'test_lossy_odometry.py': 23,
     'test_path_reference.py': 20, 'test_rosbag2_bags.py': 17, 'test_bags.py': 14,
     'test_real_robot_law.py': 13, 'test_progress.py': 17, 'test_flake8.py': 7,
     'test_robustness.py': 7, 'test_observer.py': 6,
+    # DDS tests that keep to the wall clock
+    'test_the_bag_recipes_replay_at_4x_and_reprocess': 27,
+    'test_sim_robot_faults_over_dds': 23,
+    'test_l_shaped_plan_then_a_u_turn_with_a_goal_heading': 17,
+    'test_the_path_recipe_reaches_its_goal': 16,
+    'test_managed_controller_follows_the_lifecycle': 14,
+    'test_viewer_serves_odometry_as_published': 11,
+    'test_the_real_robot_recipes_drive_a_diff_drive_controller': 10,
+    'test_real_robot_preset_holds_the_zoo_bound_over_dds': 9,
+    'test_the_two_robot_recipe_runs_two_node_sets_side_by_side': 8,
+    'test_identify_node_excites_sim_robot_and_writes_the_file': 5,
+    'test_the_lifecycle_recipe_configures_and_activates': 5,
+    'test_fuzzed_odometry_never_gives_a_bad_command': 5,
+    'test_time_jump_back_and_odometry_return_restart_cleanly': 5,
+    # DDS tests marked load_free
+    'test_demo_runs_the_paper_scenario_through_the_node_set': 27,
+    'test_four_robots_in_four_namespaces_do_not_cross_talk': 17,
+    'test_killed_recorder_leaves_a_bag_that_repair_restores': 11,
+    'test_lockstep_is_deterministic_to_the_last_bit': 11,
+    'test_the_identify_recipe_writes_a_file_the_controller_runs_with': 12,
+    'test_replay_delivers_every_message': 7,
+    'test_lockstep_waits_for_the_recorder_to_match_every_awaited_publisher': 8,
+    'test_replay_leaves_service_events_out_by_default': 5,
+    # quiet
+    'test_a_plan_replaced_half_way_then_an_empty_plan': 17,
+    'test_diff_drive_example_on_a_twiststamped_robot': 17,
+    'test_controller_alone_against_a_plain_odom_robot_and_odom_timeout': 13,
+    'test_replay_round_trip_same_bytes_same_order': 8,
 }
+
+
+def group_of(item):
+    """Return the group a test belongs to (test/dds.py GROUPS): what it may run beside."""
+    if item.get_closest_marker('quiet'):
+        return 'quiet'
+    if not item.get_closest_marker('dds'):
+        return 'cpu'
+    return 'lockstep' if item.get_closest_marker('load_free') else 'clock'
+
+
+def _unit(item):
+    """
+    Return what goes to one shard whole, and its cost in seconds.
+
+    A file, for tests that do not start DDS and for any test that takes a module-scoped
+    fixture (each shard would build it again); otherwise the test alone.
+    """
+    defs = getattr(getattr(item, '_fixtureinfo', None), 'name2fixturedefs', {})
+    shared = any(d[-1].scope == 'module' for d in defs.values() if d)
+    name = item.path.name
+    if group_of(item) == 'cpu':
+        return name, COST.get(name, 3)
+    if shared:
+        return name, None
+    return item.nodeid, COST.get(item.originalname, 2)
 
 
 def shard_of(items, n):
     """
-    Return {item: shard} for n shards.
+    Return {item: shard} for n shards of these items (one group).
 
-    DDS tests: those marked load_free in the last shard, the others in the first (the
-    last runs at a lower priority: what must keep to the wall clock is not starved by
-    lockstep runs). The others: by file, the costliest first to the least loaded shard.
+    Units (_unit) the costliest first, each to the least loaded shard.
     """
-    out, load, where = {}, [0.0] * n, {}
-    files = sorted({it.path.name for it in items if not it.get_closest_marker('dds')},
-                   key=lambda f: (-COST.get(f, 3), f))
-    for f in files:
-        k = load.index(min(load))
-        where[f] = k
-        load[k] += COST.get(f, 3)
+    cost = {}
     for it in items:
-        if it.get_closest_marker('dds'):
-            out[it] = n - 1 if it.get_closest_marker('load_free') else 0
-        else:
-            out[it] = where[it.path.name]
-    return out
+        key, c = _unit(it)
+        cost[key] = cost.get(key, 0) + (c if c is not None else COST.get(it.originalname, 2))
+    load, where = [0.0] * n, {}
+    for key in sorted(cost, key=lambda u: (-cost[u], u)):
+        k = load.index(min(load))
+        where[key] = k
+        load[k] += cost[key]
+    return {it: where[_unit(it)[0]] for it in items}
 
 
 def _keep_this_shard(config, items):
-    """Keep this shard's tests only (BTSMC_TEST_SHARD=k/n or quiet, test/dds.py)."""
+    """Keep this shard's tests only (BTSMC_TEST_SHARD=group:k/n, test/dds.py)."""
     from dds import shard
-    k, n = shard()
-    if (k, n) == (0, 1):
+    group, k, n = shard()
+    if group is None:
         return  # unsharded: everything
-    if k < 0:
-        where = {it: -1 if it.get_closest_marker('quiet') else None for it in items}
-    else:
-        where = {it: None if it.get_closest_marker('quiet') else s
-                 for it, s in shard_of(items, n).items()}
-    keep = [it for it in items if where[it] == k]
-    drop = [it for it in items if where[it] != k]
+    mine = [it for it in items if group_of(it) == group]
+    where = shard_of(mine, n)
+    keep = [it for it in mine if where[it] == k]
+    kept = set(keep)
+    drop = [it for it in items if it not in kept]
     if drop:
         config.hook.pytest_deselected(items=drop)
         items[:] = keep

@@ -20,33 +20,40 @@ VENV = ROOT / '.venv'
 _counter = itertools.count()
 
 
+GROUPS = ('clock', 'lockstep', 'cpu', 'quiet')
+
+
 def shard():
     """
-    Return (k, n): this pytest run is shard k of n (BTSMC_TEST_SHARD=k/n; 0/1 when unset).
+    Return (group, k, n): this pytest run is shard k of n of one group of tests.
 
-    BTSMC_TEST_SHARD=quiet gives (-1, 1): the tests marked quiet, run on their own.
-    Raises ValueError for anything but quiet or 0 <= k < n <= 4.
+    BTSMC_TEST_SHARD=group:k/n (scripts/test.sh, test/conftest.py); unset gives
+    (None, 0, 1): every test. Raises ValueError for a group not in GROUPS or
+    anything but 0 <= k < n <= 4.
     """
-    text = os.environ.get('BTSMC_TEST_SHARD', '0/1')
-    if text == 'quiet':
-        return -1, 1
+    text = os.environ.get('BTSMC_TEST_SHARD')
+    if not text:
+        return None, 0, 1
+    group, _, part = text.partition(':')
     try:
-        k, n = (int(v) for v in text.split('/'))
+        k, n = (int(v) for v in part.split('/'))
     except ValueError:
-        raise ValueError(f'BTSMC_TEST_SHARD={text!r}: expected k/n (e.g. 0/2) or quiet') \
-            from None
-    if not 0 <= k < n <= 4:
-        raise ValueError(f'BTSMC_TEST_SHARD={text!r}: 0 <= k < n <= 4')
-    return k, n
+        k = n = -1
+    if group not in GROUPS or not 0 <= k < n <= 4:
+        raise ValueError(f'BTSMC_TEST_SHARD={text!r}: expected group:k/n with group one '
+                         f'of {GROUPS} and 0 <= k < n <= 4 (e.g. clock:0/2)')
+    return group, k, n
 
 
 def ros_env(**extra):
     """Environment for child processes: own domain, localhost discovery, venv on PATH."""
     env = dict(os.environ)
-    # Shards run side by side (test/conftest.py): each draws from its own range of ids.
-    k, n = shard()
-    width = 200 // n
-    env['ROS_DOMAIN_ID'] = str(1 + max(k, 0) * width
+    # Shards run side by side (test/conftest.py): each draws from its own 12 ids, one
+    # slot per group and shard (4 x 4 slots: ids 1-192; Fast DDS takes up to 232).
+    group, k, n = shard()
+    slot = 0 if group is None else GROUPS.index(group) * 4 + k
+    width = 200 if group is None else 12
+    env['ROS_DOMAIN_ID'] = str(1 + slot * width
                                + (os.getpid() * 7 + next(_counter) * 13) % width)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'
