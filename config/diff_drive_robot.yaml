@@ -49,6 +49,10 @@
       stop_fade: 0.2             # m/s: at a path's ends the heading turns to the path, not
                                  # to a few mm of error it has no travel left to remove
       k_p: 1.5                   # 1/s
+      k_lat: 2.0                 # 1/s across a path: arrive without the corner's offset
+      k_lat_paths: true          # (on a trajectory k_p: k_lat cost the pushed circles)
+      k_lat_lag: 0.2             # s: k_lat down to k_p as the turn's delay + lag (as
+                                 # fitted) passes 0.1 s (2 rang behind a 300 ms servo)
       k_i: 1.0                   # 1/s: integral sliding surface, s = e + k_i int e
       i_max: 0.3                 # m
       k_theta: 2.0               # 1/s: a slow servo turns late; a stiffer loop rings

@@ -239,8 +239,8 @@ def test_k_lat_acts_across_the_path_only():
     """control.k_lat: the gain that turns the heading onto the path; k_p stays along it."""
     from btsmc_ros.core.factory import make_controller
     from btsmc_ros.core.params import load_preset
-    p = load_preset('diff_drive_robot')
-    assert p['control.k_lat'] == -1.0  # as shipped: k_p both ways
+    p = {**load_preset('diff_drive_robot'), 'control.k_lat_paths': False,
+         'control.k_lat_lag': 0.0}
     ref = ReferenceSample(0.0, np.zeros(2), np.array([0.3, 0.0]), np.zeros(2))
     out = {}
     for k_lat in (-1.0, 1.5, 3.0):
@@ -255,3 +255,43 @@ def test_k_lat_acts_across_the_path_only():
         assert out[k_lat, 'along'].v == out[-1.0, 'along'].v
     assert out[1.5, 'across'].v == out[-1.0, 'across'].v  # -1: k_p, which is 1.5
     assert out[1.5, 'across'].theta_d == out[-1.0, 'across'].theta_d
+
+
+def _path(effect, disturbance, over):
+    run = {'effect': effect, 'rate_hz': 50.0, 'reference': 'path', 'disturbance': disturbance,
+           'controller': 'real_robot', 'seed': 0}
+    return zoo.run_one(run, overrides=over)['max_error_m']
+
+
+def test_k_lat_brings_a_path_in_closer_and_its_schedule_keeps_a_slow_servo_calm():
+    # k_lat 2 across a path: the 150 ms PI servo's pushed L path arrives with less of the
+    # corner's cross-track offset (measured 2.4 against 4.1 mm at k_p).
+    assert _path('all_pi_servo150', 'push', {}) < 0.7 * _path(
+        'all_pi_servo150', 'push', {'control.k_lat': -1.0})
+    # Behind a 300 ms servo the fitted response time lowers it to k_p; k_lat 2 fixed rang
+    # (measured 1.9 against 12.6 mm).
+    slow = {'robot.servo_time_constant': 0.3}
+    scheduled = _path('all', 'none', slow)
+    assert scheduled < 0.003
+    assert _path('all', 'none', {**slow, 'control.k_lat_lag': 0.0}) > 3 * scheduled
+
+
+@pytest.mark.parametrize('path, turn_lag, k_lat', [
+    (False, 0.05, 1.5),    # a trajectory: k_p
+    (True, 0.05, 2.0),     # a path behind a quick servo: k_lat
+    (True, 0.125, 1.6),    # 0.2 s / 0.125 s
+    (True, 0.16, 1.5),     # 0.2 / 0.16 = 1.25, below k_p: k_p
+    (True, 0.3, 1.5)])
+def test_k_lat_on_a_path_falls_to_k_p_as_the_turn_lag_grows(path, turn_lag, k_lat):
+    """The preset's k_lat 2 on paths only, lowered to k_lat_lag / turn_lag, not below k_p."""
+    from btsmc_ros.core.factory import make_controller
+    from btsmc_ros.core.params import load_preset
+    p = load_preset('diff_drive_robot')
+    assert (p['control.k_p'], p['control.k_lat'], p['control.k_lat_lag'],
+            p['control.k_lat_paths']) == (1.5, 2.0, 0.2, True)
+    c = make_controller({**p, 'control.k_i': 0.0, 'control.stop_fade': 0.0})
+    c.to_rest, c.turn_lag = path, turn_lag
+    ref = ReferenceSample(0.0, np.zeros(2), np.array([0.3, 0.0]), np.zeros(2))
+    out = c.compute(np.array([0.0, -0.01, 0.0]), ref, np.zeros(3), TAU)
+    assert c.k_lat_now == pytest.approx(k_lat)
+    assert out.theta_d == pytest.approx(math.atan2(k_lat * 0.01, 0.3))

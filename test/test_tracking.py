@@ -247,3 +247,14 @@ def test_the_sideways_fade_acts_on_a_path_only():
         loop.step_ns(0, np.zeros(3))
         loop.step_ns(20 * MS, np.zeros(3))
         assert loop.ctl.to_rest is to_rest and loop.ctl.stop_fade == 0.2
+        # And the response time the law's k_lat_lag reads: the command model's delay and
+        # turn lag as they stand (the preset's 20 + 50 ms before the fits move them; k_lat
+        # 2 on the path only).
+        assert loop.ctl.turn_lag == loop.model.delay + loop.model.lag[1] == 0.07
+        assert loop.ctl.k_lat_now == (2.0 if to_rest else 1.5)
+        slow = _loop(**{'reference.type': kind, 'reference.waypoints_file': waypoints,
+                        'compensation.lag_omega': 0.14})
+        slow.step_ns(0, np.zeros(3))
+        slow.step_ns(20 * MS, np.zeros(3))
+        assert slow.ctl.turn_lag == pytest.approx(0.16)
+        assert slow.ctl.k_lat_now == 1.5  # 0.2 / 0.16 < k_p

@@ -113,6 +113,15 @@ class BarrierSMC:
         Smooth form: the gain on the part of s (and of its rate) across the reference's
         direction, through which the heading corrects a lateral error (1/s); negative:
         k_p. k_p stays on the part along it.
+    k_lat_lag : float
+        Smooth form: a k_lat above k_p is lowered as the turn's response time grows, to
+        min(k_lat, max(k_p, k_lat_lag / turn_lag)) with ``turn_lag`` (s) the command
+        model's delay plus its lag of omega, which the tracking loop sets each step
+        (fitted while driving, or configured): a stiffer lateral loop rang behind a
+        250-300 ms servo. 0 = k_lat whatever the lag (s).
+    k_lat_paths : bool
+        Smooth form: k_lat only while ``to_rest`` is set (a path, whose corners and end
+        leave a cross-track error that must be gone on arrival), k_p on a trajectory.
     k_theta : float
         Linear heading gain (1/s).
     max_slope : float
@@ -137,7 +146,8 @@ class BarrierSMC:
 
     def __init__(self, gains, switching, phi, rate, limits=None, theta_d='full', k_p=0.0,
                  k_lat=-1.0, k_theta=0.0, max_slope=0.0, freeze_when_limited=False, reverse=True,
-                 split=False, along_floor=0.0, k_i=0.0, i_max=0.0, stop_fade=0.0):
+                 split=False, along_floor=0.0, k_i=0.0, i_max=0.0, stop_fade=0.0,
+                 k_lat_lag=0.0, k_lat_paths=False):
         if switching not in MODES:
             raise ValueError(f'switching mode must be one of {MODES}, got {switching!r}')
         if theta_d not in THETA_D_FORMS:
@@ -152,6 +162,9 @@ class BarrierSMC:
         self.theta_d_form = theta_d
         self.k_p, self.k_theta = float(k_p), float(k_theta)
         self.k_lat = self.k_p if k_lat < 0.0 else float(k_lat)
+        self.k_lat_lag, self.k_lat_paths = float(k_lat_lag), bool(k_lat_paths)
+        self.turn_lag = 0.0   # s: the command model's delay + lag of omega (the loop's)
+        self.k_lat_now = self.k_lat  # the lateral gain of the last step
         self.max_slope = float(max_slope)
         self.freeze_when_limited = bool(freeze_when_limited)
         self.reverse = bool(reverse)
@@ -215,6 +228,7 @@ class BarrierSMC:
         """Return the ControlOutput for state q (3,), ReferenceSample ref, f_hat (3,), tau (s)."""
         gx, gy, gth = self.gains
         frozen = self.freeze_when_limited and self.limited
+        self.k_lat_now = self._lateral_gain()
         if self.k_i > 0.0:
             ref = self._integral(q, ref, tau)
         s1 = q[0] - ref.pos[0]
@@ -337,14 +351,23 @@ class BarrierSMC:
                 a1, a2 = along * t1 - across * t2, along * t2 + across * t1
         return a1, a2
 
+    def _lateral_gain(self):
+        """Return this step's gain across the reference (k_lat_lag, k_lat_paths)."""
+        if self.k_lat_paths and not self.to_rest:
+            return self.k_p
+        if self.k_lat > self.k_p and self.k_lat_lag > 0.0:
+            return min(self.k_lat, max(self.k_p, self.k_lat_lag / max(self.turn_lag, 1e-3)))
+        return self.k_lat
+
     def _feedback(self, e1, e2, t1, t2):
         """Return k_p e along the direction (t1, t2) plus k_lat e across it."""
-        if self.k_lat == self.k_p:
+        k_lat = self.k_lat_now
+        if k_lat == self.k_p:
             return self.k_p * e1, self.k_p * e2
         along = e1 * t1 + e2 * t2
         across = e2 * t1 - e1 * t2
-        return (self.k_p * along * t1 - self.k_lat * across * t2,
-                self.k_p * along * t2 + self.k_lat * across * t1)
+        return (self.k_p * along * t1 - k_lat * across * t2,
+                self.k_p * along * t2 + k_lat * across * t1)
 
     def _tangent(self, q, ref):
         """Return the reference's direction of travel; at rest, the last theta_d's."""

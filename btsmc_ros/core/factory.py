@@ -85,7 +85,9 @@ def _barrier_smc(p):
                       freeze_when_limited=p['gain.freeze_when_limited'],
                       reverse=p['control.reverse'], split=p['control.split'],
                       along_floor=p['control.along_floor'], k_i=p['control.k_i'],
-                      i_max=p['control.i_max'], stop_fade=p['control.stop_fade'])
+                      i_max=p['control.i_max'], stop_fade=p['control.stop_fade'],
+                      k_lat_lag=p['control.k_lat_lag'],
+                      k_lat_paths=p['control.k_lat_paths'])
 
 
 # controller.type -> the law's builder (params.py offers these names).

@@ -154,6 +154,11 @@ SPECS = {p.name: p for p in [
     _p('control.k_p', 'float', 'linear position gain k_p (1/s)', 0.0, 1e4),
     _p('control.k_lat', 'float', "smooth form: k_p for the part of s across the reference's "
        'direction, which sets the heading (1/s); -1 = k_p', -1.0, 1e4, default=-1.0),
+    _p('control.k_lat_lag', 'float', 'smooth form: a k_lat above k_p falls toward k_p as the '
+       "turn's response time T (compensation.delay + lag_omega, or their fits) grows: "
+       'min(k_lat, max(k_p, k_lat_lag / T)) (s; 0 = k_lat at any T)', 0.0, 10.0),
+    _p('control.k_lat_paths', 'bool', 'smooth form: k_lat on a path only (its corners and '
+       'end), k_p across a trajectory'),
     _p('control.k_i', 'float', 'integral sliding surface s = e + k_i int e on x, y (1/s); '
        '0 = s = e, as in the paper', 0.0, 1e3),
     _p('control.i_max', 'float', 'bound on the integral shift k_i int e (m)', 0.0, 1e3),

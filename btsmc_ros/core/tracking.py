@@ -379,6 +379,8 @@ class TrackingLoop:
         sent = (self.ctl.v_prev, self.ctl.omega_prev)  # the law's own is sent only if used
         if hasattr(self.ctl, 'to_rest'):
             self.ctl.to_rest = self.ref.goal is not None  # a path: it ends at rest
+            # The turn's response time as modelled: what k_lat_lag scales k_lat down by.
+            self.ctl.turn_lag = float(self.model.delay + self.model.lag[1])
         out = self.ctl.compute(*self._aim(q_ctl, q_pred, r, now), f_hat,
                                self._law_tau(t, tau, coasted))
         self.last_law_t, self.law_rx = t, self.watch.last_rx
