@@ -9,8 +9,9 @@
 # learned in the robot's frame, its part along the heading into the speed and only its
 # sideways part into the desired heading, the along-track error in the speed (not in the
 # heading), a signed speed along the heading, a boundary layer whose slope the robot can
-# follow, the adaptive barrier gain frozen while a command is limited, and the pose
-# predicted over the commands still in flight.
+# follow, a stiffer gain across a path where the robot's fitted response allows it, the
+# adaptive barrier gain frozen while a command is limited, and the pose predicted over
+# the commands still in flight.
 /**:
   ros__parameters:
     cmd_vel_stamped: true        # diff_drive_controller's use_stamped_vel is on in Jazzy

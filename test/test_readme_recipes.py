@@ -103,7 +103,9 @@ def test_the_path_recipe_reaches_its_goal(shell, procs):
     assert 'goal reached' in log.lower(), log[-2000:]
 
 
-@pytest.mark.load_free
+# Not load_free: the robot runs in lockstep, but identify's odom_timeout (0.5 s, the
+# recipe's file) is wall-clock, and at idle priority beside the CPU-bound shards a step
+# once came 0.52 s late.
 def test_the_identify_recipe_writes_a_file_the_controller_runs_with(shell, procs, tmp_path):
     from btsmc_ros.core.params import load_preset, read_params_file
     lines = readme_block('ros2 run btsmc_ros identify')
