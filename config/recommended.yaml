@@ -37,7 +37,7 @@
       along_floor: 0.0      # smooth form: heading direction kept >= this share of the speed
       stop_fade: 0.0        # smooth form, on a path: sideways correction fades below this speed
       k_p: 0.0
-      k_lat_lag: 0.0        # s: k_lat (-1 = k_p) lowered toward k_p as the turn lag grows
+      k_lat_lag: 0.0        # s: k_lat (-1 = k_p) lowered toward k_p as delay + turn lag grow
       k_lat_paths: false    # k_lat on a path only, k_p across a trajectory
       k_i: 0.0              # integral sliding surface (0: the paper's s = e)
       i_max: 0.3            # m, bound on the integral shift

@@ -22,13 +22,13 @@ pids=()
 trap 'kill "${pids[@]}" 2>/dev/null; rm -rf "$logs"' EXIT INT TERM
 idle=(nice -n 19)
 if command -v chrt >/dev/null && chrt --idle 0 true 2>/dev/null; then idle=(chrt --idle 0); fi
+args=("$@")  # pytest's extra arguments, for every shard
 run() {  # run SHARD COMMAND...: in the background, its output to $logs/SHARD
   local shard="$1"; shift
   BTSMC_TEST_SHARD="$shard" "$@" -m pytest -q -p no:cacheprovider "${args[@]}" \
     >"$logs/${shard/\//-}" 2>&1 &
   pids+=($!)
 }
-args=("$@")
 rcs=()
 waitall() { for p in "${pids[@]}"; do wait "$p"; rcs+=($?); done; pids=(); }
 order=()

@@ -139,17 +139,16 @@ def _unit(item):
     """
     Return what goes to one shard whole, and its cost in seconds.
 
-    A file, for tests that do not start DDS and for any test that takes a module-scoped
-    fixture (each shard would build it again); otherwise the test alone.
+    A file, for tests that do not start DDS (costed by file); the test alone otherwise,
+    but within its file where it takes a module-scoped fixture (each shard would build it
+    again).
     """
-    defs = getattr(getattr(item, '_fixtureinfo', None), 'name2fixturedefs', {})
-    shared = any(d[-1].scope == 'module' for d in defs.values() if d)
     name = item.path.name
     if group_of(item) == 'cpu':
         return name, COST.get(name, 3)
-    if shared:
-        return name, None
-    return item.nodeid, COST.get(item.originalname, 2)
+    defs = getattr(getattr(item, '_fixtureinfo', None), 'name2fixturedefs', {})
+    shared = any(d[-1].scope == 'module' for d in defs.values() if d)
+    return (name if shared else item.nodeid), COST.get(item.originalname, 2)
 
 
 def shard_of(items, n):
@@ -158,16 +157,17 @@ def shard_of(items, n):
 
     Units (_unit) the costliest first, each to the least loaded shard.
     """
+    units = {it: _unit(it) for it in items}
     cost = {}
-    for it in items:
-        key, c = _unit(it)
-        cost[key] = cost.get(key, 0) + (c if c is not None else COST.get(it.originalname, 2))
+    for it, (key, c) in units.items():
+        # COST gives a cpu file's seconds whole; tests kept with their file add up.
+        cost[key] = c if group_of(it) == 'cpu' else cost.get(key, 0) + c
     load, where = [0.0] * n, {}
     for key in sorted(cost, key=lambda u: (-cost[u], u)):
         k = load.index(min(load))
         where[key] = k
         load[k] += cost[key]
-    return {it: where[_unit(it)[0]] for it in items}
+    return {it: where[key] for it, (key, _) in units.items()}
 
 
 def _keep_this_shard(config, items):
