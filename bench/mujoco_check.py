@@ -39,6 +39,8 @@ ROWS = {
                     '150 ms PI servos (integral time 0.3 s)'),
     'pi_servo250': ('all', {'robot.servo_time_constant': 0.25, 'robot.servo_integral': 0.5},
                     '250 ms PI servos (integral time 0.5 s)'),
+    'pi_servo250i': ('all', {'robot.servo_time_constant': 0.25, 'robot.servo_integral': 0.25},
+                     '250 ms PI servos (integral time 0.25 s: underdamped)'),
     'delay3': ('all', {'robot.servo_time_constant': 0.063, 'robot.delay': 3},
                '3 samples of command delay'),
     'delay8': ('all', {'robot.servo_time_constant': 0.063, 'robot.delay': 8},
@@ -92,7 +94,7 @@ def one(job):
 
 # Rows whose robot differs (faults and the push's direction do not change the robot).
 IDENTIFY_ROWS = ('spec', 'servo40', 'servo130', 'servo250', 'servo300', 'pi', 'pi_servo150',
-                 'pi_servo250', 'delay3', 'delay8', 'noise5mm')
+                 'pi_servo250', 'pi_servo250i', 'delay3', 'delay8', 'noise5mm')
 
 
 def identify_row(job):

@@ -82,6 +82,10 @@ PLANT = {
     'all_pi': {**ALL, 'robot.servo_integral': 0.1},
     'all_pi_servo150': {**ALL, 'robot.servo_time_constant': 0.15,
                         'robot.servo_integral': 0.3},
+    # Integral time = its time constant: underdamped, a response the delay fit takes for
+    # 125 ms of dead time (docs/method.md 6.8).
+    'all_pi_servo250': {**ALL, 'robot.servo_time_constant': 0.25,
+                        'robot.servo_integral': 0.25},
     'all_friction': {**ALL, **FRICTION},
     'all_grip': {**ALL, **GRIP},
     'all_plant': {**ALL, 'robot.servo_integral': 0.1, **FRICTION, **GRIP},
@@ -89,6 +93,7 @@ PLANT = {
 EFFECT_TEXT.update({
     'all_pi': "'all' with PI wheel servos (integral time 0.1 s)",
     'all_pi_servo150': "'all' with 150 ms PI wheel servos (integral time 0.3 s)",
+    'all_pi_servo250': "'all' with 250 ms PI wheel servos (integral time 0.25 s: underdamped)",
     'all_friction': "'all' with 0.25 N m of rolling resistance per wheel",
     'all_grip': "'all' with tyres that hold 155 N sideways before sliding",
     'all_plant': "'all' with PI servos, rolling resistance and gripping tyres",

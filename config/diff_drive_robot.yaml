@@ -76,8 +76,8 @@
     compensation:                # the robot's command path, as far as you know it
       delay: 0.02                # s from cmd_vel to the wheels (one 50 Hz sample)
       predict: auto              # the whole pose predicted that far ahead up to 0.03 s;
-                                 # beyond, only the heading and the reference's velocity,
-                                 # the position error measured now (method.md 6.8)
+                                 # beyond, the heading, and the position the share of
+                                 # the way that has predicted best (method.md 6.8)
       lag: 0.05                  # s, wheel servo time constant of v
       lag_omega: 0.05            # s, of omega (btsmc-identify measures both)
       fit_lag: true              # and fit both while driving: a slower servo than these

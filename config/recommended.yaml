@@ -55,7 +55,7 @@
       warn_lag: 2.0         # s behind schedule before /diagnostics says WARN
     compensation:           # the robot's command path as the controller models it
       delay: 0.0            # s between cmd_vel and the wheels
-      predict: pose         # pose | feedforward: what the law takes that delay ahead
+      predict: pose         # pose | feedforward | auto: what the law takes that delay ahead
       lag: 0.0              # time constant of v through the servos (s)
       lag_omega: -1.0       # of omega (s); negative: the same as lag
       fit_lag: false        # fit both lags online from the odometry

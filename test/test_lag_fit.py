@@ -205,7 +205,12 @@ def test_the_loop_models_and_reports_the_fitted_delay():
         q = q + DT * np.array([v * math.cos(q[2] + 0.5 * DT * w),
                                v * math.sin(q[2] + 0.5 * DT * w), w])
     assert 0.1 <= loop.model.delay <= 0.2
-    assert loop.predict_form == 'feedforward'
-    assert diagnostic_values(loop)['delay_s'] == f'{loop.model.delay:.3f}'
+    # A kinematic robot with pure dead time and no load: the command model's prediction is
+    # the better one, and the position takes most of it (docs/method.md 6.8; measured 0.75,
+    # the fitted delay a grid step off the true 160 ms).
+    assert loop.predict_share > 0.5
+    vals = diagnostic_values(loop)
+    assert vals['delay_s'] == f'{loop.model.delay:.3f}'
+    assert vals['pose_share'] == f'{loop.predict_share:.2f}'
     fitted = [s for s in said if s.startswith('command delay fitted at')]
     assert len(fitted) == 1 and f'{loop.model.delay:.3f} s' in fitted[0]

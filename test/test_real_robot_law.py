@@ -295,3 +295,36 @@ def test_k_lat_on_a_path_falls_to_k_p_as_the_turn_lag_grows(path, turn_lag, k_la
     out = c.compute(np.array([0.0, -0.01, 0.0]), ref, np.zeros(3), TAU)
     assert c.k_lat_now == pytest.approx(k_lat)
     assert out.theta_d == pytest.approx(math.atan2(k_lat * 0.01, 0.3))
+
+
+def test_the_pose_share_follows_what_the_fitted_delay_is(monkeypatch):
+    # docs/method.md 6.8: a 250 ms PI servo (integral time 0.25 s) and 160 ms of dead time
+    # both fit as 0.12-0.15 s of delay. Behind the servo the command model's prediction is
+    # right and takes the share (measured 0.79-1.0 over the last 20 s, calm circle 2.3 mm
+    # against 4.1 in the feedforward form); behind the dead time, under a push that turns
+    # in the robot's frame, the disturbance estimate it carries is not (0.20-0.55; 2.50
+    # against 2.47 mm).
+    from btsmc_ros.core.tracking import TrackingLoop
+    seen = []
+    step = TrackingLoop._step
+
+    def spy(self, *args):
+        out = step(self, *args)
+        seen.append((self.last_t, self.predict_share, self.model.delay))
+        return out
+    monkeypatch.setattr(TrackingLoop, '_step', spy)
+
+    def run(effect, disturbance, controller='real_robot'):
+        seen.clear()
+        rec = zoo.run_one({'effect': effect, 'rate_hz': 50.0, 'reference': 'circle',
+                           'disturbance': disturbance, 'controller': controller, 'seed': 0})
+        t, share, delay = np.array(seen).T
+        return rec['max_error_m'], share[t >= 20.0], delay[-1]
+
+    feedforward = 'real_robot@compensation.predict=feedforward'
+    servo, share, delay = run('all_pi_servo250', 'none')
+    assert delay >= 0.1 and share.min() > 0.6
+    assert servo < 0.7 * run('all_pi_servo250', 'none', feedforward)[0]
+    dead, share, delay = run('all_delay8', 'push')
+    assert delay >= 0.1 and share.mean() < 0.6
+    assert dead < 1.1 * run('all_delay8', 'push', feedforward)[0]

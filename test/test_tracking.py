@@ -6,8 +6,9 @@ from pathlib import Path
 from btsmc_ros.core.actuation import CommandModel
 from btsmc_ros.core.factory import make_tracking_loop
 from btsmc_ros.core.health import ERROR, Health, OK, WARN
+from btsmc_ros.core.horizon_share import HorizonShare
 from btsmc_ros.core.params import load_preset
-from btsmc_ros.core.tracking import prediction_form
+from btsmc_ros.core.tracking import prediction_share
 import numpy as np
 import pytest
 
@@ -61,26 +62,39 @@ def test_prediction_drives_the_commands_in_flight():
         [0.0, 0.0, 0.0])
 
 
-def test_auto_predicts_the_pose_over_one_sample_only():
-    assert prediction_form('auto', 0.02) == 'pose'
-    assert prediction_form('auto', 0.06) == 'feedforward'
-    assert prediction_form('pose', 0.06) == 'pose'
+def test_auto_predicts_the_pose_over_one_sample_then_learns_its_share():
+    learned = HorizonShare()
+    assert prediction_share('auto', 0.02, learned) == 1.0
+    assert prediction_share('auto', 0.06, learned) == 0.0  # nothing checked yet
+    assert prediction_share('pose', 0.06, learned) == 1.0
+    assert prediction_share('feedforward', 0.02, learned) == 0.0
+    # Two seconds in which the pose's prediction was right and the feedforward's 5 mm off.
+    for k in range(100):
+        t = 0.02 * k
+        learned.check(t, [0.5 * t, 0.0])
+        learned.add(t, 0.06, [0.5 * (t + 0.06), 0.0], [0.5 * (t + 0.06) + 0.005, 0.0])
+    assert prediction_share('auto', 0.06, learned) == pytest.approx(1.0)
+    assert prediction_share('feedforward', 0.06, learned) == 0.0
     loop = _loop(**{'compensation.delay': 0.1})  # the preset's auto
     assert loop.predict_form == 'feedforward'
     from btsmc_ros.nodes.loop_report import diagnostic_values
     vals = diagnostic_values(loop)
     assert vals['predicted'] == 'feedforward' and vals['delay_s'] == '0.100'
+    assert vals['pose_share'] == '0.00'
 
 
-@pytest.mark.parametrize('predict', ['pose', 'feedforward'])
+@pytest.mark.parametrize('predict', ['pose', 'feedforward', 'auto'])
 def test_what_the_law_takes_the_delay_ahead(predict):
     # 100 ms of delay, no lag, no integral: the law's position error is the predicted one
-    # against the reference 100 ms ahead (pose), or the one measured now (feedforward);
-    # the reference the law follows (its velocity) is 100 ms ahead in both.
+    # against the reference 100 ms ahead (pose), or the one measured now (feedforward),
+    # or (auto, its share held at 0.3 here) 0.3 of the way from the second to the first;
+    # the reference the law follows (its velocity) is 100 ms ahead in all.
     loop = _loop(**{'compensation.delay': 0.1, 'compensation.lag': 0.0,
                     'compensation.lag_omega': 0.0, 'compensation.fit_lag': False,
                     'control.k_i': 0.0, 'compensation.predict': predict,
                     'progress.enable': False})
+    w = {'pose': 1.0, 'feedforward': 0.0, 'auto': 0.3}[predict]
+    loop.horizon_share.share = lambda default: w
     q = np.zeros(3)
     for k in range(25):
         t = k * 0.02
@@ -94,8 +108,7 @@ def test_what_the_law_takes_the_delay_ahead(predict):
         # The reference moves 20 mm in 100 ms, the prediction almost as far on the
         # commands in flight: the two errors differ, by 1 mm or more.
         assert np.hypot(*(here - ahead)) > 5e-4
-        assert st.out.s[:2] == pytest.approx(here if predict == 'feedforward' else ahead,
-                                             abs=1e-12)
+        assert st.out.s[:2] == pytest.approx((1.0 - w) * here + w * ahead, abs=1e-12)
         loop.model.in_flight.append(sent)
 
 

@@ -184,7 +184,9 @@ SPECS = {p.name: p for p in [
        'against the reference there (pose, a Smith predictor), or the heading and the '
        "reference's velocity only, the position error being the one measured now "
        '(feedforward: the disturbance estimate is not extrapolated over the delay); '
-       'auto: pose up to 0.03 s of delay, feedforward beyond',
+       'auto: pose up to 0.03 s of delay; beyond, the predicted heading and the position '
+       'the share of the way to the prediction that has predicted best over the last '
+       'seconds (from feedforward)',
        choices=('auto', 'pose', 'feedforward')),
     _p('compensation.lag', 'float', "time constant of v through the robot's servos (s), "
        'for the same model; 0 = none', 0.0, 10.0),

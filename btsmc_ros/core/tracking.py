@@ -37,6 +37,7 @@ from .actuation import CommandModel
 from .goal import ALIGNING, GOAL, GoalKeeper, GoalSettings, TURNING
 from .heading_drift import HeadingDrift
 from .health import ERROR, Health, OK, WARN
+from .horizon_share import HorizonShare
 from .identification import travelled
 from .law import TrackingLaw
 from .odometry_watch import OdometryWatch
@@ -49,9 +50,10 @@ COUNTERS = ('pose_jumps', 'nonfinite_cmd', 'observer_restarts', 'disabled_steps'
             'coasted_steps')
 COAST_AFTER = 1.5  # sample periods of silence before the law runs on the prediction
 COAST_WARN = 0.1   # s of coasting before the status says so
-# compensation.predict 'auto': the whole pose predicted up to this delay (s), feedforward
-# beyond. Over one 50 Hz sample the two forms were within a few per cent of each other on
-# both plants; over three the pose's prediction cost 10-20 % under a load (method.md 6.8).
+# compensation.predict 'auto': the whole pose predicted up to this delay (s); beyond, the
+# share of it the position takes is learned (horizon_share.py), from the feedforward form.
+# Over one 50 Hz sample the two forms were within a few per cent of each other on both
+# plants (method.md 6.8).
 POSE_PREDICTION_MAX = 0.03
 
 
@@ -86,14 +88,21 @@ class LoopSettings:
     eps: float  # m: the band /diagnostics reports |s| against
     warn_lag: float  # s behind schedule that gives a WARN
     coast: bool  # run the law on the predicted pose while a sample is overdue
-    predict: str  # compensation.predict: auto | pose | feedforward (prediction_form)
+    predict: str  # compensation.predict: auto | pose | feedforward (prediction_share)
 
 
-def prediction_form(setting, delay):
-    """Return 'pose' or 'feedforward' for compensation.predict ``setting`` at ``delay`` (s)."""
-    if setting != 'auto':
-        return setting
-    return 'pose' if delay <= POSE_PREDICTION_MAX else 'feedforward'
+def prediction_share(setting, delay, learned):
+    """
+    Return the share (0-1) of the pose's prediction in the position the law acts on.
+
+    ``setting`` compensation.predict, ``delay`` the modelled delay (s), ``learned`` a
+    HorizonShare (its share, from 0: the feedforward form, until it has seen enough).
+    """
+    if setting == 'pose' or (setting == 'auto' and delay <= POSE_PREDICTION_MAX):
+        return 1.0
+    if setting == 'feedforward':
+        return 0.0
+    return learned.share(0.0)
 
 
 def shifted(ref, h):
@@ -153,6 +162,7 @@ class TrackingLoop:
         self.origin = None
         self.last_t = None
         self.drift_by_heading = HeadingDrift()  # the drift carried over a gap
+        self.horizon_share = HorizonShare()  # compensation.predict auto's learned share
         self._forget_coast()
         # Constant for the loop's life: the cap health compares each gain with.
         self.gain_cap = min((g.K_max for g in self.ctl.gains), default=math.inf)
@@ -170,6 +180,7 @@ class TrackingLoop:
         # sample stepped
         self.coast_from = None
         self.coasting = 0.0        # s since that sample, while coasting (0: not)
+        self.horizon_share.forget()  # its predictions were made on the old time or frame
 
     def clean_start(self, why, restart_reference=False):
         """
@@ -340,6 +351,7 @@ class TrackingLoop:
                     return turned
                 q = expected
                 jumped = True
+                self.horizon_share.forget()
         self._learn_lag(None if self.q_prev is None or jumped else travelled(self.q_prev, q))
         self.q_prev = q
         self.recent.add(speeds)
@@ -381,6 +393,9 @@ class TrackingLoop:
             self.ctl.to_rest = self.ref.goal is not None  # a path: it ends at rest
             # The turn's response time as modelled: what k_lat_lag scales k_lat down by.
             self.ctl.turn_lag = float(self.model.delay + self.model.lag[1])
+        # Both predictions of the position a delay ahead, checked when that time comes.
+        self.horizon_share.check(t, q)
+        self.horizon_share.add(t, horizon, q_pred, q_ctl[:2] + (r.pos - now.pos))
         out = self.ctl.compute(*self._aim(q_ctl, q_pred, r, now), f_hat,
                                self._law_tau(t, tau, coasted))
         self.last_law_t, self.law_rx = t, self.watch.last_rx
@@ -426,25 +441,34 @@ class TrackingLoop:
         return Step(out.v, out.omega, 'ok', out, f_hat, r, now)
 
     @property
+    def predict_share(self):
+        """Return the pose prediction's share (0-1): compensation.predict at the delay now."""
+        return prediction_share(self.cfg.predict, self.model.delay, self.horizon_share)
+
+    @property
     def predict_form(self):
-        """'pose' or 'feedforward': compensation.predict at the delay modelled now."""
-        return prediction_form(self.cfg.predict, self.model.delay)
+        """'pose', 'feedforward' or 'mixed' (a share between): what the law acts on now."""
+        w = self.predict_share
+        return 'pose' if w == 1.0 else 'feedforward' if w == 0.0 else 'mixed'
 
     def _aim(self, q_now, q_pred, r, now):
         """
         Return the (pose, reference) the law acts on, by ``compensation.predict``.
 
-        pose: the pose predicted over the delay against the reference there. feedforward:
-        the position now against the reference now, with the predicted heading and the
-        reference's velocity and acceleration from the time the command acts. The second
-        does not extrapolate the disturbance estimate over the delay: under a load that
-        estimate lags, and the error it makes over the horizon is one the law cannot see
-        (docs/method.md 6.8).
+        pose (share 1): the pose predicted over the delay against the reference there.
+        feedforward (share 0): the position now against the reference now, with the
+        predicted heading and the reference's velocity and acceleration from the time the
+        command acts. The second does not extrapolate the disturbance estimate over the
+        delay: under a load that estimate lags, and the error it makes over the horizon
+        is one the law cannot see (docs/method.md 6.8). Between: both positions, the
+        pose's and the reference's, that share of the way from now to the prediction.
         """
-        if self.predict_form == 'pose':
+        w = self.predict_share
+        if w == 1.0:
             return q_pred, r
-        return (np.array([q_now[0], q_now[1], q_pred[2]]),
-                ReferenceSample(r.t, now.pos, r.vel, r.acc))
+        pos = q_now[:2] + w * (q_pred[:2] - q_now[:2])
+        return (np.array([pos[0], pos[1], q_pred[2]]),
+                ReferenceSample(r.t, now.pos + w * (r.pos - now.pos), r.vel, r.acc))
 
     def _law_tau(self, t, tau, coasted):
         """
@@ -513,11 +537,11 @@ class TrackingLoop:
         r, now = self._reference(t, q_pred, tau, self.model.delay)
         turned = callable(drift_at)
         q_here = self.model.predict(q_ctl, drift_at, gap, ahead=False) \
-            if turned or self.predict_form != 'pose' else None
+            if turned or self.predict_share < 1.0 else None
         if turned:
             # The feed-forward follows the drift to the heading the robot has turned to.
             f_hat = self._carried(q_here[2])[0]
-        q_now = q_pred if self.predict_form == 'pose' else q_here
+        q_now = q_pred if q_here is None else q_here
         out = self.ctl.compute(*self._aim(q_now, q_pred, r, now), f_hat, tau)
         self.last_law_t = t
         if not (math.isfinite(out.v) and math.isfinite(out.omega)):

@@ -58,7 +58,8 @@ def diagnostic_values(loop, q=None, out=None):
                     progress_released=str(pg.released).lower(),
                     progress_releases=str(pg.releases))
     # What the law takes the delay ahead (compensation.predict, 'auto' resolved).
-    vals.update(delay_s=f'{loop.model.delay:.3f}', predicted=loop.predict_form)
+    vals.update(delay_s=f'{loop.model.delay:.3f}', predicted=loop.predict_form,
+                pose_share=f'{loop.predict_share:.2f}')
     if loop.model.fit is not None:
         vals.update(lag_v_s=f'{loop.model.lag[0]:.3f}', lag_omega_s=f'{loop.model.lag[1]:.3f}')
     if out is not None:
