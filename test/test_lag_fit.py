@@ -185,8 +185,8 @@ def test_the_loop_models_and_reports_the_fitted_delay():
     # The preset's loop on a unicycle that applies each command 8 samples (160 ms) late,
     # with 2 mm / 2 mrad odometry noise: the model takes the delay up (on the circle
     # only the turns excite it, and 0.125 s with 35-65 ms of lag explains them as well
-    # as 0.15-0.175 s would), the form of the prediction follows it (feedforward beyond
-    # 0.03 s), and the log says so once.
+    # as 0.15-0.175 s would), beyond 0.03 s the prediction's share is learned, and the log
+    # says so once.
     from btsmc_ros.core.factory import make_tracking_loop
     from btsmc_ros.core.params import load_preset
     from btsmc_ros.nodes.loop_report import diagnostic_values
