@@ -12,6 +12,7 @@ import numpy as np
 
 sys.path.insert(0, str(__import__('pathlib').Path(__file__).resolve().parents[1]))
 from btsmc_ros.core import factory  # noqa: E402, I100
+from btsmc_ros.core.horizon_share import HorizonShare  # noqa: E402
 from btsmc_ros.core.model import Plant  # noqa: E402
 from btsmc_ros.core.params import load_preset  # noqa: E402
 from btsmc_ros.core.simulation import simulate  # noqa: E402
@@ -43,10 +44,17 @@ def main():
     obs.update(qv, (1.0, 0.1), 0.01)
     sample = ref.sample(1.0)
     n = 20000
+    share, clock = HorizonShare(), [0.0]
+
+    def share_step():  # one sample's check and the two predictions it keeps (0.1 s ahead)
+        clock[0] += 0.02
+        share.check(clock[0], qv)
+        share.add(clock[0], 0.1, qv, qv)
     parts = [
         ('observer.update', per_call(lambda: obs.update(qv, (1.0, 0.1), 0.01), n)),
         ('reference.sample', per_call(lambda: ref.sample(1.0), n)),
         ('controller.compute', per_call(lambda: ctl.compute(qv, sample, np.zeros(3), 0.01), n)),
+        ('horizon_share.check + add (compensation.predict auto)', per_call(share_step, n)),
         ('plant.advance 10 ms (10 RK4 sub-steps)', per_call(
             lambda: plant.advance(31.0, (1.0, 0.1), 0.01), n // 4)),
         ('plant.advance 1 ms (1 RK4 sub-step)', per_call(
