@@ -393,9 +393,10 @@ class TrackingLoop:
             self.ctl.to_rest = self.ref.goal is not None  # a path: it ends at rest
             # The turn's response time as modelled: what k_lat_lag scales k_lat down by.
             self.ctl.turn_lag = float(self.model.delay + self.model.lag[1])
-        # Both predictions of the position a delay ahead, checked when that time comes.
-        self.horizon_share.check(t, q)
-        self.horizon_share.add(t, horizon, q_pred, q_ctl[:2] + (r.pos - now.pos))
+        if cfg.predict == 'auto':  # the only setting that reads the learned share
+            # Both predictions of the position a delay ahead, checked when that time comes.
+            self.horizon_share.check(t, q)
+            self.horizon_share.add(t, horizon, q_pred, q_ctl[:2] + (r.pos - now.pos))
         out = self.ctl.compute(*self._aim(q_ctl, q_pred, r, now), f_hat,
                                self._law_tau(t, tau, coasted))
         self.last_law_t, self.law_rx = t, self.watch.last_rx
