@@ -187,6 +187,14 @@ DISTURBANCES = {
     'push': {'disturbance.type': 'none', 'push.force': [0.0, 40.0, 2.0], 'push.start': 10.0,
              'robot.lateral_damping': 1000.0},
 }
+# The loop's settings under the baselines, each their better one: the whole pose predicted
+# over the delay, whatever it is (better for them than the feedforward form, docs/method.md
+# 6.8), and a held goal on the last leg's heading (aimed back onto the leg it cost integral
+# action up to 9x on the zoo's pushed paths: its integral, not the learned load, holds the
+# push, so the law's speed there reads as motion; docs/robustness.md "The held goal aimed
+# back onto the last leg").
+BASELINE_LOOP = {'control.state': 'measured', 'progress.enable': False,
+                 'compensation.predict': 'pose', 'reference.goal_steer': 0.0}
 # Columns: (name, preset, overrides). Kanayama acts on the raw odometry, as the classic law
 # does; the real-robot preset's observer drives the Kanayama feed-forward column, so that
 # column differs from Kanayama by f_hat alone.
@@ -196,18 +204,11 @@ CONTROLLERS = {
     'paper_literal': ('paper', {}),
     'asmc': ('diff_drive_robot', {'gain.law': 'classic'}),
     'fixed_gain': ('diff_drive_robot', {'gain.law': 'fixed', 'gain.K_a0': 1.0}),
-    'kanayama': ('diff_drive_robot', {'controller.type': 'kanayama', 'control.state': 'measured',
-                                      'progress.enable': False, 'compensation.predict': 'pose'}),
+    'kanayama': ('diff_drive_robot', {'controller.type': 'kanayama', **BASELINE_LOOP}),
     # The strong simple baseline: Kanayama gain-scheduled for 2.5 rad/s with integral action
-    # on the position (anti-windup), on the raw odometry (btsmc_ros/core/baselines.py). The
-    # baselines act on the whole pose predicted over the delay, whatever it is: better for
-    # them than the feedforward form (docs/method.md 6.8).
-    'kanayama_i': ('diff_drive_robot', {'controller.type': 'kanayama_i',
-                                        'control.state': 'measured', 'progress.enable': False,
-                                        'compensation.predict': 'pose'}),
-    'kanayama_ff': ('diff_drive_robot', {'controller.type': 'kanayama_ff',
-                                         'control.state': 'measured', 'progress.enable': False,
-                                         'compensation.predict': 'pose'}),
+    # on the position (anti-windup), on the raw odometry (btsmc_ros/core/baselines.py).
+    'kanayama_i': ('diff_drive_robot', {'controller.type': 'kanayama_i', **BASELINE_LOOP}),
+    'kanayama_ff': ('diff_drive_robot', {'controller.type': 'kanayama_ff', **BASELINE_LOOP}),
 }
 # What each part of the real-robot law contributes: the preset with one part taken out
 # (btsmc-bench --zoo --controllers real_robot,no_body_frame,...).
@@ -229,18 +230,22 @@ ABLATIONS = {
     'no_fit_lag': ('diff_drive_robot', {'compensation.fit_lag': False}),
     # The goal held along the heading without holding the heading (the preset before).
     'hold_along': ('diff_drive_robot', {'reference.goal_hold': 'along'}),
+    # The goal's heading held on the last leg's, not aimed back onto the leg as the held
+    # robot moves along it (the preset before reference.goal_steer).
+    'no_goal_steer': ('diff_drive_robot', {'reference.goal_steer': 0.0}),
     'no_switching': ('diff_drive_robot', {'gain.law': 'fixed', 'gain.K_a0': 1e-9}),
     # The preset before the integral surface (k_p 2, layer slope 4).
     'before_integral': ('diff_drive_robot', {'control.k_i': 0.0, 'control.k_p': 2.0,
                                              'switching.max_slope': 4.0,
                                              'progress.enable': False,
-                                             'compensation.predict': 'pose'}),
+                                             'compensation.predict': 'pose',
+                                             'reference.goal_steer': 0.0}),
     # The preset before the body-frame observer, the split and the floor as well.
     'previous_preset': ('diff_drive_robot', {
         'observer.frame': 'world', 'control.split': False, 'control.along_floor': 0.0,
         'control.state': 'estimate', 'control.heading_blend': 0.2, 'control.k_theta': 4.0,
         'switching.max_slope': 3.0, 'control.k_i': 0.0, 'control.k_p': 2.0,
-        'progress.enable': False, 'compensation.predict': 'pose'}),
+        'progress.enable': False, 'compensation.predict': 'pose', 'reference.goal_steer': 0.0}),
 }
 # The real-robot preset with the file btsmc-identify writes for the row's robot, at the
 # row's rate (btsmc-bench --zoo --identify).

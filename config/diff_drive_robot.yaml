@@ -42,6 +42,7 @@
       phase: -1.5707963
       omega: 0.2                 # 0.2 m/s along the circle
       goal_hold: heading         # a path's goal held along its last leg, heading included
+      goal_steer: 300.0          # s/m^2: ... and aimed back onto the leg as it moves along
     control:
       theta_d: smooth            # heading from feed-forward, f_hat and k_p s only
       state: measured            # the observer's prediction lags a load that changes

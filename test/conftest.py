@@ -93,7 +93,7 @@ def pytest_collection_modifyitems(config, items):
 COST = {
     'test_closed_loop.py': 62, 'test_identification.py': 39, 'test_lossy_odometry.py': 23,
     'test_path_reference.py': 20, 'test_rosbag2_bags.py': 17, 'test_bags.py': 14,
-    'test_real_robot_law.py': 18, 'test_progress.py': 17, 'test_flake8.py': 7,
+    'test_real_robot_law.py': 20, 'test_progress.py': 17, 'test_flake8.py': 7,
     'test_robustness.py': 7, 'test_observer.py': 6,
     # DDS tests that keep to the wall clock
     'test_the_bag_recipes_replay_at_4x_and_reprocess': 27,

@@ -2,17 +2,17 @@
 
 import math
 
-from btsmc_ros.core.goal import (GoalKeeper, GoalSettings, HOLD_DEADBAND, HOLD_GAIN,
-                                 HOLD_GAIN_I, TURN_GAIN)
+from btsmc_ros.core.goal import (GoalKeeper, GoalSettings, HOLD_AIM_MAX, HOLD_DEADBAND,
+                                 HOLD_GAIN, HOLD_GAIN_I, HOLD_SPEED_DEADBAND, TURN_GAIN)
 from btsmc_ros.core.limits import Limits
 from btsmc_ros.core.path_reference import PathReference
 import pytest
 
 
-def _keeper(hold='heading', omega_max=1.0, alpha_max=2.0):
+def _keeper(hold='heading', omega_max=1.0, alpha_max=2.0, steer=0.0):
     limits = Limits(v_max=0.5, omega_max=omega_max, a_max=1.0, alpha_max=alpha_max)
     return GoalKeeper(GoalSettings(hold=hold, tolerance=0.05, heading_tolerance=0.1,
-                                   align_angle=0.785), limits)
+                                   align_angle=0.785, steer=steer), limits)
 
 
 L_PATH = [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]]
@@ -66,6 +66,36 @@ def test_the_heading_hold_is_a_pi_loop_beyond_the_deadband():
     # 'along' never turns.
     g = _keeper(hold='along')
     assert g.hold_turn(0.5, tau) == 0.0
+
+
+def test_the_held_heading_is_aimed_back_onto_the_leg_as_the_robot_moves_along_it():
+    g = _keeper(steer=300.0)
+    g.hold_heading = math.pi / 2  # the last leg runs along +y
+    goal = (2.0, 2.0)
+    # Left of a leg along +y is -x.
+    assert g.lateral_offset(goal, (1.99, 2.3, 0.0)) == pytest.approx(0.01)
+    assert g.lateral_offset(goal, (2.004, 1.7, 0.0)) == pytest.approx(-0.004)
+    tau, h = 0.02, math.pi / 2
+    # At rest it holds the leg's heading, whatever the offset (nothing to steer with).
+    assert g.hold_turn(h, tau, 0.01, 0.0) == 0.0
+    # ... or at a speed within the deadband (the noise of the law's speed at rest).
+    assert g.hold_turn(h, tau, 0.01, 0.9 * HOLD_SPEED_DEADBAND) == 0.0
+    # 5 mm left, moving forward at 0.1 m/s: aimed 300 x (0.1 - deadband) x 0.005 rad to
+    # the right, so the robot turns right; backwards the other way (its rear swings in).
+    aim = 300.0 * (0.1 - HOLD_SPEED_DEADBAND) * 0.005
+    err = aim - HOLD_DEADBAND
+    assert g.hold_turn(h, tau, 0.005, 0.1) == pytest.approx(-HOLD_GAIN * err)
+    g.hold_integral = 0.0
+    assert g.hold_turn(h, tau, 0.005, -0.1) == pytest.approx(HOLD_GAIN * err)
+    # Already turned to the aim: no turn.
+    g.hold_integral = 0.0
+    assert g.hold_turn(h - aim, tau, 0.005, 0.1) == 0.0
+    # Far off and fast: aimed no further than HOLD_AIM_MAX.
+    assert g.hold_turn(h - HOLD_AIM_MAX, tau, 0.05, 0.5) == 0.0
+    # steer 0: the leg's heading only.
+    g = _keeper(steer=0.0)
+    g.hold_heading = h
+    assert g.hold_turn(h, tau, 0.005, 0.1) == 0.0
 
 
 def test_turns_in_place_stop_on_the_heading_within_the_angular_deceleration():

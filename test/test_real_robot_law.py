@@ -276,6 +276,15 @@ def test_k_lat_brings_a_path_in_closer_and_its_schedule_keeps_a_slow_servo_calm(
     assert _path('all', 'none', {**slow, 'control.k_lat_lag': 0.0}) > 3 * scheduled
 
 
+def test_the_held_goal_is_steered_back_onto_the_last_leg():
+    # Behind the underdamped 250 ms PI servo the pushed L arrives 8 mm across the last leg
+    # and rings along it while held; held on the leg's heading it stayed off (measured 6.9
+    # mm), aimed back onto the leg as it rings it comes in (1.6; integral action 1.5).
+    steered = _path('all_pi_servo250', 'push', {})
+    assert steered < 0.003
+    assert steered < 0.5 * _path('all_pi_servo250', 'push', {'reference.goal_steer': 0.0})
+
+
 @pytest.mark.parametrize('path, turn_lag, k_lat', [
     (False, 0.05, 1.5),    # a trajectory: k_p
     (True, 0.05, 2.0),     # a path behind a quick servo: k_lat

@@ -220,6 +220,7 @@ DYNAMIC_CASES = {
     'progress.warn_lag': (4.0, lambda lp: lp.cfg.warn_lag),
     'reference.goal_tolerance': (0.02, lambda lp: lp.goal.cfg.tolerance),
     'reference.goal_heading_tolerance': (0.2, lambda lp: lp.goal.cfg.heading_tolerance),
+    'reference.goal_steer': (100.0, lambda lp: lp.goal.cfg.steer),
     'reference.align_angle': (0.9, lambda lp: lp.goal.cfg.align_angle),
     'odom_gap.coast': (False, lambda lp: lp.cfg.coast),
     'odom_jump.action': ('stop', lambda lp: lp.cfg.jump_action),

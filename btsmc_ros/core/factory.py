@@ -131,7 +131,8 @@ def make_goal_settings(p):
     """Build a path goal's settings (goal.GoalSettings) from reference.goal_* parameters."""
     return GoalSettings(hold=p['reference.goal_hold'], tolerance=p['reference.goal_tolerance'],
                         heading_tolerance=p['reference.goal_heading_tolerance'],
-                        align_angle=p['reference.align_angle'])
+                        align_angle=p['reference.align_angle'],
+                        steer=p['reference.goal_steer'])
 
 
 def make_tracking_loop(p, observer=True):
@@ -176,8 +177,8 @@ def at_rate(p, rate):
 DYNAMIC = ('limits.v_max', 'limits.omega_max', 'limits.a_max', 'limits.alpha_max',
            'diagnostics.band_time', 'diagnostics.limited_share', 'diagnostics.error_limit',
            'progress.warn_lag', 'reference.goal_tolerance', 'reference.goal_heading_tolerance',
-           'reference.align_angle', 'odom_gap.coast', 'odom_jump.action', 'odom_jump.distance',
-           'odom_jump.angle', 'odom_timeout', 'frame_id')
+           'reference.goal_steer', 'reference.align_angle', 'odom_gap.coast', 'odom_jump.action',
+           'odom_jump.distance', 'odom_jump.angle', 'odom_timeout', 'frame_id')
 
 
 def apply_dynamic(loop, p):

@@ -18,6 +18,8 @@ TURN_GAIN = 2.0  # 1/s: heading error to turn rate at the goal
 HOLD_GAIN = 2.0  # 1/s: heading drift to turn rate while a goal is held with its heading
 HOLD_GAIN_I = 2.0  # 1/s^2: ... and its integral (zeta 0.71, w_n 1.4 rad/s)
 HOLD_DEADBAND = 0.005  # rad of drift left alone there (2.5x the odometry's 2 mrad noise)
+HOLD_AIM_MAX = 0.3  # rad: the most the held heading is aimed off the leg
+HOLD_SPEED_DEADBAND = 0.01  # m/s of speed that steers nothing (the law's noise at rest)
 
 
 @dataclass
@@ -28,6 +30,7 @@ class GoalSettings:
     tolerance: float  # m
     heading_tolerance: float  # rad
     align_angle: float  # rad: turn in place to a path's first heading past it
+    steer: float = 0.0  # s/m^2: a held heading aimed back onto the last leg (hold_turn)
 
 
 class GoalKeeper:
@@ -93,7 +96,7 @@ class GoalKeeper:
                 return 'turning'
         return 'reached' if self.reached else None
 
-    def hold_turn(self, heading, tau):
+    def hold_turn(self, heading, tau, offset=0.0, speed=0.0):
         """
         Turn rate (rad/s) that holds the goal's heading while the goal is held.
 
@@ -103,15 +106,45 @@ class GoalKeeper:
         the servo's give-way, measured 0.06 rad); its integral stops where the limits hold
         the turn back, and a deadband of a few times the odometry's heading noise keeps it
         from answering noise. Zero unless settings.hold is 'heading'.
+
+        Parameters
+        ----------
+        heading : float
+            The robot's heading (rad).
+        tau : float
+            The sample interval (s).
+        offset : float
+            The robot's offset across the held heading from the goal (m, left positive):
+            `lateral_offset`.
+        speed : float
+            The speed the robot moves at along its heading (m/s; negative backwards).
+
+        Notes
+        -----
+        While the robot moves along the leg (a push it gives way to, the hold ringing on
+        a slow servo) the held heading is aimed back toward the leg's line by
+        -settings.steer speed offset (at most HOLD_AIM_MAX; the speed less
+        HOLD_SPEED_DEADBAND): the sideways correction of Kanayama's law with the robot's
+        own speed in place of the reference's, so it vanishes at rest. Without it a robot
+        that arrives a few mm off keeps that offset, and one that rings along the leg with
+        its heading off walks sideways.
+
         """
         if self.cfg.hold != 'heading':
             return 0.0
-        drift = wrap(heading - self.hold_heading)
+        speed = math.copysign(max(0.0, abs(speed) - HOLD_SPEED_DEADBAND), speed)
+        aim = max(-HOLD_AIM_MAX, min(HOLD_AIM_MAX, -self.cfg.steer * speed * offset))
+        drift = wrap(heading - self.hold_heading - aim)
         err = 0.0 if abs(drift) <= HOLD_DEADBAND else drift - math.copysign(HOLD_DEADBAND, drift)
         w = -(HOLD_GAIN * err + HOLD_GAIN_I * self.hold_integral)
         if self.limits.omega_max <= 0.0 or abs(w) < self.limits.omega_max:
             self.hold_integral += err * tau
         return w
+
+    def lateral_offset(self, goal, q):
+        """Return q's offset (m) across the held heading from goal (x, y): left positive."""
+        h = self.hold_heading
+        return -math.sin(h) * (q[0] - goal[0]) + math.cos(h) * (q[1] - goal[1])
 
     def turned(self, err, omega_sent, tau):
         """Tell whether a turn in place is done: within the heading tolerance, able to stop."""

@@ -252,6 +252,10 @@ SPECS = {p.name: p for p in [
        'P wheel servo on a slope) or heading (along, and the heading held against a yaw '
        "moment: the path's goal heading, else the direction of its last leg)",
        choices=('stop', 'along', 'heading'), default='stop'),
+    _p('reference.goal_steer', 'float', 'path: goal_hold heading: while the held robot moves '
+       'along the last leg, its heading is aimed back onto the leg by this x its speed x its '
+       "offset across the leg (s/m^2; at most 0.3 rad; 0 = the leg's heading only)",
+       0.0, 1e4, default=0.0),
     _p('reference.goal_heading_tolerance', 'float', 'path: where the last pose sets a '
        'heading, the robot turns in place to it within this (rad)', POS, math.pi,
        default=0.1),

@@ -416,8 +416,12 @@ class TrackingLoop:
             if self.goal.cfg.hold in ('along', 'heading') and math.isfinite(out.v):
                 # Hold along the heading with the law's own speed (its integral and the
                 # learned load included); 'along' does not turn at all, 'heading' also
-                # holds the goal's heading (goal.GoalKeeper.hold_turn).
-                w = self.goal.hold_turn(q[2], tau)
+                # holds the goal's heading, aimed back onto the last leg while the robot
+                # moves along it (goal.GoalKeeper.hold_turn). The speed it moves at: the
+                # law's less the part that only holds the learned load.
+                speed = out.v + f_hat[0] * math.cos(q[2]) + f_hat[1] * math.sin(q[2])
+                w = self.goal.hold_turn(q[2], tau, self.goal.lateral_offset(self.ref.goal, q),
+                                        speed)
                 v, omega, _ = self.ctl.limits.apply(out.v, w, *sent, tau)
                 self.ctl.hold(v, omega)
                 self.model.send((v, omega))
