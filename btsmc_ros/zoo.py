@@ -189,12 +189,9 @@ DISTURBANCES = {
 }
 # The loop's settings under the baselines, each their better one: the whole pose predicted
 # over the delay, whatever it is (better for them than the feedforward form, docs/method.md
-# 6.8), and a held goal on the last leg's heading (aimed back onto the leg it cost integral
-# action up to 9x on the zoo's pushed paths: its integral, not the learned load, holds the
-# push, so the law's speed there reads as motion; docs/robustness.md "The held goal aimed
-# back onto the last leg").
+# 6.8). They hold a path's goal as the preset does (reference.goal_hold, goal_steer).
 BASELINE_LOOP = {'control.state': 'measured', 'progress.enable': False,
-                 'compensation.predict': 'pose', 'reference.goal_steer': 0.0}
+                 'compensation.predict': 'pose'}
 # Columns: (name, preset, overrides). Kanayama acts on the raw odometry, as the classic law
 # does; the real-robot preset's observer drives the Kanayama feed-forward column, so that
 # column differs from Kanayama by f_hat alone.
