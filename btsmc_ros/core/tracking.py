@@ -40,6 +40,7 @@ from .health import ERROR, Health, OK, WARN
 from .horizon_share import HorizonShare
 from .identification import travelled
 from .law import TrackingLaw
+from .observer import to_body
 from .odometry_watch import OdometryWatch
 from .pose_jump import Anchor, moved, RecentSpeeds
 from .progress import curve_distance
@@ -419,7 +420,7 @@ class TrackingLoop:
                 # holds the goal's heading, aimed back onto the last leg while the robot
                 # moves along it (goal.GoalKeeper.hold_turn). The speed it moves at: the
                 # law's less the part that only holds the learned load.
-                speed = out.v + f_hat[0] * math.cos(q[2]) + f_hat[1] * math.sin(q[2])
+                speed = out.v + to_body(f_hat, q[2])[0]
                 w = self.goal.hold_turn(q[2], tau, self.goal.lateral_offset(self.ref.goal, q),
                                         speed)
                 v, omega, _ = self.ctl.limits.apply(out.v, w, *sent, tau)
