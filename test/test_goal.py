@@ -80,18 +80,28 @@ def test_the_held_heading_is_aimed_back_onto_the_leg_as_the_robot_moves_along_it
     assert g.hold_turn(h, tau, 0.01, 0.0) == 0.0
     # ... or at a speed within the deadband (the noise of the law's speed at rest).
     assert g.hold_turn(h, tau, 0.01, 0.9 * HOLD_SPEED_DEADBAND) == 0.0
-    # 5 mm left, moving forward at 0.1 m/s: aimed 300 x (0.1 - deadband) x 0.005 rad to
+    # 5 mm left, moving forward at 0.05 m/s: aimed 300 x (0.05 - deadband) x 0.005 rad to
     # the right, so the robot turns right; backwards the other way (its rear swings in).
-    aim = 300.0 * (0.1 - HOLD_SPEED_DEADBAND) * 0.005
+    v = 0.05 - HOLD_SPEED_DEADBAND
+    aim = 300.0 * v * 0.005
     err = aim - HOLD_DEADBAND
-    assert g.hold_turn(h, tau, 0.005, 0.1) == pytest.approx(-HOLD_GAIN * err)
+    assert g.hold_turn(h, tau, 0.005, 0.05) == pytest.approx(-HOLD_GAIN * err)
     g.hold_integral = 0.0
-    assert g.hold_turn(h, tau, 0.005, -0.1) == pytest.approx(HOLD_GAIN * err)
+    assert g.hold_turn(h, tau, 0.005, -0.05) == pytest.approx(HOLD_GAIN * err)
     # Already turned to the aim: no turn.
     g.hold_integral = 0.0
-    assert g.hold_turn(h - aim, tau, 0.005, 0.1) == 0.0
+    assert g.hold_turn(h - aim, tau, 0.005, 0.05) == 0.0
+    # Faster, the offset would close quicker than the heading loop turns (300 v^2 above
+    # HOLD_GAIN 1/s): the aim's gain is capped to HOLD_GAIN / v, 2 / 0.29 x 0.005 rad at
+    # 0.3 m/s rather than 300 x 0.29 x 0.005.
+    v = 0.3 - HOLD_SPEED_DEADBAND
+    aim = HOLD_GAIN / v * 0.005
+    assert aim < 300.0 * v * 0.005 / 10
+    assert g.hold_turn(h - aim, tau, 0.005, 0.3) == 0.0
+    assert g.hold_turn(h, tau, 0.005, 0.3) == pytest.approx(-HOLD_GAIN * (aim - HOLD_DEADBAND))
+    g.hold_integral = 0.0
     # Far off and fast: aimed no further than HOLD_AIM_MAX.
-    assert g.hold_turn(h - HOLD_AIM_MAX, tau, 0.05, 0.5) == 0.0
+    assert g.hold_turn(h - HOLD_AIM_MAX, tau, 0.1, 0.5) == 0.0
     # steer 0: the leg's heading only.
     g = _keeper(steer=0.0)
     g.hold_heading = h

@@ -127,13 +127,17 @@ class GoalKeeper:
         HOLD_SPEED_DEADBAND): the sideways correction of Kanayama's law with the robot's
         own speed in place of the reference's, so it vanishes at rest. Without it a robot
         that arrives a few mm off keeps that offset, and one that rings along the leg with
-        its heading off walks sideways.
+        its heading off walks sideways. The offset then closes at steer speed^2 (1/s),
+        capped at HOLD_GAIN: faster than the heading loop that carries the aim, it rings.
 
         """
         if self.cfg.hold != 'heading':
             return 0.0
         speed = math.copysign(max(0.0, abs(speed) - HOLD_SPEED_DEADBAND), speed)
-        aim = max(-HOLD_AIM_MAX, min(HOLD_AIM_MAX, -self.cfg.steer * speed * offset))
+        # The offset closes at steer v^2 (1/s); above HOLD_GAIN the heading loop that
+        # carries the aim cannot follow it and the hold rings.
+        steer = min(self.cfg.steer, HOLD_GAIN / speed ** 2) if speed else 0.0
+        aim = max(-HOLD_AIM_MAX, min(HOLD_AIM_MAX, -steer * speed * offset))
         drift = wrap(heading - self.hold_heading - aim)
         err = 0.0 if abs(drift) <= HOLD_DEADBAND else drift - math.copysign(HOLD_DEADBAND, drift)
         w = -(HOLD_GAIN * err + HOLD_GAIN_I * self.hold_integral)
