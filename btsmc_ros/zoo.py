@@ -189,9 +189,10 @@ DISTURBANCES = {
 }
 # The loop's settings under the baselines, each their better one: the whole pose predicted
 # over the delay, whatever it is (better for them than the feedforward form, docs/method.md
-# 6.8). They hold a path's goal as the preset does (reference.goal_hold, goal_steer).
+# 6.8). They hold a path's goal as the preset does (reference.goal_hold, goal_steer), and
+# integral action integrates the pose less the odometry's noise (control.i_state).
 BASELINE_LOOP = {'control.state': 'measured', 'progress.enable': False,
-                 'compensation.predict': 'pose'}
+                 'compensation.predict': 'pose', 'control.i_state': 'filtered'}
 # Columns: (name, preset, overrides). Kanayama acts on the raw odometry, as the classic law
 # does; the real-robot preset's observer drives the Kanayama feed-forward column, so that
 # column differs from Kanayama by f_hat alone.
@@ -221,7 +222,10 @@ ABLATIONS = {
     'no_split': ('diff_drive_robot', {'control.split': False}),
     'no_along_floor': ('diff_drive_robot', {'control.along_floor': 0.0}),
     'no_observer': ('diff_drive_robot', {'observer.type': 'none'}),
-    'no_integral': ('diff_drive_robot', {'control.k_i': 0.0}),
+    'no_integral': ('diff_drive_robot', {'control.k_i': 0.0, 'control.k_i_path': 0.0}),
+    # The integral fed the odometry's noise too, at the path's k_i everywhere (the preset
+    # before control.i_state).
+    'raw_integral': ('diff_drive_robot', {'control.i_state': 'measured', 'control.k_i': 1.0}),
     'no_progress': ('diff_drive_robot', {'progress.enable': False}),
     # The servos' lag as configured only, not fitted while driving.
     'no_fit_lag': ('diff_drive_robot', {'compensation.fit_lag': False}),
@@ -232,7 +236,8 @@ ABLATIONS = {
     'no_goal_steer': ('diff_drive_robot', {'reference.goal_steer': 0.0}),
     'no_switching': ('diff_drive_robot', {'gain.law': 'fixed', 'gain.K_a0': 1e-9}),
     # The preset before the integral surface (k_p 2, layer slope 4).
-    'before_integral': ('diff_drive_robot', {'control.k_i': 0.0, 'control.k_p': 2.0,
+    'before_integral': ('diff_drive_robot', {'control.k_i': 0.0, 'control.k_i_path': 0.0,
+                                             'control.k_p': 2.0,
                                              'switching.max_slope': 4.0,
                                              'progress.enable': False,
                                              'compensation.predict': 'pose',
@@ -241,7 +246,8 @@ ABLATIONS = {
     'previous_preset': ('diff_drive_robot', {
         'observer.frame': 'world', 'control.split': False, 'control.along_floor': 0.0,
         'control.state': 'estimate', 'control.heading_blend': 0.2, 'control.k_theta': 4.0,
-        'switching.max_slope': 3.0, 'control.k_i': 0.0, 'control.k_p': 2.0,
+        'switching.max_slope': 3.0, 'control.k_i': 0.0, 'control.k_i_path': 0.0,
+        'control.k_p': 2.0,
         'progress.enable': False, 'compensation.predict': 'pose', 'reference.goal_steer': 0.0}),
 }
 # The real-robot preset with the file btsmc-identify writes for the row's robot, at the

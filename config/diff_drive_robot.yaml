@@ -55,7 +55,9 @@
       k_lat_paths: true          # (on a trajectory k_p: k_lat cost the pushed circles)
       k_lat_lag: 0.2             # s: k_lat down to k_p as the turn's delay + lag (as
                                  # fitted) passes 0.1 s (2 rang behind a 300 ms servo)
-      k_i: 1.0                   # 1/s: integral sliding surface, s = e + k_i int e
+      k_i: 2.0                   # 1/s: integral sliding surface, s = e + k_i int e
+      k_i_path: 1.0              # 1/s on a path: 1.5 and up rang at a held goal
+      i_state: filtered          # integrate the pose less the odometry's white noise
       i_max: 0.3                 # m
       k_theta: 2.0               # 1/s: a slow servo turns late; a stiffer loop rings
     theta_d_rate:

@@ -41,6 +41,8 @@
       k_lat_paths: false    # k_lat on a path only, k_p across a trajectory
       k_i: 0.0              # integral sliding surface (0: the paper's s = e)
       i_max: 0.3            # m, bound on the integral shift
+      k_i_path: -1.0        # k_i on a path (-1 = k_i)
+      i_state: measured     # the integral of the pose as measured (filtered: less its noise)
       k_theta: 0.0
     progress:               # the reference's time (progress.py); off: on the clock
       enable: false

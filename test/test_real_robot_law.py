@@ -169,6 +169,44 @@ def test_integral_is_bounded_and_held_while_limited():
     assert np.hypot(*free.z) == pytest.approx(0.2)
 
 
+def test_the_integral_takes_its_path_gain_on_a_path_and_leaves_the_noise_out():
+    law = _smc(k_i=2.0, k_i_path=1.0, i_max=1.0)
+    ref = ReferenceSample(0.0, np.array([0.01, -0.02]), np.array([0.3, 0.0]), np.zeros(2))
+    q = np.zeros(3)
+    law.compute(q, ref, np.zeros(3), TAU)
+    assert law.z == pytest.approx(TAU * 2.0 * np.array([0.01, -0.02]))
+    law.reset()
+    law.to_rest = True  # a path: k_i_path
+    law.compute(q, ref, np.zeros(3), TAU)
+    assert law.z == pytest.approx(TAU * 1.0 * np.array([0.01, -0.02]))
+    # With the odometry's noise given (control.i_state filtered), the pose less it.
+    law.reset()
+    law.to_rest = False
+    law.i_noise = np.array([0.004, 0.001])
+    law.compute(q, ref, np.zeros(3), TAU)
+    assert law.z == pytest.approx(TAU * 2.0 * np.array([0.014, -0.019]))
+    # -1: k_i on paths too; the baseline takes the noise out the same way.
+    assert _smc(k_i=2.0).k_i_path == 2.0
+    base = KanayamaIntegral(k_i=2.0, i_max=1.0)
+    base.i_noise = np.array([0.004, 0.001])
+    base.compute(q, ref, np.zeros(3), TAU)
+    assert base.z == pytest.approx(TAU * 2.0 * np.array([0.014, -0.019]))
+
+
+def test_the_filtered_integral_passes_less_odometry_noise_to_the_robot():
+    # The calm lemniscate of the tuned robot (2 mm odometry noise): integrated with the
+    # noise, k_i 2 wanders (worst of three seeds: 1.97 mm at k_i 2, 1.91 at k_i 1); with
+    # the innovation's white part left out, 1.60 mm.
+    def run(col):
+        return max(zoo.run_one({'name': 't', 'effect': 'all', 'rate_hz': 50.0,
+                                'reference': 'lemniscate', 'disturbance': 'none',
+                                'controller': col, 'seed': seed})['max_error_m']
+                   for seed in range(3))
+    filtered = run('real_robot')
+    raw = run('real_robot@control.i_state=measured')
+    assert filtered < 0.9 * raw and filtered < 0.0018
+
+
 def _zoo(effect, disturbance, controller, seed=0):
     return zoo.run_one({'name': 't', 'effect': effect, 'rate_hz': 50.0,
                         'reference': 'circle', 'disturbance': disturbance,
@@ -190,7 +228,9 @@ def test_calm_learning_rate_lowers_the_noise_floor():
     # docs/robustness.md "A calmer learning rate": with 2 mm odometry noise and no load,
     # learning at the full rate moves the robot by the noise it learns. Over three seeds of
     # the calm lemniscate the mean was 1.49 mm at calm_gain 0.25 against 1.70 at the full
-    # rate (no_calm_gain) and integral action's 1.67.
+    # rate (no_calm_gain) and integral action's 1.67. With the integral of both fed the
+    # pose less its noise (control.i_state): 1.47 against 1.66, integral action 1.45 (1.67
+    # integrating the noise).
     def mean(controller):
         return np.mean([zoo.run_one({'name': 't', 'effect': 'all', 'rate_hz': 50.0,
                                      'reference': 'lemniscate', 'disturbance': 'none',
@@ -198,7 +238,8 @@ def test_calm_learning_rate_lowers_the_noise_floor():
                         for s in range(3)])
     ours = mean('real_robot')
     assert ours < 0.95 * mean('no_calm_gain')
-    assert ours < 0.95 * mean('kanayama_i')
+    assert ours < 1.05 * mean('kanayama_i')
+    assert ours < 0.95 * mean('kanayama_i@control.i_state=measured')
 
 
 def test_zoo_seeds_change_the_noise_and_are_aggregated():
@@ -298,7 +339,8 @@ def test_k_lat_on_a_path_falls_to_k_p_as_the_turn_lag_grows(path, turn_lag, k_la
     p = load_preset('diff_drive_robot')
     assert (p['control.k_p'], p['control.k_lat'], p['control.k_lat_lag'],
             p['control.k_lat_paths']) == (1.5, 2.0, 0.2, True)
-    c = make_controller({**p, 'control.k_i': 0.0, 'control.stop_fade': 0.0})
+    c = make_controller({**p, 'control.k_i': 0.0, 'control.k_i_path': 0.0,
+                         'control.stop_fade': 0.0})
     c.to_rest, c.turn_lag = path, turn_lag
     ref = ReferenceSample(0.0, np.zeros(2), np.array([0.3, 0.0]), np.zeros(2))
     out = c.compute(np.array([0.0, -0.01, 0.0]), ref, np.zeros(3), TAU)

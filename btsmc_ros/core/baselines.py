@@ -157,6 +157,7 @@ class KanayamaIntegral(Kanayama):
                  bandwidth=3.0, zeta=0.7, k_i=1.5, i_max=0.3, speed_floor=0.1):
         self.bandwidth, self.zeta = float(bandwidth), float(zeta)
         self.k_i, self.i_max, self.speed_floor = float(k_i), float(i_max), float(speed_floor)
+        self.i_noise = np.zeros(2)  # m: the noise the loop takes out of q for the integral
         super().__init__(k_x, k_y, k_th, limits, feedforward)
 
     def reset(self):
@@ -172,7 +173,8 @@ class KanayamaIntegral(Kanayama):
     def _target(self, q, ref, tau):
         """Integrate the position error (held while limited); return the shifted reference."""
         if not self.limited and self.k_i > 0.0:
-            self.z = self.z + tau * self.k_i * np.array([ref.pos[0] - q[0], ref.pos[1] - q[1]])
+            p = q[:2] - self.i_noise
+            self.z = self.z + tau * self.k_i * np.array([ref.pos[0] - p[0], ref.pos[1] - p[1]])
             n = float(np.hypot(*self.z))
             if n > self.i_max:
                 self.z *= self.i_max / n

@@ -147,7 +147,7 @@ class BarrierSMC:
     def __init__(self, gains, switching, phi, rate, limits=None, theta_d='full', k_p=0.0,
                  k_lat=-1.0, k_theta=0.0, max_slope=0.0, freeze_when_limited=False, reverse=True,
                  split=False, along_floor=0.0, k_i=0.0, i_max=0.0, stop_fade=0.0,
-                 k_lat_lag=0.0, k_lat_paths=False):
+                 k_lat_lag=0.0, k_lat_paths=False, k_i_path=-1.0):
         if switching not in MODES:
             raise ValueError(f'switching mode must be one of {MODES}, got {switching!r}')
         if theta_d not in THETA_D_FORMS:
@@ -171,6 +171,8 @@ class BarrierSMC:
         self.split = bool(split)
         self.along_floor = float(along_floor)
         self.k_i, self.i_max = float(k_i), float(i_max)
+        self.k_i_path = self.k_i if k_i_path < 0.0 else float(k_i_path)
+        self.i_noise = np.zeros(2)  # m: the noise the loop takes out of q for the integral
         self.stop_fade = float(stop_fade)
         self.to_rest = False  # the reference is a path (ends at rest): stop_fade acts
         self.fade = 1.0       # the last step's scale of the sideways part
@@ -229,7 +231,7 @@ class BarrierSMC:
         gx, gy, gth = self.gains
         frozen = self.freeze_when_limited and self.limited
         self.k_lat_now = self._lateral_gain()
-        if self.k_i > 0.0:
+        if (self.k_i_path if self.to_rest else self.k_i) > 0.0:
             ref = self._integral(q, ref, tau)
         s1 = q[0] - ref.pos[0]
         s2 = q[1] - ref.pos[1]
@@ -297,10 +299,13 @@ class BarrierSMC:
         dz/dt = -k_i e (world frame), |z| <= i_max, held while the last command was
         limited (anti-windup). What a position integral does that the observer does not:
         it removes the error the observer's lag leaves under a load that turns with the
-        robot.
+        robot. k_i_path on a path (``to_rest``); e less ``i_noise`` (m, set by the loop
+        with control.i_state: filtered), so that odometry noise is not integrated.
         """
         if not self.limited:
-            self.z = self.z + tau * self.k_i * np.array([ref.pos[0] - q[0], ref.pos[1] - q[1]])
+            k_i = self.k_i_path if self.to_rest else self.k_i
+            p = q[:2] - self.i_noise
+            self.z = self.z + tau * k_i * np.array([ref.pos[0] - p[0], ref.pos[1] - p[1]])
             n = float(np.hypot(*self.z))
             if n > self.i_max:
                 self.z *= self.i_max / n

@@ -87,7 +87,7 @@ def _barrier_smc(p):
                       along_floor=p['control.along_floor'], k_i=p['control.k_i'],
                       i_max=p['control.i_max'], stop_fade=p['control.stop_fade'],
                       k_lat_lag=p['control.k_lat_lag'],
-                      k_lat_paths=p['control.k_lat_paths'])
+                      k_lat_paths=p['control.k_lat_paths'], k_i_path=p['control.k_i_path'])
 
 
 # controller.type -> the law's builder (params.py offers these names).
@@ -124,7 +124,7 @@ def make_loop_settings(p):
         state=p['control.state'], blend=p['control.blend'],
         heading_blend=p['control.heading_blend'], jump_action=p['odom_jump.action'],
         eps=p['gain.eps'], warn_lag=p['progress.warn_lag'], coast=p['odom_gap.coast'],
-        predict=p['compensation.predict'])
+        predict=p['compensation.predict'], i_state=p['control.i_state'])
 
 
 def make_goal_settings(p):

@@ -161,6 +161,11 @@ SPECS = {p.name: p for p in [
        'end), k_p across a trajectory'),
     _p('control.k_i', 'float', 'integral sliding surface s = e + k_i int e on x, y (1/s); '
        '0 = s = e, as in the paper', 0.0, 1e3),
+    _p('control.k_i_path', 'float', 'k_i on a path (its corners and its held goal; 1/s); '
+       '-1 = k_i', -1.0, 1e3, default=-1.0),
+    _p('control.i_state', 'str', 'pose the position integral (control.k_i, kanayama.k_i) '
+       "integrates: the law's own, or that pose less the sample-to-sample noise of the "
+       "observer's innovation (filtered)", choices=('measured', 'filtered')),
     _p('control.i_max', 'float', 'bound on the integral shift k_i int e (m)', 0.0, 1e3),
     _p('control.k_theta', 'float', 'linear heading gain k_theta (1/s)', 0.0, 1e4),
     _p('control.reverse', 'bool', 'smooth form: drive backwards when the velocity to add '

@@ -90,6 +90,7 @@ class LoopSettings:
     warn_lag: float  # s behind schedule that gives a WARN
     coast: bool  # run the law on the predicted pose while a sample is overdue
     predict: str  # compensation.predict: auto | pose | feedforward (prediction_share)
+    i_state: str = 'measured'  # measured | filtered: the pose the position integral sees
 
 
 def prediction_share(setting, delay, learned):
@@ -398,6 +399,8 @@ class TrackingLoop:
             # Both predictions of the position a delay ahead, checked when that time comes.
             self.horizon_share.check(t, q)
             self.horizon_share.add(t, horizon, q_pred, q_ctl[:2] + (r.pos - now.pos))
+        if hasattr(self.ctl, 'i_noise'):
+            self.ctl.i_noise = self._integral_noise(q)
         out = self.ctl.compute(*self._aim(q_ctl, q_pred, r, now), f_hat,
                                self._law_tau(t, tau, coasted))
         self.last_law_t, self.law_rx = t, self.watch.last_rx
@@ -476,6 +479,19 @@ class TrackingLoop:
         return (np.array([pos[0], pos[1], q_pred[2]]),
                 ReferenceSample(r.t, now.pos + w * (r.pos - now.pos), r.vel, r.acc))
 
+    def _integral_noise(self, q):
+        """
+        Return the odometry noise in q's position for the position integral (m, shape (2,)).
+
+        control.i_state filtered: the innovation's sample-to-sample part, e - e_mean (the
+        observer's unbiased estimate's distance from q); it is white and an integral of it
+        wanders, while its recent mean (a load the observer is still learning) is kept.
+        Zero while measured or before the observer has a prediction.
+        """
+        if self.cfg.i_state != 'filtered' or self.obs.samples <= 1:
+            return np.zeros(2)
+        return np.asarray(q[:2], dtype=float) - self.obs.estimate(0.0, 1.0, True)[:2]
+
     def _law_tau(self, t, tau, coasted):
         """
         Return the law's own interval (s): since it last ran, which a coasted step shortens.
@@ -548,6 +564,8 @@ class TrackingLoop:
             # The feed-forward follows the drift to the heading the robot has turned to.
             f_hat = self._carried(q_here[2])[0]
         q_now = q_pred if q_here is None else q_here
+        if hasattr(self.ctl, 'i_noise'):
+            self.ctl.i_noise = np.zeros(2)  # a prediction: no sample's noise in it
         out = self.ctl.compute(*self._aim(q_now, q_pred, r, now), f_hat, tau)
         self.last_law_t = t
         if not (math.isfinite(out.v) and math.isfinite(out.omega)):
