@@ -272,3 +272,21 @@ def test_the_sideways_fade_acts_on_a_path_only():
         slow.step_ns(20 * MS, np.zeros(3))
         assert slow.ctl.turn_lag == pytest.approx(0.16)
         assert slow.ctl.k_lat_now == 1.5  # 0.2 / 0.16 < k_p
+
+
+def test_the_integral_is_given_the_innovations_white_part_as_noise():
+    # control.i_state filtered: the noise the law's integral leaves out is q less the
+    # observer's unbiased estimate, e - e_mean; measured: none.
+    rng = np.random.default_rng(3)
+    for state in ('filtered', 'measured'):
+        loop = _loop(**{'control.i_state': state})
+        for k in range(100):
+            q = np.array([0.0, 0.0, 0.0]) + rng.normal(0.0, 0.002, 3)
+            loop.step(0.02 * k, q)
+            noise = loop.ctl.i_noise.copy()
+        if state == 'measured':
+            assert np.all(noise == 0.0)
+        else:
+            obs = loop.obs
+            assert noise == pytest.approx((obs.e - obs.e_mean)[:2])
+            assert np.hypot(*noise) > 0.0
