@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .controller import ControlOutput
+from .controller import ControlOutput, integrated_shift
 from .limits import Limits
 from .model import wrap
 from .references import ReferenceSample
@@ -173,9 +173,6 @@ class KanayamaIntegral(Kanayama):
     def _target(self, q, ref, tau):
         """Integrate the position error (held while limited); return the shifted reference."""
         if not self.limited and self.k_i > 0.0:
-            p = q[:2] - self.i_noise
-            self.z = self.z + tau * self.k_i * np.array([ref.pos[0] - p[0], ref.pos[1] - p[1]])
-            n = float(np.hypot(*self.z))
-            if n > self.i_max:
-                self.z *= self.i_max / n
+            self.z = integrated_shift(self.z, ref, q[:2] - self.i_noise, self.k_i, tau,
+                                      self.i_max)
         return ReferenceSample(ref.t, ref.pos + self.z, ref.vel, ref.acc)

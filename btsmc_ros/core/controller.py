@@ -58,6 +58,18 @@ STATE_FIELDS = ('stamp', 's1', 's2', 's3', 'theta_d', 'thetad_dot', 'K1', 'K2', 
                 'xd', 'yd', 'clipped')
 
 
+def integrated_shift(z, ref, p, k_i, tau, i_max):
+    """
+    Return the integral shift z (m, shape (2,)) after one step of dz/dt = k_i (p_d - p).
+
+    ref the ReferenceSample (p_d its position), p the position integrated (m, shape (2,)),
+    k_i (1/s), tau (s); |z| bounded by i_max (m). Both laws' position integrals.
+    """
+    z = z + tau * k_i * (np.asarray(ref.pos[:2], dtype=float) - p)
+    n = float(np.hypot(*z))
+    return z * (i_max / n) if n > i_max else z
+
+
 @dataclass
 class ControlOutput:
     """One control step's result: the command and what produced it."""
@@ -231,8 +243,9 @@ class BarrierSMC:
         gx, gy, gth = self.gains
         frozen = self.freeze_when_limited and self.limited
         self.k_lat_now = self._lateral_gain()
-        if (self.k_i_path if self.to_rest else self.k_i) > 0.0:
-            ref = self._integral(q, ref, tau)
+        k_i = self.k_i_path if self.to_rest else self.k_i
+        if k_i > 0.0:
+            ref = self._integral(q, ref, tau, k_i)
         s1 = q[0] - ref.pos[0]
         s2 = q[1] - ref.pos[1]
         k1 = self._gain(gx, s1, tau, frozen)
@@ -292,23 +305,18 @@ class BarrierSMC:
                              np.array([k1, k2, k3]), (gx.phase, gy.phase, gth.phase), clipped,
                              clipped and self.limits.held_back(*ask, v, omega, tau))
 
-    def _integral(self, q, ref, tau):
+    def _integral(self, q, ref, tau, k_i):
         """
         Integral sliding surface s = e + k_i int e on x, y: the reference shifted by z.
 
         dz/dt = -k_i e (world frame), |z| <= i_max, held while the last command was
         limited (anti-windup). What a position integral does that the observer does not:
         it removes the error the observer's lag leaves under a load that turns with the
-        robot. k_i_path on a path (``to_rest``); e less ``i_noise`` (m, set by the loop
-        with control.i_state: filtered), so that odometry noise is not integrated.
+        robot. ``k_i`` is k_i_path on a path (``to_rest``); e less ``i_noise`` (m, set by
+        the loop with control.i_state: filtered), so that odometry noise is not integrated.
         """
         if not self.limited:
-            k_i = self.k_i_path if self.to_rest else self.k_i
-            p = q[:2] - self.i_noise
-            self.z = self.z + tau * k_i * np.array([ref.pos[0] - p[0], ref.pos[1] - p[1]])
-            n = float(np.hypot(*self.z))
-            if n > self.i_max:
-                self.z *= self.i_max / n
+            self.z = integrated_shift(self.z, ref, q[:2] - self.i_noise, k_i, tau, self.i_max)
         return ReferenceSample(ref.t, ref.pos + self.z, ref.vel, ref.acc)
 
     def _smooth_direction(self, q, ref, f_hat, s1, s2, tangent):
