@@ -190,9 +190,11 @@ DISTURBANCES = {
 # The loop's settings under the baselines, each their better one: the whole pose predicted
 # over the delay, whatever it is (better for them than the feedforward form, docs/method.md
 # 6.8). They hold a path's goal as the preset does (reference.goal_hold, goal_steer), and
-# integral action integrates the pose less the odometry's noise (control.i_state).
+# integral action integrates the pose less the odometry's noise on a trajectory and the
+# measured pose on a path (control.i_state, i_state_path: its better form on each).
 BASELINE_LOOP = {'control.state': 'measured', 'progress.enable': False,
-                 'compensation.predict': 'pose', 'control.i_state': 'filtered'}
+                 'compensation.predict': 'pose', 'control.i_state': 'filtered',
+                 'control.i_state_path': 'measured'}
 # Columns: (name, preset, overrides). Kanayama acts on the raw odometry, as the classic law
 # does; the real-robot preset's observer drives the Kanayama feed-forward column, so that
 # column differs from Kanayama by f_hat alone.

@@ -290,3 +290,18 @@ def test_the_integral_is_given_the_innovations_white_part_as_noise():
             obs = loop.obs
             assert noise == pytest.approx((obs.e - obs.e_mean)[:2])
             assert np.hypot(*noise) > 0.0
+
+
+def test_the_integral_on_a_path_takes_its_own_pose():
+    # control.i_state_path: the same filter on a path, or the measured pose there while a
+    # trajectory keeps the filtered one; 'same' follows control.i_state.
+    waypoints = str(Path(__file__).resolve().parents[1] / 'config' / 'waypoints_example.yaml')
+    rng = np.random.default_rng(4)
+    for kind, on_path, filtered in (('path', 'measured', False), ('path', 'same', True),
+                                    ('circle', 'measured', True), ('path', 'filtered', True)):
+        loop = _loop(**{'reference.type': kind, 'reference.waypoints_file': waypoints,
+                        'control.i_state': 'measured' if on_path == 'filtered' else 'filtered',
+                        'control.i_state_path': on_path})
+        for k in range(50):
+            loop.step(0.02 * k, rng.normal(0.0, 0.002, 3))
+        assert bool(np.hypot(*loop.ctl.i_noise) > 0.0) is filtered, (kind, on_path)

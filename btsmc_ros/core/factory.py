@@ -124,7 +124,8 @@ def make_loop_settings(p):
         state=p['control.state'], blend=p['control.blend'],
         heading_blend=p['control.heading_blend'], jump_action=p['odom_jump.action'],
         eps=p['gain.eps'], warn_lag=p['progress.warn_lag'], coast=p['odom_gap.coast'],
-        predict=p['compensation.predict'], i_state=p['control.i_state'])
+        predict=p['compensation.predict'], i_state=p['control.i_state'],
+        i_state_path=p['control.i_state_path'])
 
 
 def make_goal_settings(p):

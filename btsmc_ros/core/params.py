@@ -166,6 +166,8 @@ SPECS = {p.name: p for p in [
     _p('control.i_state', 'str', 'pose the position integral (control.k_i, kanayama.k_i) '
        "integrates: the law's own, or that pose less the sample-to-sample noise of the "
        "observer's innovation (filtered)", choices=('measured', 'filtered')),
+    _p('control.i_state_path', 'str', 'control.i_state on a path (its corners and its held '
+       'goal); same = control.i_state', choices=('same', 'measured', 'filtered'), default='same'),
     _p('control.i_max', 'float', 'bound on the integral shift k_i int e (m)', 0.0, 1e3),
     _p('control.k_theta', 'float', 'linear heading gain k_theta (1/s)', 0.0, 1e4),
     _p('control.reverse', 'bool', 'smooth form: drive backwards when the velocity to add '

@@ -91,6 +91,7 @@ class LoopSettings:
     coast: bool  # run the law on the predicted pose while a sample is overdue
     predict: str  # compensation.predict: auto | pose | feedforward (prediction_share)
     i_state: str = 'measured'  # measured | filtered: the pose the position integral sees
+    i_state_path: str = 'same'  # ... on a path; same = i_state
 
 
 def prediction_share(setting, delay, learned):
@@ -488,7 +489,10 @@ class TrackingLoop:
         wanders, while its recent mean (a load the observer is still learning) is kept.
         Zero while measured or before the observer has a prediction.
         """
-        if self.cfg.i_state != 'filtered' or self.obs.samples <= 1:
+        mode = self.cfg.i_state
+        if self.ref.goal is not None and self.cfg.i_state_path != 'same':
+            mode = self.cfg.i_state_path
+        if mode != 'filtered' or self.obs.samples <= 1:
             return np.zeros(2)
         return np.asarray(q[:2], dtype=float) - self.obs.estimate(0.0, 1.0, True)[:2]
 
