@@ -324,8 +324,8 @@ def column(name):
     Split a zoo column into its law and parameter overrides.
 
     'real_robot@control.k_p=2;control.k_i=0' is the real-robot preset with those two
-    values ('true' / 'false' for switches, numbers, else text); ',' also separates them.
-    Raises ValueError for an unknown law or parameter name.
+    values ('true' / 'false' for switches, numbers, '[2 1 1]' for arrays, else text); ','
+    also separates them. Raises ValueError for an unknown law or parameter name.
     """
     base, _, rest = name.partition('@')
     if base not in ALL_CONTROLLERS:
@@ -337,6 +337,9 @@ def column(name):
             raise ValueError(f'{name}: no parameter {k}')
         if v in ('true', 'false'):
             over[k] = v == 'true'
+            continue
+        if v.startswith('[') and v.endswith(']'):
+            over[k] = [float(x) for x in v[1:-1].split()]
             continue
         try:
             over[k] = float(v)

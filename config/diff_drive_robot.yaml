@@ -34,6 +34,9 @@
                                  # noise: learning the noise moved the robot (docs/method.md)
       calm_at_goal: true         # and always while a goal is held: at rest on a slow PI
                                  # servo the learning loop rang (docs/method.md 6a)
+      load_z: [2.0, 1.0, 1.0]    # along the heading the innovation's mean must stand 2
+                                 # std devs out (not 1) before learning speeds up: noise
+                                 # read as a load there jolted the speed (method.md 2)
     reference:
       source: internal           # no reference node: follow this trajectory
       type: circle               # from the robot's start pose (0, 0, 0) heading +x

@@ -14,6 +14,7 @@
       frame: world          # world (the paper) | body
       calm_gain: 1.0        # share of K2, K3 while the innovations look like noise
       calm_at_goal: false   # at calm_gain while a path's goal is held
+      load_z: [1.0, 1.0, 1.0]  # innovation mean (its std devs) up to which learning is calm
     gain:
       law: barrier          # barrier | classic (ASMC baseline) | fixed
       adaptation_rate: 1000.0

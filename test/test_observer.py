@@ -133,6 +133,22 @@ def test_calm_gain_learns_noise_slower_and_a_load_at_the_full_rate():
     assert late < 1.3 * np.abs(full[500:700, :2] - f[:2]).mean()
 
 
+def test_load_z_sets_how_far_out_the_innovations_mean_must_stand_per_channel():
+    # observer.load_z [2, 1, 1]: on noise alone the first channel learns at calm_gain more
+    # of the time than the others (the z-score of a white mean passes 1 a third of the time,
+    # 2 a twentieth); a 0.05 m/s drift stands out of both within 10 samples.
+    obs = LearningObserver(*PRESET_GAINS, calm_gain=0.25, load_z=[2.0, 1.0, 1.0])
+    _, share, _ = noisy_rest(obs, [0.0] * 3, load_from=10**9)
+    _, same, _ = noisy_rest(LearningObserver(*PRESET_GAINS, calm_gain=0.25), [0.0] * 3,
+                            load_from=10**9)
+    assert np.array_equal(share[:, 1:], same[:, 1:])  # each channel on its own
+    assert share[200:, 0].mean() < 0.27 < same[200:, 0].mean()  # 0.25, 0.31 measured
+    _, share, _ = noisy_rest(LearningObserver(*PRESET_GAINS, calm_gain=0.25,
+                                              load_z=[2.0, 1.0, 1.0]),
+                             [0.05, -0.05, 0.0], load_from=500)
+    assert share[505:515, :2].max(axis=0) == pytest.approx([1.0, 1.0])
+
+
 def test_unbiased_estimate_filters_the_noise_not_the_lag():
     # While the observer learns a drift its prediction lags: the plain estimate carries 0.8
     # of that lag, the unbiased one takes the innovation's recent mean off it (that mean

@@ -207,6 +207,21 @@ def test_the_filtered_integral_passes_less_odometry_noise_to_the_robot():
     assert filtered < 0.9 * raw and filtered < 0.0018
 
 
+def test_the_along_track_learning_waits_for_a_clearer_load():
+    # observer.load_z [2, 1, 1]: the speed channel learns at the full rate only once the
+    # innovation's mean stands 2 standard deviations out. The tuned robot's calm circle,
+    # worst of three seeds: 1.60 mm against 1.76 at [1, 1, 1]; its pushed circle the same
+    # (2.25 mm both, the push is sideways).
+    def run(col, disturbance):
+        return max(zoo.run_one({'name': 't', 'effect': 'all', 'rate_hz': 50.0,
+                                'reference': 'circle', 'disturbance': disturbance,
+                                'controller': col, 'seed': seed})['max_error_m']
+                   for seed in range(3))
+    before = 'real_robot@observer.load_z=[1 1 1]'
+    assert run('real_robot', 'none') < 0.95 * run(before, 'none')
+    assert run('real_robot', 'push') < 1.03 * run(before, 'push')
+
+
 def _zoo(effect, disturbance, controller, seed=0):
     return zoo.run_one({'name': 't', 'effect': effect, 'rate_hz': 50.0,
                         'reference': 'circle', 'disturbance': disturbance,
@@ -230,7 +245,8 @@ def test_calm_learning_rate_lowers_the_noise_floor():
     # the calm lemniscate the mean was 1.49 mm at calm_gain 0.25 against 1.70 at the full
     # rate (no_calm_gain) and integral action's 1.67. With the integral of both fed the
     # pose less its noise (control.i_state): 1.47 against 1.66, integral action 1.45 (1.67
-    # integrating the noise).
+    # integrating the noise); with the along-track learning waiting for a clearer load
+    # (observer.load_z): 1.35 against integral action's 1.44 (1.48 at load_z [1, 1, 1]).
     def mean(controller):
         return np.mean([zoo.run_one({'name': 't', 'effect': 'all', 'rate_hz': 50.0,
                                      'reference': 'lemniscate', 'disturbance': 'none',
@@ -238,7 +254,7 @@ def test_calm_learning_rate_lowers_the_noise_floor():
                         for s in range(3)])
     ours = mean('real_robot')
     assert ours < 0.95 * mean('no_calm_gain')
-    assert ours < 1.05 * mean('kanayama_i')
+    assert ours < mean('kanayama_i')
     assert ours < 0.95 * mean('kanayama_i@control.i_state=measured')
 
 

@@ -38,12 +38,12 @@ def steady_state_ratio(L, K2, K3, k1):
 FRAMES = ('world', 'body')
 E_MEAN_SHARE = 0.03  # per sample: the innovation's running mean over about 30 samples
 # Load evidence (LearningObserver's calm_gain): the innovation's mean over about 10
-# samples against its noise, in standard deviations of that mean. Below LOAD_Z0 the
-# innovations look white (the learning rate drops to calm_gain), above LOAD_Z1 a load
-# is being missed (the full rate); 10 samples see a push's onset within 0.2 s at 50 Hz.
+# samples against its noise, in standard deviations of that mean. Below load_z the
+# innovations look white (the learning rate drops to calm_gain), LOAD_WIDTH above it a
+# load is being missed (the full rate); 10 samples see a push's onset within 0.2 s at 50 Hz.
 LOAD_SHARE = 0.1
 NOISE_SHARE = 0.01  # the noise variance from sample-to-sample differences, over 2 s
-LOAD_Z0, LOAD_Z1 = 1.0, 2.5
+LOAD_WIDTH = 1.5
 FULL_RATE = np.ones(3)
 FULL_RATE.setflags(write=False)  # shared by every observer: the share while learning fully
 
@@ -69,7 +69,8 @@ class LearningObserver:
     m/s, rad/s (world frame).
     """
 
-    def __init__(self, L, K2, K3, k1, frame='world', calm_gain=1.0, calm_at_goal=False):
+    def __init__(self, L, K2, K3, k1, frame='world', calm_gain=1.0, calm_at_goal=False,
+                 load_z=(1.0, 1.0, 1.0)):
         if frame not in FRAMES:
             raise ValueError(f'frame must be one of {FRAMES}, got {frame!r}')
         if not 0.0 < calm_gain <= 1.0:
@@ -78,6 +79,7 @@ class LearningObserver:
         self.calm_gain = float(calm_gain)
         self.urgent = False  # set by the loop: the robot is well off, learn at the full rate
         self.calm_at_goal = bool(calm_at_goal)
+        self.load_z = [float(z) for z in np.broadcast_to(np.asarray(load_z, dtype=float), (3,))]
         self._calm_share = np.full(3, self.calm_gain)  # the share while a goal is held
         self._calm_share.setflags(write=False)
         self.resting = False  # set by the loop: a goal is held (calm_at_goal: at calm_gain)
@@ -184,7 +186,8 @@ class LearningObserver:
         Return the share of the full learning rate for this sample, shape (3,).
 
         calm_gain while the innovations e (learning frame) look like noise, 1 while their
-        recent mean stands out of it: learning the noise moves the robot as much as the
+        recent mean stands LOAD_WIDTH standard deviations beyond ``load_z`` (per channel,
+        in between a ramp): learning the noise moves the robot as much as the
         law's own feedback does, and a slower rate halves that but learns a load late.
         While ``urgent`` the full rate is used and the statistics are held; while
         ``resting`` (a goal held, with calm_at_goal), calm_gain before all: the load to
@@ -213,7 +216,7 @@ class LearningObserver:
             var_new.append(var)
             self.e_load[i] += LOAD_SHARE * (e[i] - self.e_load[i])
             sd = math.sqrt(max(var, 1e-18) * LOAD_SHARE / (2.0 - LOAD_SHARE))
-            up = min(max((abs(self.e_load[i]) / sd - LOAD_Z0) / (LOAD_Z1 - LOAD_Z0), 0.0), 1.0)
+            up = min(max((abs(self.e_load[i]) / sd - self.load_z[i]) / LOAD_WIDTH, 0.0), 1.0)
             share.append(self.calm_gain + (1.0 - self.calm_gain) * up)
         self.noise_var, self.e_last = var_new, e
         self.share = np.array(share)

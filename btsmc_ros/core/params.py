@@ -110,6 +110,9 @@ SPECS = {p.name: p for p in [
        'lost along the heading stays there when the robot turns)', choices=('world', 'body')),
     _p('observer.calm_gain', 'float', 'share of K2, K3 used while the innovations look like '
        'noise (1: always the full rate)', POS, 1.0),
+    _p('observer.load_z', 'float[3]', "innovation's recent mean, in its own standard "
+       'deviations, up to which a channel of the learning frame learns at calm_gain (the '
+       'full rate from 1.5 more)', 0.0, 100.0, default=[1.0, 1.0, 1.0]),
     _p('observer.calm_at_goal', 'bool', "while a path's goal is held, learn at calm_gain "
        'whatever the innovations look like'),
     # Adaptive barrier gain (docs/method.md, section 3).
