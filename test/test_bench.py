@@ -44,6 +44,8 @@ def test_a_zoo_column_sets_the_law_s_parameters(capsys):
     from btsmc_ros import zoo
     assert zoo.column('real_robot@control.k_p=2;progress.enable=false') == (
         'real_robot', {'control.k_p': 2.0, 'progress.enable': False})
+    assert zoo.column('real_robot@observer.load_z=[2 1 0.5]') == (
+        'real_robot', {'observer.load_z': [2.0, 1.0, 0.5]})
     for bad in ('nope', 'real_robot@control.nope=1'):
         with pytest.raises(ValueError):
             zoo.column(bad)
