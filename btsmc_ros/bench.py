@@ -230,12 +230,16 @@ def zoo_main(a, ap):
     if a.identify:
         return identify_main(a, sel, rates)
     window = a.window
-    runs = zoo.plan(rates=rates, controllers=ctl, seeds=tuple(range(a.seeds)), window=window,
-                    **sel)
-    t0 = time.perf_counter()
-    records = _pool_map(zoo.run_one, runs, a.jobs)
-    sys.stderr.write(f'done in {time.perf_counter() - t0:.1f} s on {machine()}\n')
-    print(f'Robot zoo, {len(runs)} runs, measured on {machine()}.')
+    if a.from_json:
+        records, measured = _read_zoo_json(a.from_json.split(','), ctl)
+        print(f'Robot zoo, {len(records)} runs from {a.from_json}, measured on {measured}.')
+    else:
+        runs = zoo.plan(rates=rates, controllers=ctl, seeds=tuple(range(a.seeds)),
+                        window=window, **sel)
+        t0 = time.perf_counter()
+        records = _pool_map(zoo.run_one, runs, a.jobs)
+        sys.stderr.write(f'done in {time.perf_counter() - t0:.1f} s on {machine()}\n')
+        print(f'Robot zoo, {len(runs)} runs, measured on {machine()}.')
     print(zoo.markdown(records))
     print(zoo.markdown_quality(records))
     if window is not None:
@@ -256,6 +260,27 @@ def zoo_main(a, ap):
     if wheels:
         print('\n' + wheels)
     return _write_zoo_json(a, records, window)
+
+
+def _read_zoo_json(paths, controllers=None):
+    """
+    Return (records, machines) read from zoo JSON files.
+
+    A later file's run replaces an earlier one of the same name; ``controllers`` (a list,
+    or None for all) keeps those columns.
+    """
+    by_name, machines = {}, []
+    for path in paths:
+        with open(path) as fh:
+            doc = json.load(fh)
+        m = doc.get('zoo', {}).get('machine')
+        if m and m not in machines:
+            machines.append(m)
+        for r in doc['runs']:
+            by_name[r['name']] = r
+    records = [r for r in by_name.values()
+               if controllers is None or r['controller'] in controllers]
+    return records, '; '.join(machines) or 'unknown'
 
 
 def zoo_window(text):
@@ -312,6 +337,10 @@ def main(argv=None):
     ap.add_argument('--window', default=None, metavar='START,END', type=zoo_window,
                     help='zoo: take the errors over [START, END) s instead of the last 10 s '
                          '(the push starts at 10 s)')
+    ap.add_argument('--from-json', default=None, metavar='A.json,B.json',
+                    help='zoo: render the tables of runs written before instead of running; '
+                         "a later file's run replaces an earlier one's of the same name; "
+                         '--controllers keeps only those columns')
     ap.add_argument('--identify', action='store_true',
                     help="zoo: identify each robot from the identify node's excitation, "
                     'compare with its known delay and lags, and track with the file '

@@ -191,10 +191,12 @@ DISTURBANCES = {
 # over the delay, whatever it is (better for them than the feedforward form, docs/method.md
 # 6.8). They hold a path's goal as the preset does (reference.goal_hold, goal_steer), and
 # integral action integrates the pose less the odometry's noise on a trajectory and the
-# measured pose on a path (control.i_state, i_state_path: its better form on each).
+# measured pose on a path (control.i_state, i_state_path: its better form on each). Its
+# filter reads the loop's learning observer: observer.load_hold is kept off for it, as its
+# records were measured (docs/robustness.md, "The learning share held after a load").
 BASELINE_LOOP = {'control.state': 'measured', 'progress.enable': False,
                  'compensation.predict': 'pose', 'control.i_state': 'filtered',
-                 'control.i_state_path': 'measured'}
+                 'control.i_state_path': 'measured', 'observer.load_hold': 0.0}
 # Columns: (name, preset, overrides). Kanayama acts on the raw odometry, as the classic law
 # does; the real-robot preset's observer drives the Kanayama feed-forward column, so that
 # column differs from Kanayama by f_hat alone.
@@ -551,9 +553,15 @@ def markdown_quality(records, effect='all'):
 
 
 def _baselines(by, cell):
-    """Return the BASELINES' summaries (aggregate) for the (effect, rate, ref, disturbance)."""
-    found = {b: by.get((*cell, b)) for b in BASELINES}
-    return {b: a for b, a in found.items() if a is not None}
+    """
+    Return the baselines' summaries (aggregate) for the (effect, rate, ref, disturbance).
+
+    Every column of a baseline law counts: the BASELINES and their variants
+    (``kanayama_i@control.i_state=measured``), so that the strongest form run is the one
+    compared with.
+    """
+    return {c: a for (*k, c), a in by.items()
+            if tuple(k) == tuple(cell) and c.split('@', 1)[0] in BASELINES}
 
 
 def _strongest(base):
@@ -643,8 +651,8 @@ def beyond_limits(records):
     """
     Return the (effect, rate, reference, disturbance) rows beyond the robot's limits.
 
-    Every row on which each law on the clock (the baselines, and the preset with progress
-    control off; on a path every law: progress control does not act there) ends BEYOND
+    Every row on which each law on the clock (the baselines in any form, and the preset with
+    progress control off; on a path every law: progress control does not act there) ends BEYOND
     or more off: a trajectory faster than the robot, a disturbance beyond what its wheels
     can take.
     """
@@ -657,7 +665,7 @@ def beyond_limits(records):
         if REFERENCES.get(cell[2], {}).get('reference.type') == 'path':
             on_clock = list(laws.values())
         else:
-            on_clock = [laws[c] for c in clock if c in laws]
+            on_clock = [a for c, a in laws.items() if c.split('@', 1)[0] in clock]
         if on_clock and all(a['diverged'] or a['worst_m'] >= BEYOND for a in on_clock):
             rows.add(cell)
     return sorted(rows)

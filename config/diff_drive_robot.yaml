@@ -37,6 +37,10 @@
       load_z: [2.0, 1.0, 1.0]    # along the heading the innovation's mean must stand 2
                                  # std devs out (not 1) before learning speeds up: noise
                                  # read as a load there jolted the speed (method.md 2)
+      load_hold: 0.5             # s: once a load is seen the share falls back to calm over
+                                 # 0.5 s, not at once (a push that turns in the body frame
+                                 # kept it switching; method.md 2); not on a path,
+      load_hold_paths: false     # where it rang at the corners on slow PI servos
     reference:
       source: internal           # no reference node: follow this trajectory
       type: circle               # from the robot's start pose (0, 0, 0) heading +x

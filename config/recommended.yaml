@@ -15,6 +15,8 @@
       calm_gain: 1.0        # share of K2, K3 while the innovations look like noise
       calm_at_goal: false   # at calm_gain while a path's goal is held
       load_z: [1.0, 1.0, 1.0]  # innovation mean (its std devs) up to which learning is calm
+      load_hold: 0.0        # s over which the share falls back to calm_gain (0: at once)
+      load_hold_paths: false  # and on a path too
     gain:
       law: barrier          # barrier | classic (ASMC baseline) | fixed
       adaptation_rate: 1000.0

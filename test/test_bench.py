@@ -80,3 +80,42 @@ def test_a_zoo_window_takes_the_errors_where_it_says(capsys):
     with pytest.raises(SystemExit):
         bench.main(['--zoo', '--window', '17,9'])
     assert '--window' in capsys.readouterr().err
+
+
+def test_zoo_from_json_renders_runs_written_before_against_every_baseline_form(
+        tmp_path, capsys):
+    # Two runs' JSON merged: the later file's run of the same name replaces the earlier one,
+    # --controllers keeps those columns, and the targets take the strongest baseline column
+    # of any form (a kanayama_i variant counts as kanayama_i does).
+    base = ['--zoo', '--effects', 'all', '--rates', '50', '--references', 'circle',
+            '--disturbances', 'none', '--seeds', '1', '--jobs', '1']
+    a, b = tmp_path / 'a.json', tmp_path / 'b.json'
+    assert bench.main(base + ['--controllers', 'real_robot,kanayama_i', '--json', str(a)]) == 0
+    assert bench.main(base + ['--controllers', 'kanayama_i@control.i_state=measured',
+                              '--json', str(b)]) == 0
+    capsys.readouterr()
+    runs_a, runs_b = (json.loads(p.read_text())['runs'] for p in (a, b))
+    err = {r['controller']: r['max_error_m'] for r in runs_a + runs_b}
+    # A doctored copy of a's integral action (1 m off): read after a it replaces a's run,
+    # and the measured form from b is the strongest baseline left; read before, a's wins.
+    doctored = json.loads(a.read_text())
+    for r in doctored['runs']:
+        if r['controller'] == 'kanayama_i':
+            r['max_error_m'] = 1.0
+    c = tmp_path / 'c.json'
+    c.write_text(json.dumps(doctored))
+
+    def target(files):
+        assert bench.main(['--zoo', '--from-json', files]) == 0
+        out = capsys.readouterr().out
+        assert 'Robot zoo, 3 runs from' in out
+        return next(line for line in out.splitlines()
+                    if line.startswith('- all/50 Hz/circle/none'))
+    measured = 'kanayama_i@control.i_state=measured'
+    assert f'against {measured} {1000 * err[measured]:.1f} mm' in target(f'{a},{c},{b}')
+    strongest = min(('kanayama_i', measured), key=err.get)
+    assert f'against {strongest} {1000 * err[strongest]:.1f} mm' in target(f'{c},{a},{b}')
+    assert bench.main(['--zoo', '--from-json', f'{a},{b}', '--controllers',
+                       'real_robot,kanayama_i']) == 0
+    out = capsys.readouterr().out
+    assert 'Robot zoo, 2 runs from' in out and 'i_state=measured' not in out

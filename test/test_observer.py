@@ -149,6 +149,40 @@ def test_load_z_sets_how_far_out_the_innovations_mean_must_stand_per_channel():
     assert share[505:515, :2].max(axis=0) == pytest.approx([1.0, 1.0])
 
 
+def test_load_hold_lets_the_share_rise_at_once_and_fall_back_over_its_time():
+    # observer.load_hold 0.5 s: the share falls back to the sample's own value as
+    # exp(-t / 0.5), so from the full rate after the start it stays above
+    # calm_gain + 0.75 exp(-t / 0.5); on noise alone it switches far less often (0.1-0.3
+    # against 1.2-1.8 times a second measured) at a higher mean (0.50 against 0.31); a
+    # drift still reaches the full rate within 10 samples; on a path (on_path, set by the
+    # loop) the hold is off unless load_hold_paths.
+    for bad in (-0.1, float('nan')):
+        with pytest.raises(ValueError, match='load_hold'):
+            LearningObserver(*PRESET_GAINS, calm_gain=0.25, load_hold=bad)
+    _, plain, _ = noisy_rest(LearningObserver(*PRESET_GAINS, calm_gain=0.25), [0.0] * 3,
+                             load_from=10**9)
+    held_obs = LearningObserver(*PRESET_GAINS, calm_gain=0.25, load_hold=0.5)
+    _, held, _ = noisy_rest(held_obs, [0.0] * 3, load_from=10**9)
+    t = (np.arange(len(held)) - 1) * 0.02  # the share is first computed at the 3rd sample
+    floor = 0.25 + 0.75 * np.exp(-np.maximum(t, 0.0) / 0.5)
+    assert np.all(held[1:] >= floor[1:, None] - 1e-12)
+    assert plain[2:30].min() < 0.3 < held[2:30].min()  # the plain share drops at once
+
+    def switches(share):
+        return (np.abs(np.diff(share[200:], axis=0)) > 0.3).sum(axis=0)
+    assert np.all(switches(held) < 0.3 * switches(plain))
+    assert held[200:].mean() < 0.6
+    _, loaded, _ = noisy_rest(LearningObserver(*PRESET_GAINS, calm_gain=0.25, load_hold=0.5),
+                              [0.05, -0.05, 0.0], load_from=500)
+    assert loaded[505:515, :2].max(axis=0) == pytest.approx([1.0, 1.0])
+    for paths, same in ((False, True), (True, False)):
+        obs = LearningObserver(*PRESET_GAINS, calm_gain=0.25, load_hold=0.5,
+                               load_hold_paths=paths)
+        obs.on_path = True
+        _, share, _ = noisy_rest(obs, [0.0] * 3, load_from=10**9)
+        assert np.array_equal(share, plain) == same
+
+
 def test_unbiased_estimate_filters_the_noise_not_the_lag():
     # While the observer learns a drift its prediction lags: the plain estimate carries 0.8
     # of that lag, the unbiased one takes the innovation's recent mean off it (that mean

@@ -211,7 +211,8 @@ def test_the_along_track_learning_waits_for_a_clearer_load():
     # observer.load_z [2, 1, 1]: the speed channel learns at the full rate only once the
     # innovation's mean stands 2 standard deviations out. The tuned robot's calm circle,
     # worst of three seeds: 1.60 mm against 1.76 at [1, 1, 1]; its pushed circle the same
-    # (2.25 mm both, the push is sideways).
+    # (2.25 mm both, the push is sideways). With the share held after a load
+    # (observer.load_hold): 1.48 against 1.58, pushed 2.30 both.
     def run(col, disturbance):
         return max(zoo.run_one({'name': 't', 'effect': 'all', 'rate_hz': 50.0,
                                 'reference': 'circle', 'disturbance': disturbance,
@@ -220,6 +221,26 @@ def test_the_along_track_learning_waits_for_a_clearer_load():
     before = 'real_robot@observer.load_z=[1 1 1]'
     assert run('real_robot', 'none') < 0.95 * run(before, 'none')
     assert run('real_robot', 'push') < 1.03 * run(before, 'push')
+
+
+def test_the_learning_share_is_held_after_a_load_on_trajectories_only():
+    # observer.load_hold 0.5 s: the tuned robot's calm circle, worst of three seeds, 1.48 mm
+    # against 1.60 with the share falling back at once, the pushed circle 2.30 against 2.25
+    # (docs/robustness.md "The learning share held after a load"); on a path the hold is off
+    # (load_hold_paths false), so a path run is the same (to rounding: a run is not
+    # bit-reproducible across processes, 3e-16 m measured).
+    def run(col, reference, disturbance, seeds=range(3)):
+        return max(zoo.run_one({'name': 't', 'effect': 'all', 'rate_hz': 50.0,
+                                'reference': reference, 'disturbance': disturbance,
+                                'controller': col, 'seed': seed})['max_error_m']
+                   for seed in seeds)
+    before = 'real_robot@observer.load_hold=0'
+    assert run('real_robot', 'circle', 'none') < 0.95 * run(before, 'circle', 'none')
+    assert run('real_robot', 'circle', 'push') < 1.05 * run(before, 'circle', 'push')
+    path = run('real_robot', 'path', 'push', [0])
+    assert path == pytest.approx(run(before, 'path', 'push', [0]), abs=1e-12)
+    held = run('real_robot@observer.load_hold_paths=true', 'path', 'push', [0])
+    assert abs(held - path) > 1e-6  # 0.1 mm measured: the option reaches the path run
 
 
 def _zoo(effect, disturbance, controller, seed=0):
@@ -246,7 +267,8 @@ def test_calm_learning_rate_lowers_the_noise_floor():
     # rate (no_calm_gain) and integral action's 1.67. With the integral of both fed the
     # pose less its noise (control.i_state): 1.47 against 1.66, integral action 1.45 (1.67
     # integrating the noise); with the along-track learning waiting for a clearer load
-    # (observer.load_z): 1.35 against integral action's 1.44 (1.48 at load_z [1, 1, 1]).
+    # (observer.load_z): 1.35 against integral action's 1.44 (1.48 at load_z [1, 1, 1]);
+    # with the share held after a load (observer.load_hold): 1.34 against 1.43.
     def mean(controller):
         return np.mean([zoo.run_one({'name': 't', 'effect': 'all', 'rate_hz': 50.0,
                                      'reference': 'lemniscate', 'disturbance': 'none',

@@ -37,7 +37,8 @@ def make_observer(p):
     k3 = [0.0, 0.0, 0.0] if kind == 'tlo' else p['observer.K3']
     return LearningObserver(p['observer.L'], p['observer.K2'], k3, p['observer.k1'],
                             p['observer.frame'], p['observer.calm_gain'],
-                            p['observer.calm_at_goal'], p['observer.load_z'])
+                            p['observer.calm_at_goal'], p['observer.load_z'],
+                            p['observer.load_hold'], p['observer.load_hold_paths'])
 
 
 def make_command_model(p):

@@ -70,16 +70,21 @@ class LearningObserver:
     """
 
     def __init__(self, L, K2, K3, k1, frame='world', calm_gain=1.0, calm_at_goal=False,
-                 load_z=(1.0, 1.0, 1.0)):
+                 load_z=(1.0, 1.0, 1.0), load_hold=0.0, load_hold_paths=False):
         if frame not in FRAMES:
             raise ValueError(f'frame must be one of {FRAMES}, got {frame!r}')
         if not 0.0 < calm_gain <= 1.0:
             raise ValueError(f'calm_gain must be in (0, 1], got {calm_gain!r}')
+        if not load_hold >= 0.0:
+            raise ValueError(f'load_hold must be >= 0 s, got {load_hold!r}')
         self.frame = frame
         self.calm_gain = float(calm_gain)
         self.urgent = False  # set by the loop: the robot is well off, learn at the full rate
         self.calm_at_goal = bool(calm_at_goal)
         self.load_z = [float(z) for z in np.broadcast_to(np.asarray(load_z, dtype=float), (3,))]
+        self.load_hold = float(load_hold)
+        self.load_hold_paths = bool(load_hold_paths)
+        self.on_path = False  # set by the loop: a path run (load_hold_paths decides the hold)
         self._calm_share = np.full(3, self.calm_gain)  # the share while a goal is held
         self._calm_share.setflags(write=False)
         self.resting = False  # set by the loop: a goal is held (calm_at_goal: at calm_gain)
@@ -166,13 +171,13 @@ class LearningObserver:
         self.e[2] = wrap(self.e[2])
         self.e_mean += E_MEAN_SHARE * (self.e - self.e_mean)
         if self.frame == 'world':
-            k = self._learning_share(self.e)
+            k = self._learning_share(self.e, tau)
             self.f_hat = self.k1 * self.f_hat + k * (self.K2 * self.e + self.K3 * e_prev)
         else:
             # Learn in the robot's frame: a speed lost along the heading stays along the
             # heading when the robot turns, instead of leaking into a sideways estimate.
             e_b, e_prev_b = to_body(self.e, q[2]), to_body(e_prev, th)
-            k = self._learning_share(e_b)
+            k = self._learning_share(e_b, tau)
             self.f_body = self.k1 * self.f_body + k * (self.K2 * e_b + self.K3 * e_prev_b)
             self.f_hat = to_world(self.f_body, q[2])
         self.q_prev = q.copy()
@@ -181,7 +186,7 @@ class LearningObserver:
             self.averaging = False
         return self.f_hat.copy()
 
-    def _learning_share(self, e):
+    def _learning_share(self, e, tau):
         """
         Return the share of the full learning rate for this sample, shape (3,).
 
@@ -189,6 +194,12 @@ class LearningObserver:
         recent mean stands LOAD_WIDTH standard deviations beyond ``load_z`` (per channel,
         in between a ramp): learning the noise moves the robot as much as the
         law's own feedback does, and a slower rate halves that but learns a load late.
+        With ``load_hold`` (s) the share rises at once but falls back as
+        exp(-t / load_hold) (``tau``, s, since the last sample): a load that turns in the
+        learning frame (a push fixed in the world, seen on a circle) keeps the evidence
+        near its threshold, and a share switching with it moved the robot more than
+        either rate. Not on a path (``on_path``, set by the loop) unless
+        ``load_hold_paths``: on slow PI servos the held share rang at the corners.
         While ``urgent`` the full rate is used and the statistics are held; while
         ``resting`` (a goal held, with calm_at_goal), calm_gain before all: the load to
         hold at rest is constant, and on a 250 ms PI servo the learning loop rang along
@@ -208,6 +219,7 @@ class LearningObserver:
             self.e_last = e
             return self.share
         share, var_new = [], []
+        hold = self.load_hold if self.load_hold_paths or not self.on_path else 0.0
         for i in range(3):
             d = e[i] - self.e_last[i]
             d2 = 0.5 * d * d  # white noise: the variance; a slow load: ~0
@@ -217,7 +229,10 @@ class LearningObserver:
             self.e_load[i] += LOAD_SHARE * (e[i] - self.e_load[i])
             sd = math.sqrt(max(var, 1e-18) * LOAD_SHARE / (2.0 - LOAD_SHARE))
             up = min(max((abs(self.e_load[i]) / sd - self.load_z[i]) / LOAD_WIDTH, 0.0), 1.0)
-            share.append(self.calm_gain + (1.0 - self.calm_gain) * up)
+            s = self.calm_gain + (1.0 - self.calm_gain) * up
+            if hold > 0.0 and s < self.share[i]:
+                s = s + (self.share[i] - s) * math.exp(-tau / hold)
+            share.append(s)
         self.noise_var, self.e_last = var_new, e
         self.share = np.array(share)
         return self.share

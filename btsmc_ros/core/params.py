@@ -113,6 +113,11 @@ SPECS = {p.name: p for p in [
     _p('observer.load_z', 'float[3]', "innovation's recent mean, in its own standard "
        'deviations, up to which a channel of the learning frame learns at calm_gain (the '
        'full rate from 1.5 more)', 0.0, 100.0, default=[1.0, 1.0, 1.0]),
+    _p('observer.load_hold', 'float', 'time constant (s) over which the learning share '
+       'falls back to calm_gain once the load evidence is gone (it rises at once); 0: '
+       'falls back at once', 0.0, 10.0, default=0.0),
+    _p('observer.load_hold_paths', 'bool', 'load_hold on a path too (false: on a path the '
+       'share falls back at once)'),
     _p('observer.calm_at_goal', 'bool', "while a path's goal is held, learn at calm_gain "
        'whatever the innovations look like'),
     # Adaptive barrier gain (docs/method.md, section 3).

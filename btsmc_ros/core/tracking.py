@@ -362,6 +362,7 @@ class TrackingLoop:
             self.counts['observer_restarts'] += 1
             self.obs.restart(*self._carried(q[2]))
         self.obs.resting = self.goal.reached  # held since the last check (goal.py)
+        self.obs.on_path = self.ref.goal is not None  # a path: load_hold_paths decides
         own = self.obs.update(q, acted, tau)
         f_hat = own if f_hat is None else np.asarray(f_hat, dtype=float)
         self.f_last = f_hat
