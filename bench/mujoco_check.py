@@ -232,7 +232,8 @@ def main(argv=None):
                     "'kanayama_i@kanayama.k_i=4;kanayama.bandwidth=3' sets parameters")
     ap.add_argument('--references', default=','.join(REFERENCES))
     ap.add_argument('--json', help='write the run records to this file')
-    ap.add_argument('--from-json', help='render the tables of records written before')
+    ap.add_argument('--from-json', help='render the tables of records written before '
+                    '(A.json,B.json: their records together)')
     ap.add_argument('--identify', action='store_true',
                     help="identify each row's robot, then track with the preset and its file")
     ap.add_argument('--window', default=None, metavar='START,END', type=zoo.window_arg,
@@ -253,8 +254,10 @@ def main(argv=None):
                 json.dump(records, f, indent=1)
         return
     if a.from_json:
-        with open(a.from_json) as f:
-            records = json.load(f)
+        records = []
+        for path in a.from_json.split(','):
+            with open(path) as f:
+                records += json.load(f)
         print(f'MuJoCo differential drive, {len(records)} runs from {a.from_json}')
     else:
         jobs = plan(rows, a.seeds, ctls, refs, window)
