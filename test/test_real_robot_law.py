@@ -389,8 +389,9 @@ def test_k_lat_on_a_path_falls_to_k_p_as_the_turn_lag_grows(path, turn_lag, k_la
 def test_the_pose_share_follows_what_the_fitted_delay_is(monkeypatch):
     # docs/method.md 6.8: a 250 ms PI servo (integral time 0.25 s) and 160 ms of dead time
     # both fit as 0.12-0.15 s of delay. Behind the servo the command model's prediction is
-    # right and takes the share (measured 0.79-1.0 over the last 20 s, calm circle 2.3 mm
-    # against 4.1 in the feedforward form); behind the dead time, under a push that turns
+    # right and takes the share (over the last 20 s a mean of 0.98, dipping to 0.57 with the
+    # learning share held after a load, 0.65 without; calm circle 1.75 mm against 4.1 in the
+    # feedforward form); behind the dead time, under a push that turns
     # in the robot's frame, the disturbance estimate it carries is not (0.20-0.55; 2.50
     # against 2.47 mm).
     from btsmc_ros.core.tracking import TrackingLoop
@@ -412,7 +413,7 @@ def test_the_pose_share_follows_what_the_fitted_delay_is(monkeypatch):
 
     feedforward = 'real_robot@compensation.predict=feedforward'
     servo, share, delay = run('all_pi_servo250', 'none')
-    assert delay >= 0.1 and share.min() > 0.6
+    assert delay >= 0.1 and share.mean() > 0.9 and share.min() > 0.5
     assert servo < 0.7 * run('all_pi_servo250', 'none', feedforward)[0]
     dead, share, delay = run('all_delay8', 'push')
     assert delay >= 0.1 and share.mean() < 0.6
