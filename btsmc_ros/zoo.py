@@ -321,6 +321,11 @@ def plan(effects=None, rates=None, references=None, disturbances=None, controlle
     return runs
 
 
+def law_of(name):
+    """Return the law a zoo column runs: 'kanayama_i' for 'kanayama_i@control.k_i=1'."""
+    return name.partition('@')[0]
+
+
 def column(name):
     """
     Split a zoo column into its law and parameter overrides.
@@ -561,7 +566,7 @@ def _baselines(by, cell):
     compared with.
     """
     return {c: a for (*k, c), a in by.items()
-            if tuple(k) == tuple(cell) and c.split('@', 1)[0] in BASELINES}
+            if tuple(k) == tuple(cell) and law_of(c) in BASELINES}
 
 
 def _strongest(base):
@@ -665,7 +670,7 @@ def beyond_limits(records):
         if REFERENCES.get(cell[2], {}).get('reference.type') == 'path':
             on_clock = list(laws.values())
         else:
-            on_clock = [a for c, a in laws.items() if c.split('@', 1)[0] in clock]
+            on_clock = [a for c, a in laws.items() if law_of(c) in clock]
         if on_clock and all(a['diverged'] or a['worst_m'] >= BEYOND for a in on_clock):
             rows.add(cell)
     return sorted(rows)

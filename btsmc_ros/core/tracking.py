@@ -362,7 +362,7 @@ class TrackingLoop:
             self.counts['observer_restarts'] += 1
             self.obs.restart(*self._carried(q[2]))
         self.obs.resting = self.goal.reached  # held since the last check (goal.py)
-        self.obs.on_path = self.ref.goal is not None  # a path: load_hold_paths decides
+        self.obs.on_path = self.on_path  # load_hold_paths decides the hold there
         own = self.obs.update(q, acted, tau)
         f_hat = own if f_hat is None else np.asarray(f_hat, dtype=float)
         self.f_last = f_hat
@@ -394,7 +394,7 @@ class TrackingLoop:
             r, now = shifted(ref, horizon), ref
         sent = (self.ctl.v_prev, self.ctl.omega_prev)  # the law's own is sent only if used
         if hasattr(self.ctl, 'to_rest'):
-            self.ctl.to_rest = self.ref.goal is not None  # a path: it ends at rest
+            self.ctl.to_rest = self.on_path  # a path: it ends at rest
             # The turn's response time as modelled: what k_lat_lag scales k_lat down by.
             self.ctl.turn_lag = float(self.model.delay + self.model.lag[1])
         if cfg.predict == 'auto':  # the only setting that reads the learned share
@@ -452,6 +452,11 @@ class TrackingLoop:
         return Step(out.v, out.omega, 'ok', out, f_hat, r, now)
 
     @property
+    def on_path(self):
+        """Return whether this is a path run (the reference ends at a goal held at rest)."""
+        return self.ref.goal is not None
+
+    @property
     def predict_share(self):
         """Return the pose prediction's share (0-1): compensation.predict at the delay now."""
         return prediction_share(self.cfg.predict, self.model.delay, self.horizon_share)
@@ -491,7 +496,7 @@ class TrackingLoop:
         Zero while measured or before the observer has a prediction.
         """
         mode = self.cfg.i_state
-        if self.ref.goal is not None and self.cfg.i_state_path != 'same':
+        if self.on_path and self.cfg.i_state_path != 'same':
             mode = self.cfg.i_state_path
         if mode != 'filtered' or self.obs.samples <= 1:
             return np.zeros(2)
