@@ -33,6 +33,20 @@ def _at_package_root(request):
         yield
 
 
+@pytest.fixture(autouse=True)
+def _no_leftovers(request):
+    """
+    After a DDS test, nothing it started runs on: what does is ended, and the test fails.
+
+    A node left running publishes on into a domain id that a later test may draw.
+    """
+    yield
+    if request.node.get_closest_marker('dds'):
+        from dds import end_leftovers
+        left = end_leftovers(f'{os.getpid()}-')
+        assert not left, f'left running after the test (now ended): {left}'
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item, call):
     """Keep each phase's report on the item, for fixtures that report a failure."""

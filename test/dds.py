@@ -45,16 +45,49 @@ def shard():
     return group, k, n
 
 
+def domain_ids_in_use():
+    """
+    Return the ROS_DOMAIN_IDs in the environment of the processes this user can read.
+
+    /proc/PID/environ holds what a process started with: a node left over by an earlier
+    test, or one of a second suite running beside this one, keeps its id there.
+    """
+    used = set()
+    for d in Path('/proc').iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            env = (d / 'environ').read_bytes()
+        except OSError:  # gone, or another user's
+            continue
+        for item in env.split(b'\0'):
+            if item.startswith(b'ROS_DOMAIN_ID='):
+                used.add(item[len(b'ROS_DOMAIN_ID='):].decode(errors='replace'))
+    return used
+
+
 def ros_env(**extra):
-    """Environment for child processes: own domain, localhost discovery, venv on PATH."""
+    """
+    Environment for child processes: own domain, localhost discovery, venv on PATH.
+
+    The domain id is one no running process has (domain_ids_in_use): a test that
+    shared one with a leftover node read that node's odometry as its own. Every child
+    also carries BTSMC_TEST_TOKEN, unique to this call, so that what it leaves running
+    can be found (leftovers).
+    """
     env = dict(os.environ)
     # Shards run side by side (test/conftest.py): each draws from its own 12 ids, one
     # slot per group and shard (4 x 4 slots: ids 1-192; Fast DDS takes up to 232).
     group, k, n = shard()
     slot = 0 if group is None else GROUPS.index(group) * 4 + k
     width = 200 if group is None else 12
-    env['ROS_DOMAIN_ID'] = str(1 + slot * width
-                               + (os.getpid() * 7 + next(_counter) * 13) % width)
+    start = os.getpid() * 7 + next(_counter)
+    used = domain_ids_in_use()
+    ids = [str(1 + slot * width + (start + i) % width) for i in range(width)]
+    free = [i for i in ids if i not in used]
+    assert free, f'every ROS domain id of this shard ({ids[0]}-{ids[-1]}) is in use'
+    env['ROS_DOMAIN_ID'] = free[0]
+    env['BTSMC_TEST_TOKEN'] = f'{os.getpid()}-{next(_counter)}'
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'
     env['PATH'] = f'{VENV / "bin"}:{env["PATH"]}'
@@ -62,6 +95,47 @@ def ros_env(**extra):
     env['PYTHONUNBUFFERED'] = '1'
     env.update({k: str(v) for k, v in extra.items()})
     return env
+
+
+def leftovers(prefix):
+    """
+    Return {pid: command line} of the live processes whose BTSMC_TEST_TOKEN starts with prefix.
+
+    A grandchild outlives its parent when a script is killed (subprocess.run's time-out
+    kills the shell, not the nodes it started): it would go on publishing on its domain.
+    """
+    found = {}
+    me = os.getpid()
+    for d in Path('/proc').iterdir():
+        if not d.name.isdigit() or int(d.name) == me:
+            continue
+        try:
+            env = (d / 'environ').read_bytes()
+            cmd = (d / 'cmdline').read_bytes()
+        except OSError:
+            continue
+        for item in env.split(b'\0'):
+            if item.startswith(b'BTSMC_TEST_TOKEN=' + prefix.encode()):
+                found[int(d.name)] = cmd.replace(b'\0', b' ').decode(errors='replace')[:200]
+    return found
+
+
+def end_leftovers(prefix, grace=5.0):
+    """
+    End what leftovers(prefix) finds: a grace to exit alone, SIGINT, then SIGKILL.
+
+    Return {pid: command line} of those that were still running after the grace.
+    """
+    if wait_for(lambda: not leftovers(prefix), grace):
+        return {}
+    found = leftovers(prefix)
+    for sig in (signal.SIGINT, signal.SIGKILL):
+        for pid in leftovers(prefix):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, sig)
+        if wait_for(lambda: not leftovers(prefix), 5.0):
+            break
+    return found
 
 
 class Procs:
