@@ -115,7 +115,7 @@ COST = {
     'test_l_shaped_plan_then_a_u_turn_with_a_goal_heading': 17,
     'test_the_path_recipe_reaches_its_goal': 16,
     'test_managed_controller_follows_the_lifecycle': 14,
-    'test_viewer_serves_odometry_as_published': 11,
+    'test_viewer_serves_odometry_as_published': 14,
     'test_the_real_robot_recipes_drive_a_diff_drive_controller': 10,
     'test_real_robot_preset_holds_the_zoo_bound_over_dds': 9,
     'test_the_two_robot_recipe_runs_two_node_sets_side_by_side': 8,

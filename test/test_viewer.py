@@ -46,8 +46,10 @@ def test_viewer_serves_odometry_as_published(tmp_path):
     params = tmp_path / 'view.yaml'
     params.write_text(f'/**:\n  ros__parameters:\n    viewer: {{port: {port}}}\n')
     bag = tmp_path / 'bag'
+    # 10 s of run: at 7 s, under the suite's load, it once ended before any reference was
+    # served (the nodes start late; what is served is compared once the run has ended).
     run = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'nodes.sh'), '--mode', 'realtime',
-                            '--duration', '7', '--view', '--params', str(params), '--record',
+                            '--duration', '10', '--view', '--params', str(params), '--record',
                             str(bag), '--logs', str(tmp_path / 'logs')], env=ros_env(),
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                            start_new_session=True)
@@ -109,7 +111,7 @@ def test_viewer_serves_odometry_as_published(tmp_path):
         'cdr', 'nav_msgs/msg/Odometry', 'ros2msg')
     assert '/viewer/trajectory' in channels and '/controller_state' in channels
     # The reference the controller tracked, from controller_state (wherever it runs).
-    assert ref_path is not None and len(ref_path.poses) >= 5
+    assert ref_path is not None and len(ref_path.poses) >= 5, ops
     assert ref_path.header.frame_id == 'odom'
     xy = [(p.pose.position.x, p.pose.position.y) for p in ref_path.poses]
     assert len(set(xy)) >= 5 and all(abs(x) < 10 and abs(y) < 10 for x, y in xy)
