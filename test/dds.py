@@ -45,6 +45,20 @@ def shard():
     return group, k, n
 
 
+def _processes():
+    """Yield (pid, environment entries, command line bytes) of each process this user can read."""
+    me = os.getpid()
+    for d in Path('/proc').iterdir():
+        if not d.name.isdigit() or int(d.name) == me:
+            continue
+        try:
+            env = (d / 'environ').read_bytes()
+            cmd = (d / 'cmdline').read_bytes()
+        except OSError:  # gone, or another user's
+            continue
+        yield int(d.name), env.split(b'\0'), cmd
+
+
 def domain_ids_in_use():
     """
     Return the ROS_DOMAIN_IDs in the environment of the processes this user can read.
@@ -52,18 +66,9 @@ def domain_ids_in_use():
     /proc/PID/environ holds what a process started with: a node left over by an earlier
     test, or one of a second suite running beside this one, keeps its id there.
     """
-    used = set()
-    for d in Path('/proc').iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            env = (d / 'environ').read_bytes()
-        except OSError:  # gone, or another user's
-            continue
-        for item in env.split(b'\0'):
-            if item.startswith(b'ROS_DOMAIN_ID='):
-                used.add(item[len(b'ROS_DOMAIN_ID='):].decode(errors='replace'))
-    return used
+    key = b'ROS_DOMAIN_ID='
+    return {item[len(key):].decode(errors='replace')
+            for _, env, _ in _processes() for item in env if item.startswith(key)}
 
 
 def ros_env(**extra):
@@ -104,20 +109,9 @@ def leftovers(prefix):
     A grandchild outlives its parent when a script is killed (subprocess.run's time-out
     kills the shell, not the nodes it started): it would go on publishing on its domain.
     """
-    found = {}
-    me = os.getpid()
-    for d in Path('/proc').iterdir():
-        if not d.name.isdigit() or int(d.name) == me:
-            continue
-        try:
-            env = (d / 'environ').read_bytes()
-            cmd = (d / 'cmdline').read_bytes()
-        except OSError:
-            continue
-        for item in env.split(b'\0'):
-            if item.startswith(b'BTSMC_TEST_TOKEN=' + prefix.encode()):
-                found[int(d.name)] = cmd.replace(b'\0', b' ').decode(errors='replace')[:200]
-    return found
+    key = b'BTSMC_TEST_TOKEN=' + prefix.encode()
+    return {pid: cmd.replace(b'\0', b' ').decode(errors='replace')[:200]
+            for pid, env, cmd in _processes() if any(i.startswith(key) for i in env)}
 
 
 def end_leftovers(prefix, grace=5.0):
