@@ -68,6 +68,24 @@ def test_the_heading_hold_is_a_pi_loop_beyond_the_deadband():
     assert g.hold_turn(0.5, tau) == 0.0
 
 
+def test_the_heading_hold_answers_the_learned_yaw_load_at_once():
+    g = _keeper()
+    g.hold_heading = 0.0
+    # On the held heading, a learned yaw drift of 0.06 rad/s is turned against at once
+    # (the integral still at zero); beyond the deadband the PI loop adds to it.
+    assert g.hold_turn(0.0, 0.02, yaw_load=0.06) == pytest.approx(-0.06)
+    assert g.hold_integral == 0.0
+    drift = 0.05
+    w = g.hold_turn(drift, 0.02, yaw_load=0.06)
+    assert w == pytest.approx(-(HOLD_GAIN * (drift - HOLD_DEADBAND) + 0.06))
+    # The turn-rate limit counts the whole turn: past it the integral is held.
+    g = _keeper(omega_max=0.1)
+    g.hold_turn(drift, 0.02, yaw_load=0.06)
+    assert g.hold_integral == 0.0
+    # 'along' does not turn, whatever the load.
+    assert _keeper(hold='along').hold_turn(drift, 0.02, yaw_load=0.06) == 0.0
+
+
 def test_the_held_heading_is_aimed_back_onto_the_leg_as_the_robot_moves_along_it():
     g = _keeper(steer=300.0)
     g.hold_heading = math.pi / 2  # the last leg runs along +y

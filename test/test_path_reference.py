@@ -385,6 +385,35 @@ def test_goal_held_with_its_heading_against_a_push_on_sliding_tyres():
     assert heading['heading'] < 0.02, heading
 
 
+def test_the_held_heading_answers_the_learned_yaw_load_from_the_goal_on(monkeypatch):
+    """
+    The same pushed goal, three seeds: the yaw load the observer learned is answered at once.
+
+    Without it the hold's integral wound up from zero while the wet tyre's moment turned the
+    robot a few hundredths of a radian off the leg, and the push along the leg slid it
+    sideways by that angle, a few mm that then stayed (measured: 3.8, 2.3, 3.2 mm without,
+    2.0, 1.2, 1.6 with).
+    """
+    from btsmc_ros import zoo
+    from btsmc_ros.core.goal import GoalKeeper
+
+    def worst():
+        out = 0.0
+        for seed in range(3):
+            run = {'effect': 'all', 'rate_hz': 50.0, 'reference': 'path',
+                   'disturbance': 'push', 'controller': 'real_robot', 'seed': seed}
+            res = simulate(zoo.run_params(run))
+            out = max(out, res.position_error[res.t >= zoo.DURATION - zoo.WINDOW].max())
+        return out
+
+    answered = worst()
+    turn = GoalKeeper.hold_turn
+    monkeypatch.setattr(GoalKeeper, 'hold_turn', lambda self, *a, yaw_load=0.0, **k:
+                        turn(self, *a, **k))
+    unanswered = worst()
+    assert answered < 0.0025 and answered < 0.65 * unanswered, (answered, unanswered)
+
+
 def test_end_heading_is_the_direction_of_the_last_leg():
     """A path and a timed path end in the direction they arrive in; that is what is held."""
     path = PathReference([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]], speed=0.3)

@@ -96,7 +96,7 @@ class GoalKeeper:
                 return 'turning'
         return 'reached' if self.reached else None
 
-    def hold_turn(self, heading, tau, offset=0.0, speed=0.0):
+    def hold_turn(self, heading, tau, offset=0.0, speed=0.0, yaw_load=0.0):
         """
         Turn rate (rad/s) that holds the goal's heading while the goal is held.
 
@@ -105,7 +105,12 @@ class GoalKeeper:
         out of the goal. A PI loop on the heading takes the moment (a P loop alone leaves
         the servo's give-way, measured 0.06 rad); its integral stops where the limits hold
         the turn back, and a deadband of a few times the odometry's heading noise keeps it
-        from answering noise. Zero unless settings.hold is 'heading'.
+        from answering noise. The load the observer has learned on the heading is answered
+        at once, as the law's feed-forward answers it (``yaw_load``): the integral starts
+        from zero at the goal, and while it wound up to a wet tyre's moment the heading gave
+        way for seconds, with a push along the leg sliding the robot sideways by that angle
+        (the zoo's pushed path: 3.8 mm, 2.0 with it). Zero unless settings.hold is
+        'heading'.
 
         Parameters
         ----------
@@ -118,6 +123,8 @@ class GoalKeeper:
             `lateral_offset`.
         speed : float
             The speed the robot moves at along its heading (m/s; negative backwards).
+        yaw_load : float
+            The turn rate a load adds to the robot's (rad/s): the observer's f_hat[2].
 
         Notes
         -----
@@ -140,7 +147,7 @@ class GoalKeeper:
         aim = max(-HOLD_AIM_MAX, min(HOLD_AIM_MAX, -steer * speed * offset))
         drift = wrap(heading - self.hold_heading - aim)
         err = 0.0 if abs(drift) <= HOLD_DEADBAND else drift - math.copysign(HOLD_DEADBAND, drift)
-        w = -(HOLD_GAIN * err + HOLD_GAIN_I * self.hold_integral)
+        w = -(HOLD_GAIN * err + HOLD_GAIN_I * self.hold_integral) - yaw_load
         if self.limits.omega_max <= 0.0 or abs(w) < self.limits.omega_max:
             self.hold_integral += err * tau
         return w

@@ -423,11 +423,12 @@ class TrackingLoop:
                 # Hold along the heading with the law's own speed (its integral and the
                 # learned load included); 'along' does not turn at all, 'heading' also
                 # holds the goal's heading, aimed back onto the last leg while the robot
-                # moves along it (goal.GoalKeeper.hold_turn). The speed it moves at: the
-                # law's less the part that only holds the learned load.
+                # moves along it (goal.GoalKeeper.hold_turn), the learned yaw load answered
+                # as the law answers it. The speed it moves at: the law's less the part
+                # that only holds the learned load.
                 speed = out.v + to_body(f_hat, q[2])[0]
                 w = self.goal.hold_turn(q[2], tau, self.goal.lateral_offset(self.ref.goal, q),
-                                        speed)
+                                        speed, yaw_load=float(f_hat[2]))
                 v, omega, _ = self.ctl.limits.apply(out.v, w, *sent, tau)
                 self.ctl.hold(v, omega)
                 self.model.send((v, omega))
