@@ -331,6 +331,52 @@ def test_a_blackout_is_coasted_closer_than_the_last_command_holds():
     assert coasted <= 2.0 * free and coasted < 0.65 * held
 
 
+def test_a_gap_at_a_held_goal_sends_only_the_learned_load():
+    """Over a gap at the goal the command answers the load learned, not the last noise."""
+    from btsmc_ros.core.goal import GOAL
+    from btsmc_ros.core.observer import to_body
+    p = zoo.run_params({'effect': 'ideal', 'rate_hz': 50.0, 'reference': 'path',
+                        'disturbance': 'none', 'controller': 'real_robot', 'seed': 0})
+    loop = make_tracking_loop(p)
+    rng = np.random.default_rng(3)
+    q = np.array(p['sim.initial_pose'], dtype=float)
+    drift = np.array([0.0, 0.02, 0.05])  # world m/s and rad/s the robot is carried by
+    for k in range(1250):  # 25 s: the L's goal at about 14 s, then held
+        noisy = q + rng.normal(0.0, [0.002, 0.002, 0.002])
+        st = loop.step(k * 0.02, noisy)
+        q = q + 0.02 * (np.array([st.v * math.cos(q[2]), st.v * math.sin(q[2]), st.omega])
+                        + drift)
+    assert st.status == GOAL
+    last = k * 20 * MS
+    sent = [got for now in range(last + 10 * MS, last + 400 * MS, 10 * MS)
+            if (got := loop.tick(now)) is not None]
+    assert len(sent) == 19 and all(s.status == GOAL for _, s in sent)
+    f_hat = sent[0][1].f_hat
+    # Learned: the drift, within the noise; what holds it is sent, the same each period.
+    assert f_hat == pytest.approx(drift, abs=0.01)
+    v = -to_body(f_hat, loop.q_prev[2])[0]
+    w = loop.goal.held_load(float(f_hat[2]))
+    assert w == pytest.approx(-drift[2], abs=0.02)
+    assert all(s.v == pytest.approx(v) and s.omega == pytest.approx(w) for _, s in sent)
+    # The last command answered the last sample's noise as well; it no longer stands.
+    assert abs(st.v - v) > 1e-4 or abs(st.omega - w) > 1e-4
+    level, message = loop.status()
+    assert level == WARN and 'holding the goal on the learned load' in message
+
+
+def test_a_blackout_at_a_held_goal_keeps_it():
+    """The zoo's 0.5 s blackout on the goal: held within 2x the fault-free run, 3 seeds."""
+    worst = {}
+    for effect in ('all', 'all_blackout'):
+        worst[effect] = max(zoo.run_one({
+            'rate_hz': 50.0, 'reference': 'path', 'disturbance': 'none',
+            'controller': 'real_robot', 'seed': seed, 'effect': effect})['max_error_m']
+            for seed in range(3))
+    # Measured 1.8 against 1.8 mm; 3.1 when the last command stood (seed 2 drove off the
+    # goal backwards at the last sample's noise, 7 mm/s for 0.5 s).
+    assert worst['all_blackout'] < 2.5e-3 and worst['all_blackout'] <= 2.0 * worst['all'], worst
+
+
 @pytest.mark.parametrize('effect', ['all_drop20', 'all_jitter', 'all_duplicate', 'all_blackout'])
 def test_zoo_faults_stay_within_twice_the_fault_free_run(effect):
     run = {'rate_hz': 50.0, 'reference': 'circle', 'disturbance': 'push',

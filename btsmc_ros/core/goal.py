@@ -152,6 +152,17 @@ class GoalKeeper:
             self.hold_integral += err * tau
         return w
 
+    def held_load(self, yaw_load=0.0):
+        """
+        Turn rate (rad/s) that holds only the load at the held goal: no heading measured.
+
+        What `hold_turn` sends with its heading error at zero: the integral's share and the
+        learned yaw load (rad/s). Zero unless settings.hold is 'heading'.
+        """
+        if self.cfg.hold != 'heading':
+            return 0.0
+        return -HOLD_GAIN_I * self.hold_integral - yaw_load
+
     def lateral_offset(self, goal, q):
         """Return q's offset (m) across the held heading from goal (x, y): left positive."""
         h = self.hold_heading

@@ -551,16 +551,19 @@ class TrackingLoop:
 
         The pose the law saw at the last sample is carried over the commands sent since
         (the command model, with f_hat + L e_mean: CommandModel.predict), and the delay
-        ahead as usual. Only after a step of the law itself (not at a goal, turning, disabled, or
-        with an external reference); the observer learns nothing (nothing was measured).
+        ahead as usual. Only after a step of the law itself or at a held goal (not turning,
+        disabled, or with an external reference); the observer learns nothing (nothing was
+        measured).
         """
         st = self.last_step
-        if (st is None or st.status != 'ok' or self.coast_from is None or not self.enabled
-                or self.jump_stopped is not None or self.last_law_t is None
+        if (st is None or st.status not in ('ok', GOAL) or self.coast_from is None
+                or not self.enabled or self.jump_stopped is not None or self.last_law_t is None
                 or t_ns <= self.watch.last_ns or t_ns * 1e-9 <= self.last_law_t):
             return None
         t = t_ns * 1e-9
         tau = t - self.last_law_t
+        if st.status == GOAL:
+            return self._coast_goal(st, t_ns, tau)
         q_ctl, f_hat, drift, drift_at = self.coast_from
         if drift_at is None:  # once a gap: the drift as the heading turns, if known
             drift_at = self.drift_by_heading.model() or drift
@@ -582,14 +585,43 @@ class TrackingLoop:
         if not (math.isfinite(out.v) and math.isfinite(out.omega)):
             return None  # the next sample (or the time-out) decides
         self.model.send_at((out.v, out.omega), t_ns)
+        self._coasted(t)
+        st = Step(out.v, out.omega, 'ok', out, f_hat, r, now)
+        self.last_step = st
+        return st
+
+    def _coast_goal(self, st, t_ns, tau):
+        """
+        Send only what holds the learned load at a held goal over a gap; the Step, or None.
+
+        The last command at the goal answers the last sample's noise as well as the load,
+        and left standing over a gap it drives the robot off the goal at that noise's
+        speed (the zoo's 0.5 s blackout: 7 mm/s backwards, 3.1 mm). With no pose there is
+        nothing to correct, only the load to hold: the speed along the heading that the
+        learned f_hat takes (the part `step` leaves out of the hold's speed) and the
+        heading hold's turn with no error (GoalKeeper.held_load).
+        """
+        if self.goal.cfg.hold not in ('along', 'heading') or self.q_prev is None:
+            return None  # a goal held with zero: zero stands
+        f_hat = st.f_hat
+        v = -float(to_body(f_hat, self.q_prev[2])[0])
+        w = self.goal.held_load(float(f_hat[2]))
+        v, omega, _ = self.ctl.limits.apply(v, w, self.ctl.v_prev, self.ctl.omega_prev, tau)
+        self.ctl.hold(v, omega)
+        self.model.send_at((v, omega), t_ns)
+        self.last_law_t = t_ns * 1e-9
+        self._coasted(self.last_law_t)
+        st = Step(v, omega, GOAL, st.out, f_hat, st.ref, st.now)
+        self.last_step = st
+        return st
+
+    def _coasted(self, t):
+        """Count a coasted step at t (s); warn once a gap when it has lasted COAST_WARN."""
         self.counts['coasted_steps'] += 1
         said = self.coasting >= COAST_WARN
         self.coasting = t - self.last_t
         if self.coasting >= COAST_WARN and not said:  # once a gap
             self.events.append((WARN, self._coast_message()))
-        st = Step(out.v, out.omega, 'ok', out, f_hat, r, now)
-        self.last_step = st
-        return st
 
     def _carried(self, theta):
         """
@@ -607,7 +639,9 @@ class TrackingLoop:
         return f_hat + (drift_at(theta) - drift), theta
 
     def _coast_message(self):
-        return (f'no odometry for {self.coasting:.2f} s: driving on the predicted pose until '
+        doing = ('holding the goal on the learned load' if self.last_step.status == GOAL
+                 else 'driving on the predicted pose')
+        return (f'no odometry for {self.coasting:.2f} s: {doing} until '
                 f'odom_timeout ({self.watch.timeout_ns * 1e-9:g} s)')
 
     @property
@@ -749,6 +783,8 @@ class TrackingLoop:
         if self.ref.empty:
             return OK, 'waiting for a path on plan'
         if self.goal_reached:
+            if self.coasting >= COAST_WARN:
+                return WARN, f'goal reached; {self._coast_message()}'
             return OK, 'goal reached'
         level, message = self.health.level, self.health.message
         if self.coasting >= COAST_WARN:
