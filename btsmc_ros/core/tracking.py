@@ -607,6 +607,8 @@ class TrackingLoop:
         v = -float(to_body(f_hat, self.q_prev[2])[0])
         w = self.goal.held_load(float(f_hat[2]))
         v, omega, _ = self.ctl.limits.apply(v, w, self.ctl.v_prev, self.ctl.omega_prev, tau)
+        if not (math.isfinite(v) and math.isfinite(omega)):
+            return None  # the next sample (or the time-out) decides
         self.ctl.hold(v, omega)
         self.model.send_at((v, omega), t_ns)
         self.last_law_t = t_ns * 1e-9
