@@ -3,7 +3,8 @@
 import math
 
 from btsmc_ros.core.goal import (GoalKeeper, GoalSettings, HOLD_AIM_MAX, HOLD_DEADBAND,
-                                 HOLD_GAIN, HOLD_GAIN_I, HOLD_SPEED_DEADBAND, TURN_GAIN)
+                                 HOLD_DEADBAND_SD, HOLD_GAIN, HOLD_GAIN_I, HOLD_SPEED_DEADBAND,
+                                 TURN_GAIN)
 from btsmc_ros.core.limits import Limits
 from btsmc_ros.core.path_reference import PathReference
 import pytest
@@ -37,6 +38,23 @@ def test_reached_after_the_profile_within_the_tolerance_and_left_beyond_twice_it
     g.check(ref, ref.duration + 3.0, at_goal, 0.02, 0.0)
     g.follow(PathReference(L_PATH, speed=0.3))
     assert not g.reached and not g.left
+
+
+def test_the_heading_deadband_is_no_wider_than_the_heading_noise_asks():
+    """A cleanly measured heading is held inside the fixed band too; a noisy one is not."""
+    drift = 0.6 * HOLD_DEADBAND
+    assert _held(drift, None) == 0.0  # the noise unknown: the fixed band
+    assert _held(drift, 0.004) == 0.0  # 2.5 x 4 mrad is wider: capped at the fixed band
+    sd = 0.0004  # 0.4 mrad: a band of 1 mrad
+    band = HOLD_DEADBAND_SD * sd
+    assert _held(drift, sd) == pytest.approx(-HOLD_GAIN * (drift - band))
+    assert _held(drift, 0.0) == pytest.approx(-HOLD_GAIN * drift)  # no noise: no band
+
+
+def _held(drift, sd):
+    g = _keeper()
+    g.hold_heading = 0.0
+    return g.hold_turn(drift, 0.02, heading_sd=sd)
 
 
 def test_a_goal_heading_is_turned_to_before_the_goal_is_reached_and_then_held():

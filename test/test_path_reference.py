@@ -414,6 +414,31 @@ def test_the_held_heading_answers_the_learned_yaw_load_from_the_goal_on(monkeypa
     assert answered < 0.0025 and answered < 0.65 * unanswered, (answered, unanswered)
 
 
+def test_a_cleanly_measured_heading_is_held_closer_than_the_fixed_deadband():
+    """
+    The zoo's noise-free 50 ms servo robot, pushed along the last leg of the L.
+
+    Inside the fixed 5 mrad deadband the heading came to rest a few mrad off the leg and
+    the push, on tyres that slide, walked the robot sideways at its share across the
+    heading (measured 3.2 mm). The deadband follows the heading's noise, which the
+    observer measures: none here (measured 0.6 mm).
+    """
+    from btsmc_ros import zoo
+    from btsmc_ros.core.observer import LearningObserver
+
+    def error():
+        run = {'effect': 'servo', 'rate_hz': 50.0, 'reference': 'path',
+               'disturbance': 'push', 'controller': 'real_robot', 'seed': 0}
+        res = simulate(zoo.run_params(run))
+        return res.position_error[res.t >= zoo.DURATION - zoo.WINDOW].max()
+
+    clean = error()
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(LearningObserver, 'noise_sd', lambda self, channel: None)
+        fixed = error()
+    assert clean < 0.001 and fixed > 2.5 * clean, (clean, fixed)
+
+
 def test_end_heading_is_the_direction_of_the_last_leg():
     """A path and a timed path end in the direction they arrive in; that is what is held."""
     path = PathReference([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]], speed=0.3)

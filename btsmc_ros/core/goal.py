@@ -17,7 +17,8 @@ GOAL = 'goal reached'  # zero sent, or with reference.goal_hold along / heading,
 TURN_GAIN = 2.0  # 1/s: heading error to turn rate at the goal
 HOLD_GAIN = 2.0  # 1/s: heading drift to turn rate while a goal is held with its heading
 HOLD_GAIN_I = 2.0  # 1/s^2: ... and its integral (zeta 0.71, w_n 1.4 rad/s)
-HOLD_DEADBAND = 0.005  # rad of drift left alone there (2.5x the odometry's 2 mrad noise)
+HOLD_DEADBAND = 0.005  # rad of drift left alone there at most (2.5x the zoo's 2 mrad noise)
+HOLD_DEADBAND_SD = 2.5  # ... and no more than this many of the heading's noise std devs
 HOLD_AIM_MAX = 0.3  # rad: the most the held heading is aimed off the leg
 HOLD_SPEED_DEADBAND = 0.01  # m/s of speed that steers nothing (the law's noise at rest)
 
@@ -96,7 +97,7 @@ class GoalKeeper:
                 return 'turning'
         return 'reached' if self.reached else None
 
-    def hold_turn(self, heading, tau, offset=0.0, speed=0.0, yaw_load=0.0):
+    def hold_turn(self, heading, tau, offset=0.0, speed=0.0, yaw_load=0.0, heading_sd=None):
         """
         Turn rate (rad/s) that holds the goal's heading while the goal is held.
 
@@ -125,6 +126,13 @@ class GoalKeeper:
             The speed the robot moves at along its heading (m/s; negative backwards).
         yaw_load : float
             The turn rate a load adds to the robot's (rad/s): the observer's f_hat[2].
+        heading_sd : float or None
+            The odometry heading's noise (rad, one standard deviation; the observer's
+            estimate), or None (unknown): the deadband is HOLD_DEADBAND_SD of it, at most
+            HOLD_DEADBAND. A heading left at rest inside the band walks a robot pushed
+            along the leg sideways by the push's share across it; where the heading is
+            measured cleanly (wheel odometry, a simulation without noise) there is no
+            noise to keep out.
 
         Notes
         -----
@@ -146,7 +154,9 @@ class GoalKeeper:
         steer = min(self.cfg.steer, HOLD_GAIN / speed ** 2) if speed else 0.0
         aim = max(-HOLD_AIM_MAX, min(HOLD_AIM_MAX, -steer * speed * offset))
         drift = wrap(heading - self.hold_heading - aim)
-        err = 0.0 if abs(drift) <= HOLD_DEADBAND else drift - math.copysign(HOLD_DEADBAND, drift)
+        band = HOLD_DEADBAND if heading_sd is None else min(HOLD_DEADBAND,
+                                                            HOLD_DEADBAND_SD * heading_sd)
+        err = 0.0 if abs(drift) <= band else drift - math.copysign(band, drift)
         w = -(HOLD_GAIN * err + HOLD_GAIN_I * self.hold_integral) - yaw_load
         if self.limits.omega_max <= 0.0 or abs(w) < self.limits.omega_max:
             self.hold_integral += err * tau

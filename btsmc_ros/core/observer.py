@@ -237,6 +237,12 @@ class LearningObserver:
         self.share = np.array(share)
         return self.share
 
+    def noise_sd(self, channel):
+        """Return the innovation's noise (one std dev; m, m, rad) on a channel, or None."""
+        if self.noise_var is None:
+            return None
+        return math.sqrt(max(self.noise_var[channel], 0.0))
+
     def predict(self, u_prev, tau):
         """
         Return the prediction q_hat of the coming sample, shape (3,); nothing is updated.
@@ -318,6 +324,10 @@ class NullObserver:
         return None
 
     predict_unbiased = predict
+
+    def noise_sd(self, channel):
+        """No estimate: None."""
+        return None
 
     def steady_drift(self, f_hat=None):
         """No estimate: f_hat as given, else zeros; shape (3,)."""

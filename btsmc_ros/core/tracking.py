@@ -428,7 +428,8 @@ class TrackingLoop:
                 # that only holds the learned load.
                 speed = out.v + to_body(f_hat, q[2])[0]
                 w = self.goal.hold_turn(q[2], tau, self.goal.lateral_offset(self.ref.goal, q),
-                                        speed, yaw_load=float(f_hat[2]))
+                                        speed, yaw_load=float(f_hat[2]),
+                                        heading_sd=self.obs.noise_sd(2))
                 v, omega, _ = self.ctl.limits.apply(out.v, w, *sent, tau)
                 self.ctl.hold(v, omega)
                 self.model.send((v, omega))
