@@ -97,6 +97,11 @@ class GoalKeeper:
                 return 'turning'
         return 'reached' if self.reached else None
 
+    @property
+    def holds_moving(self):
+        """Tell whether a held goal keeps the law's speed (settings.hold along or heading)."""
+        return self.cfg.hold in ('along', 'heading')
+
     def hold_turn(self, heading, tau, offset=0.0, speed=0.0, yaw_load=0.0, heading_sd=None):
         """
         Turn rate (rad/s) that holds the goal's heading while the goal is held.

@@ -58,6 +58,11 @@ COAST_WARN = 0.1   # s of coasting before the status says so
 POSE_PREDICTION_MAX = 0.03
 
 
+def load_speed(f_hat, heading):
+    """Return the speed (m/s) along heading (rad) that cancels the learned drift f_hat (3,)."""
+    return -float(to_body(f_hat, heading)[0])
+
+
 @dataclass
 class Step:
     """What the loop did with one sample."""
@@ -419,14 +424,14 @@ class TrackingLoop:
         if self.goal.left:
             self.ctl.reset()  # driven back from rest, with fresh gains
         if goal == 'reached':
-            if self.goal.cfg.hold in ('along', 'heading') and math.isfinite(out.v):
+            if self.goal.holds_moving and math.isfinite(out.v):
                 # Hold along the heading with the law's own speed (its integral and the
                 # learned load included); 'along' does not turn at all, 'heading' also
                 # holds the goal's heading, aimed back onto the last leg while the robot
                 # moves along it (goal.GoalKeeper.hold_turn), the learned yaw load answered
                 # as the law answers it. The speed it moves at: the law's less the part
                 # that only holds the learned load.
-                speed = out.v + to_body(f_hat, q[2])[0]
+                speed = out.v - load_speed(f_hat, q[2])
                 w = self.goal.hold_turn(q[2], tau, self.goal.lateral_offset(self.ref.goal, q),
                                         speed, yaw_load=float(f_hat[2]),
                                         heading_sd=self.obs.noise_sd(2))
@@ -599,13 +604,13 @@ class TrackingLoop:
         and left standing over a gap it drives the robot off the goal at that noise's
         speed (the zoo's 0.5 s blackout: 7 mm/s backwards, 3.1 mm). With no pose there is
         nothing to correct, only the load to hold: the speed along the heading that the
-        learned f_hat takes (the part `step` leaves out of the hold's speed) and the
+        learned f_hat takes (`load_speed`, which `step` leaves out of the hold's speed) and the
         heading hold's turn with no error (GoalKeeper.held_load).
         """
-        if self.goal.cfg.hold not in ('along', 'heading') or self.q_prev is None:
+        if not self.goal.holds_moving or self.q_prev is None:
             return None  # a goal held with zero: zero stands
         f_hat = st.f_hat
-        v = -float(to_body(f_hat, self.q_prev[2])[0])
+        v = load_speed(f_hat, self.q_prev[2])
         w = self.goal.held_load(float(f_hat[2]))
         v, omega, _ = self.ctl.limits.apply(v, w, self.ctl.v_prev, self.ctl.omega_prev, tau)
         if not (math.isfinite(v) and math.isfinite(omega)):
