@@ -389,3 +389,38 @@ def test_lockstep_waits_for_the_recorder_to_match_every_awaited_publisher(procs,
     assert 'not waiting for /plan, which bag.topics does not record' in log
     assert 'matched with a publisher on each of 2 awaited topics: ready' in log
     assert wait_for(lambda: (bag / 'metadata.yaml').exists(), 5.0)
+
+
+@pytest.mark.load_free
+def test_a_lockstep_resend_repeats_the_odometry_not_the_truth(procs):
+    """With no command a step is sent again: odom and /clock again, ground_truth once."""
+    from dds import RosClient
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    b = VENV / 'bin'
+    client = RosClient(procs.env)
+    try:
+        got = {'odom': [], 'ground_truth': [], 'disturbance': []}
+        for topic, kind in (('odom', Odometry), ('ground_truth', Odometry),
+                            ('disturbance', TwistStamped)):
+            client.node.create_subscription(
+                kind, topic, lambda m, t=topic: got[t].append(
+                    m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), 100)
+        # 0.2 s at 50 Hz with nobody answering: each of the 11 steps sent 3 times (2
+        # resends, 50 ms apart), then advanced on the last command.
+        sim = procs.start('sim_robot', b / 'sim_robot', '--ros-args', '-p',
+                          'clock.mode:=lockstep', '-p', 'sim.rate:=50.0', '-p',
+                          'sim.duration:=0.2', '-p', 'sim.exit_at_end:=true', '-p',
+                          'clock.step_timeout:=0.05', '-p', 'clock.max_resends:=2', '-p',
+                          'lockstep.min_odom_subscribers:=1', '-p', 'lockstep.settle_time:=0.5')
+        end = time.monotonic() + 60.0
+        while sim.poll() is None and time.monotonic() < end:
+            client.spin(0.1)
+        client.spin(0.5)
+    finally:
+        client.close()
+    assert sim.wait(10) == 0, procs.log('sim_robot')[-2000:]
+    steps = sorted(set(got['ground_truth']))
+    assert len(steps) == 11 and np.all(np.diff(steps) == 20_000_000), steps
+    assert sorted(got['ground_truth']) == steps and sorted(got['disturbance']) == steps
+    assert sorted(got['odom']) == sorted(3 * steps), got['odom']

@@ -1,6 +1,8 @@
 """The live view: a real Foxglove WebSocket client against the viewer while the node set runs."""
 
 import json
+import math
+import signal
 import socket
 import struct
 import subprocess
@@ -17,6 +19,7 @@ pytest.importorskip('foxglove')
 # The SDK's server speaks foxglove.sdk.v1, the Foxglove WebSocket protocol's current name
 # (foxglove.websocket.v1 before it); the framing is the same.
 PROTOCOLS = ['foxglove.sdk.v1', 'foxglove.websocket.v1']
+DURATION = 20  # s: the longest the served-odometry run may take
 
 
 def free_port():
@@ -46,15 +49,17 @@ def test_viewer_serves_odometry_as_published(tmp_path):
     params = tmp_path / 'view.yaml'
     params.write_text(f'/**:\n  ros__parameters:\n    viewer: {{port: {port}}}\n')
     bag = tmp_path / 'bag'
-    # 10 s of run: at 7 s, under the suite's load, it once ended before any reference was
-    # served (the nodes start late; what is served is compared once the run has ended).
+    # Up to 20 s of run, stopped (as Ctrl-C would) once enough is served: how late the
+    # nodes start under the suite's load does not decide what the viewer sees (a fixed
+    # 7 or 10 s run once ended before any reference was served).
     run = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'nodes.sh'), '--mode', 'realtime',
-                            '--duration', '10', '--view', '--params', str(params), '--record',
-                            str(bag), '--logs', str(tmp_path / 'logs')], env=ros_env(),
+                            '--duration', str(DURATION), '--view', '--params', str(params),
+                            '--record', str(bag), '--logs', str(tmp_path / 'logs')], env=ros_env(),
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                            start_new_session=True)
     got, channels, server, ops = [], {}, None, []
     ref_path, tfs = None, []
+    stopped = False
     t_start = time.monotonic()
     try:
         with connect(port) as ws:
@@ -65,6 +70,11 @@ def test_viewer_serves_odometry_as_published(tmp_path):
             # Until the run ends (its server closes): the recorder may match late, and
             # what is served from its first sample on is compared with the bag below.
             while time.monotonic() < end:
+                if (not stopped and ref_path is not None and len(ref_path.poses) >= 50
+                        and len(got) >= 200 and len(tfs) >= 200):
+                    run.send_signal(signal.SIGINT)  # to nodes.sh, which stops its nodes
+                    stopped = True
+                    ops.append((round(time.monotonic() - t_start, 2), 'stopped'))
                 # Subscribe a moment after the advertisement: a subscription that arrives
                 # with it can reach the SDK's server before the channel does ("attempted to
                 # subscribe to unknown channel"), as a client clicking in the app never does.
@@ -79,7 +89,8 @@ def test_viewer_serves_odometry_as_published(tmp_path):
                 except TimeoutError:
                     continue
                 except websockets_exceptions.ConnectionClosed:
-                    ops.append((round(time.monotonic() - t_start, 2), 'closed'))
+                    ops.append((round(time.monotonic() - t_start, 2), 'closed', len(got),
+                                len(tfs), ref_path and len(ref_path.poses)))
                     break  # the run ended
                 if isinstance(frame, str):
                     msg = json.loads(frame)
@@ -104,17 +115,23 @@ def test_viewer_serves_odometry_as_published(tmp_path):
                         got.append(deserialize_message(frame[13:], Odometry))
     finally:
         _, err = run.communicate(timeout=120)
-    assert run.returncode == 0, err[-2000:]
+    (tmp_path / 'ops.json').write_text(json.dumps(ops))
+    assert run.returncode == (130 if stopped else 0), err[-2000:]
     assert server is not None and server['name'] == 'btsmc_ros'
     odom = channels['/odom']
     assert (odom['encoding'], odom['schemaName'], odom['schemaEncoding']) == (
         'cdr', 'nav_msgs/msg/Odometry', 'ros2msg')
     assert '/viewer/trajectory' in channels and '/controller_state' in channels
     # The reference the controller tracked, from controller_state (wherever it runs).
-    assert ref_path is not None and len(ref_path.poses) >= 5, ops
+    assert ref_path is not None and len(ref_path.poses) >= 5, ops[-5:]
     assert ref_path.header.frame_id == 'odom'
     xy = [(p.pose.position.x, p.pose.position.y) for p in ref_path.poses]
-    assert len(set(xy)) >= 5 and all(abs(x) < 10 and abs(y) < 10 for x, y in xy)
+    # On the paper's curve (nodes.sh's default reference, x_d = t) within the run, to
+    # within the chord between the reference node's samples (|y''| <= 0.25 1/m).
+    off = [(x, y) for x, y in xy
+           if not (-1e-9 <= x <= DURATION + 0.5
+                   and abs(y - (math.sin(0.5 * x) + 0.5 * x + 1.0)) < 1e-3)]
+    assert len(set(xy)) >= 5 and not off, (len(xy), off[:10])
     # odom -> base_link for the 3D panel, at the odometry's stamps and poses.
     assert channels['/viewer/tf']['schemaName'] == 'tf2_msgs/msg/TFMessage'
     by_stamp = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in got}
@@ -128,16 +145,16 @@ def test_viewer_serves_odometry_as_published(tmp_path):
             assert (tr.transform.translation.x, tr.transform.rotation.z) == (
                 m.pose.pose.position.x, m.pose.pose.orientation.z)
     assert matched >= 20, (len(tfs), matched)
-    (tmp_path / 'ops.json').write_text(json.dumps(ops))
     assert len(got) >= 100, ops
     # The bytes served decode to the odometry that was published, as the recorder got it.
     # (In real time sim_robot does not wait for the recorder: the viewer may see the very
     # first samples before the recorder has matched; from the recorder's first on, every
-    # sample served must be in the bag.)
+    # sample served must be in the bag; a run stopped early may serve its last few samples
+    # after the recorder has closed, so up to the recorder's last.)
     recorded = {(m.header.stamp.sec, m.header.stamp.nanosec): m
                 for _, _, m in read_bag(bag)['/odom']}
-    first = min(recorded)
-    after = [m for m in got if (m.header.stamp.sec, m.header.stamp.nanosec) >= first]
+    first, last = min(recorded), max(recorded)
+    after = [m for m in got if first <= (m.header.stamp.sec, m.header.stamp.nanosec) <= last]
     assert len(after) >= 50
     for m in after:
         r = recorded[(m.header.stamp.sec, m.header.stamp.nanosec)]

@@ -168,8 +168,13 @@ class SimRobot(BtsmcNode):
             self._meas_k, self._meas_q = self.k, measured(self.odometer(), self.rng, self.noise)
         return self._meas_q
 
-    def _publish_step(self):
-        """Publish /clock (simulated modes), odom and disturbance for the current step."""
+    def _publish_step(self, resend=False):
+        """
+        Publish /clock (simulated modes), odom, ground_truth and disturbance for this step.
+
+        A lockstep resend (``resend``) repeats only what the nodes answer, /clock and odom:
+        the truth of a step is recorded once, whatever the wall clock did.
+        """
         t_ns = self._sim_ns()
         if self.mode == 'realtime':
             if not self.started_ns:
@@ -196,6 +201,8 @@ class SimRobot(BtsmcNode):
             set_stamp(odom.header.stamp, t_sample)
             fill_pose(odom.pose.pose, *q_sample)
             self.odom_pub.publish(odom)
+        if resend:
+            return
         if self.truth_pub.get_subscription_count():
             set_stamp(truth.header.stamp, stamp)
             fill_pose(truth.pose.pose, *self.robot.q)
@@ -274,7 +281,7 @@ class SimRobot(BtsmcNode):
         if self.resends < self.p['clock.max_resends']:
             self.resends += 1
             self.waiting_since = STEADY.now().nanoseconds
-            self._publish_step()
+            self._publish_step(resend=True)
             return
         self.timeouts += 1
         self.get_logger().warn(f'no command for step {self.k} within '
