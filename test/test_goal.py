@@ -3,8 +3,8 @@
 import math
 
 from btsmc_ros.core.goal import (GoalKeeper, GoalSettings, HOLD_AIM_MAX, HOLD_DEADBAND,
-                                 HOLD_DEADBAND_SD, HOLD_GAIN, HOLD_GAIN_I, HOLD_SPEED_DEADBAND,
-                                 TURN_GAIN)
+                                 HOLD_DEADBAND_SD, HOLD_GAIN, HOLD_GAIN_I, HOLD_LOAD_AIM_MAX,
+                                 HOLD_SPEED_DEADBAND, TURN_GAIN)
 from btsmc_ros.core.limits import Limits
 from btsmc_ros.core.path_reference import PathReference
 import pytest
@@ -142,6 +142,40 @@ def test_the_held_heading_is_aimed_back_onto_the_leg_as_the_robot_moves_along_it
     g = _keeper(steer=0.0)
     g.hold_heading = h
     assert g.hold_turn(h, tau, 0.005, 0.1) == 0.0
+
+
+def test_at_rest_under_a_load_the_wheels_speed_against_it_steers_the_held_heading():
+    """A push along the leg, held by the wheels turning against it: their speed steers."""
+    g = _keeper(steer=300.0)
+    h = math.pi / 2  # the last leg runs along +y
+    g.hold_heading = h
+    tau, load = 0.02, -0.089  # the wheels run back at 89 mm/s against a push along +y
+    # 0.5 mm left of the leg, at rest: aimed 300 x (-(0.089 - deadband)) x 0.0005 rad, so
+    # that the backward wheel speed carries the robot right, onto the leg.
+    v = -(0.089 - HOLD_SPEED_DEADBAND)
+    aim = -300.0 * v * 0.0005
+    assert aim == pytest.approx(0.01185)
+    assert g.hold_turn(h, tau, 0.0005, 0.0, load_speed=load) == pytest.approx(
+        -HOLD_GAIN * (-aim + HOLD_DEADBAND))
+    g.hold_integral = 0.0
+    assert g.hold_turn(h + aim, tau, 0.0005, 0.0, load_speed=load) == 0.0
+    # 2 mm off would aim 0.047 rad: no further than HOLD_LOAD_AIM_MAX (tyres that do not
+    # slide make the aim useless).
+    assert g.hold_turn(h + HOLD_LOAD_AIM_MAX, tau, 0.002, 0.0, load_speed=load) == 0.0
+    # A load within the speed deadband steers nothing; nor does it while the robot moves
+    # along the leg (its own speed steers then, up to HOLD_AIM_MAX).
+    assert g.hold_turn(h, tau, 0.002, 0.0, load_speed=0.9 * HOLD_SPEED_DEADBAND) == 0.0
+    moving = g.hold_turn(h, tau, 0.005, 0.05, load_speed=load)
+    g.hold_integral = 0.0
+    assert moving == g.hold_turn(h, tau, 0.005, 0.05)
+    g.hold_integral = 0.0
+    # Where the path sets a goal heading, aimed no further than half its tolerance (0.05
+    # rad here: twice the tolerance leaves the goal).
+    g.heading_set = True
+    cap = 0.5 * g.cfg.heading_tolerance
+    assert g.hold_turn(h - cap, tau, 0.1, 0.5) == 0.0
+    g.heading_set = False
+    assert g.hold_turn(h - cap, tau, 0.1, 0.5) != 0.0
 
 
 def test_turns_in_place_stop_on_the_heading_within_the_angular_deceleration():

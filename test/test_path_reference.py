@@ -385,14 +385,17 @@ def test_goal_held_with_its_heading_against_a_push_on_sliding_tyres():
     assert heading['heading'] < 0.02, heading
 
 
-def test_the_held_heading_answers_the_learned_yaw_load_from_the_goal_on(monkeypatch):
+def test_the_held_heading_answers_the_yaw_load_and_is_steered_by_the_wheels_at_rest(monkeypatch):
     """
-    The same pushed goal, three seeds: the yaw load the observer learned is answered at once.
+    The same pushed goal, three seeds: the learned yaw load answered at once, and the
+    wheels' speed against the push steering the held heading at rest.
 
-    Without it the hold's integral wound up from zero while the wet tyre's moment turned the
-    robot a few hundredths of a radian off the leg, and the push along the leg slid it
-    sideways by that angle, a few mm that then stayed (measured: 3.8, 2.3, 3.2 mm without,
-    2.0, 1.2, 1.6 with).
+    Without the first the hold's integral wound up from zero while the wet tyre's moment
+    turned the robot a few hundredths of a radian off the leg, and the push along the leg
+    slid it sideways by that angle, a few mm that then stayed (measured, neither steering:
+    3.8, 2.3, 3.2 mm without, 2.0, 1.2, 1.6 with). The second takes what offset is left at
+    rest back onto the leg (measured 1.36 mm worst, against 1.97 without it); with it the
+    yaw load's answer matters little here (1.33 mm unanswered).
     """
     from btsmc_ros import zoo
     from btsmc_ros.core.goal import GoalKeeper
@@ -406,11 +409,15 @@ def test_the_held_heading_answers_the_learned_yaw_load_from_the_goal_on(monkeypa
             out = max(out, res.position_error[res.t >= zoo.DURATION - zoo.WINDOW].max())
         return out
 
-    answered = worst()
+    steered = worst()
     turn = GoalKeeper.hold_turn
-    monkeypatch.setattr(GoalKeeper, 'hold_turn', lambda self, *a, yaw_load=0.0, **k:
+    monkeypatch.setattr(GoalKeeper, 'hold_turn', lambda self, *a, load_speed=0.0, **k:
                         turn(self, *a, **k))
+    answered = worst()
+    monkeypatch.setattr(GoalKeeper, 'hold_turn', lambda self, *a, yaw_load=0.0,
+                        load_speed=0.0, **k: turn(self, *a, **k))
     unanswered = worst()
+    assert steered < 0.0016 and steered < 0.8 * answered, (steered, answered)
     assert answered < 0.0025 and answered < 0.65 * unanswered, (answered, unanswered)
 
 

@@ -20,6 +20,7 @@ HOLD_GAIN_I = 2.0  # 1/s^2: ... and its integral (zeta 0.71, w_n 1.4 rad/s)
 HOLD_DEADBAND = 0.005  # rad of drift left alone there at most (2.5x the zoo's 2 mrad noise)
 HOLD_DEADBAND_SD = 2.5  # ... and no more than this many of the heading's noise std devs
 HOLD_AIM_MAX = 0.3  # rad: the most the held heading is aimed off the leg
+HOLD_LOAD_AIM_MAX = 0.02  # rad: ... by the wheels' speed against a load (no-slip tyres: no use)
 HOLD_SPEED_DEADBAND = 0.01  # m/s of speed that steers nothing (the law's noise at rest)
 
 
@@ -54,6 +55,7 @@ class GoalKeeper:
         self.left = False  # the last check found the robot pushed off the goal
         self.hold_heading = 0.0
         self.hold_integral = 0.0  # rad s
+        self.heading_set = False  # the held heading is the path's goal heading
         self.align = None  # a path's first heading, until turned to (or not needed)
         self.aligning = False
 
@@ -92,6 +94,7 @@ class GoalKeeper:
                 # the wheels; the robot's own heading only where a reference has neither.
                 self.hold_heading = next(
                     (h for h in (heading, ref.end_heading) if h is not None), q[2])
+                self.heading_set = heading is not None
                 self.hold_integral = 0.0
             else:
                 return 'turning'
@@ -102,7 +105,8 @@ class GoalKeeper:
         """Tell whether a held goal keeps the law's speed (settings.hold along or heading)."""
         return self.cfg.hold in ('along', 'heading')
 
-    def hold_turn(self, heading, tau, offset=0.0, speed=0.0, yaw_load=0.0, heading_sd=None):
+    def hold_turn(self, heading, tau, offset=0.0, speed=0.0, yaw_load=0.0, heading_sd=None,
+                  load_speed=0.0):
         """
         Turn rate (rad/s) that holds the goal's heading while the goal is held.
 
@@ -129,6 +133,9 @@ class GoalKeeper:
             `lateral_offset`.
         speed : float
             The speed the robot moves at along its heading (m/s; negative backwards).
+        load_speed : float
+            The wheel speed that only holds the learned load (m/s: `tracking.load_speed`),
+            which the robot's own speed leaves out.
         yaw_load : float
             The turn rate a load adds to the robot's (rad/s): the observer's f_hat[2].
         heading_sd : float or None
@@ -150,14 +157,31 @@ class GoalKeeper:
         its heading off walks sideways. The offset then closes at steer speed^2 (1/s),
         capped at HOLD_GAIN: faster than the heading loop that carries the aim, it rings.
 
+        At rest under a load along the leg (a push the wheels answer by turning against
+        it, the tyres sliding) the wheels' own speed is the lever instead: the held robot
+        moves across the leg at that speed times the heading's angle off the leg, so the
+        aim takes load_speed in place of the robot's speed, at most HOLD_LOAD_AIM_MAX. Where
+        the wheels do not turn against the load (a servo that holds it with its integral)
+        or the tyres do not slide (they take the load's share across the heading) the aim
+        turns the heading by that much to no effect: at a larger cap (0.07 rad seen)
+        integral action's hold then rang along the leg on the zoo's gripping tyres. Where
+        the path sets a goal heading no aim goes past half its tolerance (beyond twice the
+        tolerance the goal counts as left).
+
         """
         if self.cfg.hold != 'heading':
             return 0.0
         speed = math.copysign(max(0.0, abs(speed) - HOLD_SPEED_DEADBAND), speed)
+        cap = HOLD_AIM_MAX
+        if not speed:  # at rest: the wheels' speed against the load steers (Notes)
+            speed = math.copysign(max(0.0, abs(load_speed) - HOLD_SPEED_DEADBAND), load_speed)
+            cap = HOLD_LOAD_AIM_MAX
         # The offset closes at steer v^2 (1/s); above HOLD_GAIN the heading loop that
         # carries the aim cannot follow it and the hold rings.
         steer = min(self.cfg.steer, HOLD_GAIN / speed ** 2) if speed else 0.0
-        aim = max(-HOLD_AIM_MAX, min(HOLD_AIM_MAX, -steer * speed * offset))
+        if self.heading_set:
+            cap = min(cap, 0.5 * self.cfg.heading_tolerance)
+        aim = max(-cap, min(cap, -steer * speed * offset))
         drift = wrap(heading - self.hold_heading - aim)
         band = HOLD_DEADBAND if heading_sd is None else min(HOLD_DEADBAND,
                                                             HOLD_DEADBAND_SD * heading_sd)

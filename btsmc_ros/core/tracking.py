@@ -430,11 +430,11 @@ class TrackingLoop:
                 # holds the goal's heading, aimed back onto the last leg while the robot
                 # moves along it (goal.GoalKeeper.hold_turn), the learned yaw load answered
                 # as the law answers it. The speed it moves at: the law's less the part
-                # that only holds the learned load.
-                speed = out.v - load_speed(f_hat, q[2])
+                # that only holds the learned load (that part steers at rest).
+                load = load_speed(f_hat, q[2])
                 w = self.goal.hold_turn(q[2], tau, self.goal.lateral_offset(self.ref.goal, q),
-                                        speed, yaw_load=float(f_hat[2]),
-                                        heading_sd=self.obs.noise_sd(2))
+                                        out.v - load, yaw_load=float(f_hat[2]),
+                                        heading_sd=self.obs.noise_sd(2), load_speed=load)
                 v, omega, _ = self.ctl.limits.apply(out.v, w, *sent, tau)
                 self.ctl.hold(v, omega)
                 self.model.send((v, omega))
