@@ -387,10 +387,10 @@ def test_goal_held_with_its_heading_against_a_push_on_sliding_tyres():
 
 def test_the_held_heading_answers_the_yaw_load_and_is_steered_by_the_wheels_at_rest(monkeypatch):
     """
-    The same pushed goal, three seeds: the learned yaw load answered at once, and the
-    wheels' speed against the push steering the held heading at rest.
+    The same pushed goal, three seeds: the yaw load answered, the wheels' speed steering.
 
-    Without the first the hold's integral wound up from zero while the wet tyre's moment
+    The learned yaw load is answered at once, and at rest the wheels' speed against the
+    push steers the held heading. Without the first the hold's integral wound up from zero while the wet tyre's moment
     turned the robot a few hundredths of a radian off the leg, and the push along the leg
     slid it sideways by that angle, a few mm that then stayed (measured, neither steering:
     3.8, 2.3, 3.2 mm without, 2.0, 1.2, 1.6 with). The second takes what offset is left at
