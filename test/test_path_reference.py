@@ -385,7 +385,7 @@ def test_goal_held_with_its_heading_against_a_push_on_sliding_tyres():
     assert heading['heading'] < 0.02, heading
 
 
-def test_the_held_heading_answers_the_yaw_load_and_is_steered_by_the_wheels_at_rest(monkeypatch):
+def test_the_held_heading_answers_the_yaw_load_and_the_wheels_steer_it(monkeypatch):
     """
     The same pushed goal, three seeds: the yaw load answered, the wheels' speed steering.
 
