@@ -390,12 +390,13 @@ def test_the_held_heading_answers_the_yaw_load_and_the_wheels_steer_it(monkeypat
     The same pushed goal, three seeds: the yaw load answered, the wheels' speed steering.
 
     The learned yaw load is answered at once, and at rest the wheels' speed against the
-    push steers the held heading. Without the first the hold's integral wound up from zero while the wet tyre's moment
-    turned the robot a few hundredths of a radian off the leg, and the push along the leg
-    slid it sideways by that angle, a few mm that then stayed (measured, neither steering:
-    3.8, 2.3, 3.2 mm without, 2.0, 1.2, 1.6 with). The second takes what offset is left at
-    rest back onto the leg (measured 1.36 mm worst, against 1.97 without it); with it the
-    yaw load's answer matters little here (1.33 mm unanswered).
+    push steers the held heading. Without the first the hold's integral wound up from zero
+    while the wet tyre's moment turned the robot a few hundredths of a radian off the leg,
+    and the push along the leg slid it sideways by that angle, a few mm that then stayed
+    (measured, neither steering: 3.8, 2.3, 3.2 mm without, 2.0, 1.2, 1.6 with). The second
+    takes what offset is left at rest back onto the leg (measured 1.36 mm worst, against
+    1.97 without it); with it the yaw load's answer matters little here (1.33 mm
+    unanswered).
     """
     from btsmc_ros import zoo
     from btsmc_ros.core.goal import GoalKeeper
