@@ -269,7 +269,7 @@ SPECS = {p.name: p for p in [
        choices=('stop', 'along', 'heading'), default='stop'),
     _p('reference.goal_steer', 'float', 'path: goal_hold heading: while the held robot moves '
        'along the last leg, its heading is aimed back onto the leg by this x its speed x its '
-       'offset across the leg (s/m^2; at most 0.3 rad; at rest the wheels\' speed against a '
+       "offset across the leg (s/m^2; at most 0.3 rad; at rest the wheels' speed against a "
        "load takes the robot's, at most 0.02 rad; 0 = the leg's heading only)",
        0.0, 1e4, default=0.0),
     _p('reference.goal_heading_tolerance', 'float', 'path: where the last pose sets a '
