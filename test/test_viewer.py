@@ -127,10 +127,12 @@ def test_viewer_serves_odometry_as_published(tmp_path):
     assert ref_path.header.frame_id == 'odom'
     xy = [(p.pose.position.x, p.pose.position.y) for p in ref_path.poses]
     # On the paper's curve (nodes.sh's default reference, x_d = t) within the run, to
-    # within the chord between the reference node's samples (|y''| <= 0.25 1/m).
+    # within what carrying a late reference sample forward along its velocity leaves
+    # (convert.reference_sample), |y''| h^2 / 2 with |y''| <= 0.25 1/m: 1.2 mm seen under
+    # the suite's load (h about 0.1 s); 2 cm allows 0.4 s.
     off = [(x, y) for x, y in xy
            if not (-1e-9 <= x <= DURATION + 0.5
-                   and abs(y - (math.sin(0.5 * x) + 0.5 * x + 1.0)) < 1e-3)]
+                   and abs(y - (math.sin(0.5 * x) + 0.5 * x + 1.0)) < 0.02)]
     assert len(set(xy)) >= 5 and not off, (len(xy), off[:10])
     # odom -> base_link for the 3D panel, at the odometry's stamps and poses.
     assert channels['/viewer/tf']['schemaName'] == 'tf2_msgs/msg/TFMessage'
