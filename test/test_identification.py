@@ -290,3 +290,25 @@ def test_btsmc_identify_writes_no_file_from_a_recording_the_model_does_not_expla
                         out], capture_output=True, text=True, timeout=120)
     assert r.returncode == 1 and 'no params file' in r.stderr, r.stdout + r.stderr
     assert 'v: the model explains' in r.stdout and not out.exists()
+
+
+@pytest.mark.parametrize('effect,rate,warned', [('all_pi_servo250', 100.0, True),
+                                                ('all_delay3', 100.0, False),
+                                                ('all', 50.0, False)])
+def test_a_pi_servo_read_as_delay_is_warned_of(effect, rate, warned):
+    """The turn fitted with no lag and several samples of delay beside v's lag: not first order."""
+    p = zoo.run_params({'effect': effect, 'rate_hz': rate, 'reference': 'circle',
+                        'disturbance': 'none', 'controller': 'real_robot', 'seed': 1})
+    ident = idn.identify(simulate_excitation(p, Excitation(20.0, p['limits.v_max'],
+                                                           p['limits.omega_max'])))
+    said = [w for w in ident.warnings if 'not first order' in w]
+    assert bool(said) == warned, idn.summary(ident)
+    if warned:  # the PI servo's true delay is one sample, 10 ms; the fit's far more
+        assert ident.delay > 0.05 and ident.omega.lag <= idn.NO_LAG, idn.summary(ident)
+
+
+def test_a_pure_delay_is_not_taken_for_a_pi_servo():
+    """Three samples of delay and (almost) no lag on either channel: no such warning."""
+    ident = idn.identify(first_order_robot(delay=0.06, lag=(0.002, 0.002), gain=(1.0, 1.0)))
+    assert abs(ident.delay - 0.06) < 0.005, idn.summary(ident)
+    assert not [w for w in ident.warnings if 'not first order' in w], idn.summary(ident)

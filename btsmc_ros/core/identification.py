@@ -42,6 +42,11 @@ MIN_DURATION = 5.0      # s of recording
 MIN_STEPS = 4           # excursions of a command beyond half its largest value
 MIN_R2 = 0.9
 MIN_TRUST_R2 = 0.7  # below this on a channel no file: the model does not hold (zoo >= 0.89)
+# A channel fitted with no lag beside one with a lag, and a delay of several samples: how
+# a PI wheel servo's slow integral tail looks to a first-order fit (the zoo's 150 / 250 ms
+# PI servos: the turn's lag 0, 56-92 ms of delay where the true one is 10-20 ms).
+NO_LAG = 0.005  # s
+SOME_LAG = 0.02  # s
 CHANNELS = ('v', 'omega')
 
 
@@ -354,6 +359,12 @@ def _warnings(ident, period):
             out.append(f'{c.name} alone fits a delay of {c.delay:.3f} s, not the '
                        f'{ident.delay:.3f} s both channels share: is the command path the '
                        'same for both (one message)?')
+    lags = sorted((c.lag, c.name) for c in (ident.v, ident.omega))
+    if lags[0][0] <= NO_LAG and lags[1][0] >= SOME_LAG and ident.delay > 2.0 * period:
+        out.append(f'{lags[0][1]} fits no lag but {1e3 * ident.delay:.0f} ms of delay while '
+                   f'{lags[1][1]} has a {1e3 * lags[1][0]:.0f} ms lag: a servo that is not '
+                   "first order (a PI servo's integral looks like delay to this fit); check "
+                   'compensation.delay against the latency you know')
     if ident.lost_share > 0.05:
         out.append(f'{100 * ident.lost_share:.0f} % of the odometry samples are missing')
     return out
