@@ -24,6 +24,11 @@ HOLD_LOAD_AIM_MAX = 0.02  # rad: ... by the wheels' speed against a load (no-sli
 HOLD_SPEED_DEADBAND = 0.01  # m/s of speed that steers nothing (the law's noise at rest)
 
 
+def _beyond(x, band):
+    """Return x less a deadband of half-width band (0 inside it; its sign kept)."""
+    return math.copysign(max(0.0, abs(x) - band), x)
+
+
 @dataclass
 class GoalSettings:
     """What the goal keeper reads of the parameters (reference.goal_*, align_angle)."""
@@ -171,10 +176,10 @@ class GoalKeeper:
         """
         if self.cfg.hold != 'heading':
             return 0.0
-        speed = math.copysign(max(0.0, abs(speed) - HOLD_SPEED_DEADBAND), speed)
+        speed = _beyond(speed, HOLD_SPEED_DEADBAND)
         cap = HOLD_AIM_MAX
         if not speed:  # at rest: the wheels' speed against the load steers (Notes)
-            speed = math.copysign(max(0.0, abs(load_speed) - HOLD_SPEED_DEADBAND), load_speed)
+            speed = _beyond(load_speed, HOLD_SPEED_DEADBAND)
             cap = HOLD_LOAD_AIM_MAX
         # The offset closes at steer v^2 (1/s); above HOLD_GAIN the heading loop that
         # carries the aim cannot follow it and the hold rings.
@@ -185,7 +190,7 @@ class GoalKeeper:
         drift = wrap(heading - self.hold_heading - aim)
         band = HOLD_DEADBAND if heading_sd is None else min(HOLD_DEADBAND,
                                                             HOLD_DEADBAND_SD * heading_sd)
-        err = 0.0 if abs(drift) <= band else drift - math.copysign(band, drift)
+        err = _beyond(drift, band)
         w = -(HOLD_GAIN * err + HOLD_GAIN_I * self.hold_integral) - yaw_load
         if self.limits.omega_max <= 0.0 or abs(w) < self.limits.omega_max:
             self.hold_integral += err * tau
