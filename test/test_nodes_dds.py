@@ -404,8 +404,7 @@ def test_a_lockstep_resend_repeats_the_odometry_not_the_truth(procs):
         for topic, kind in (('odom', Odometry), ('ground_truth', Odometry),
                             ('disturbance', TwistStamped)):
             client.node.create_subscription(
-                kind, topic, lambda m, t=topic: got[t].append(
-                    m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), 100)
+                kind, topic, lambda m, t=topic: got[t].append(stamp_ns(m.header.stamp)), 100)
         # 0.2 s at 50 Hz with nobody answering: each of the 11 steps sent 3 times (2
         # resends, 50 ms apart), then advanced on the last command.
         sim = procs.start('sim_robot', b / 'sim_robot', '--ros-args', '-p',

@@ -402,13 +402,9 @@ def test_the_held_heading_answers_the_yaw_load_and_the_wheels_steer_it(monkeypat
     from btsmc_ros.core.goal import GoalKeeper
 
     def worst():
-        out = 0.0
-        for seed in range(3):
-            run = {'effect': 'all', 'rate_hz': 50.0, 'reference': 'path',
-                   'disturbance': 'push', 'controller': 'real_robot', 'seed': seed}
-            res = simulate(zoo.run_params(run))
-            out = max(out, res.position_error[res.t >= zoo.DURATION - zoo.WINDOW].max())
-        return out
+        return max(zoo.run_one({'effect': 'all', 'rate_hz': 50.0, 'reference': 'path',
+                                'disturbance': 'push', 'controller': 'real_robot',
+                                'seed': seed})['max_error_m'] for seed in range(3))
 
     steered = worst()
     turn = GoalKeeper.hold_turn
@@ -435,10 +431,9 @@ def test_a_cleanly_measured_heading_is_held_closer_than_the_fixed_deadband():
     from btsmc_ros.core.observer import LearningObserver
 
     def error():
-        run = {'effect': 'servo', 'rate_hz': 50.0, 'reference': 'path',
-               'disturbance': 'push', 'controller': 'real_robot', 'seed': 0}
-        res = simulate(zoo.run_params(run))
-        return res.position_error[res.t >= zoo.DURATION - zoo.WINDOW].max()
+        return zoo.run_one({'effect': 'servo', 'rate_hz': 50.0, 'reference': 'path',
+                            'disturbance': 'push', 'controller': 'real_robot',
+                            'seed': 0})['max_error_m']
 
     clean = error()
     with pytest.MonkeyPatch.context() as m:
