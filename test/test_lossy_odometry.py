@@ -331,6 +331,33 @@ def test_a_blackout_is_coasted_closer_than_the_last_command_holds():
     assert coasted <= 2.0 * free and coasted < 0.65 * held
 
 
+def test_a_blackout_is_coasted_from_the_position_less_the_last_samples_noise():
+    """The zoo's 0.5 s blackout, calm lemniscate, 3 seeds: the coast starts off the noise."""
+    worst = {}
+    for effect in ('all', 'all_blackout'):
+        worst[effect] = max(zoo.run_one({
+            'rate_hz': 50.0, 'reference': 'lemniscate', 'disturbance': 'none',
+            'controller': 'real_robot', 'seed': seed, 'effect': effect})['max_error_m']
+            for seed in range(3))
+    # Measured 1.47 against 1.47 mm; 2.23 when the coast started from the last raw sample
+    # (its 2 mm of noise carried, and steered to, over the whole gap).
+    assert worst['all_blackout'] <= 1.2 * worst['all'], worst
+    p = zoo.run_params({'rate_hz': 50.0, 'reference': 'circle', 'disturbance': 'none',
+                        'controller': 'real_robot', 'seed': 0, 'effect': 'noise'})
+    loop = make_tracking_loop(p)
+    rng = np.random.default_rng(4)
+    q = np.array(p['sim.initial_pose'], dtype=float)
+    for k in range(500):
+        truth, noisy = q.copy(), q + rng.normal(0.0, 0.002, 3)
+        st = loop.step(k * 0.02, noisy)
+        q = q + 0.02 * np.array([st.v * math.cos(q[2]), st.v * math.sin(q[2]), st.omega])
+    q_from = loop.coast_from[0]
+    # The observer's unbiased position, the law's heading (the sample's, state: measured).
+    assert q_from[:2] == pytest.approx(loop.obs.estimate(0.0, 1.0, True)[:2])
+    assert q_from[2] == noisy[2]
+    assert np.hypot(*(q_from[:2] - truth[:2])) < 0.5 * np.hypot(*(noisy[:2] - truth[:2]))
+
+
 def test_a_gap_at_a_held_goal_sends_only_the_learned_load():
     """Over a gap at the goal the command answers the load learned, not the last noise."""
     from btsmc_ros.core.goal import GOAL

@@ -415,7 +415,7 @@ class TrackingLoop:
         # Carried over a gap with the drift the observer's prediction has in steady state
         # (f_hat alone lags a push that turns in the robot's frame round a circle).
         drift = self.obs.steady_drift(f_hat)
-        self.coast_from = (q_ctl, f_hat, drift, None) if ref is None else None
+        self.coast_from = (self._coast_pose(q_ctl), f_hat, drift, None) if ref is None else None
         if ref is None:  # only the loop's own reference is coasted over
             self.drift_by_heading.add(t, q_ctl[2], drift)
         # The goal from the loop's own path, also when a reference node publishes the same
@@ -492,6 +492,20 @@ class TrackingLoop:
         pos = q_now[:2] + w * (q_pred[:2] - q_now[:2])
         return (np.array([pos[0], pos[1], q_pred[2]]),
                 ReferenceSample(r.t, now.pos + w * (r.pos - now.pos), r.vel, r.acc))
+
+    def _coast_pose(self, q_ctl):
+        """
+        Return the pose (3,) a coast over a gap starts from: q_ctl, its position less the noise.
+
+        Stepped, a sample's noise moves the law for one sample; coasted on, it stays in the
+        carried pose for the whole gap and the law steers to it throughout (2 mm of it on the
+        zoo's 0.5 s blackout). The position is the observer's unbiased estimate (the one the
+        position integral's filter reads); the heading is the law's.
+        """
+        if self.obs.samples <= 1:
+            return q_ctl
+        p = self.obs.estimate(0.0, 1.0, True)
+        return np.array([p[0], p[1], q_ctl[2]])
 
     def _integral_noise(self, q):
         """
