@@ -347,15 +347,21 @@ def test_a_blackout_is_coasted_from_the_position_less_the_last_samples_noise():
     loop = make_tracking_loop(p)
     rng = np.random.default_rng(4)
     q = np.array(p['sim.initial_pose'], dtype=float)
+    off, noise = [], []
     for k in range(500):
         truth, noisy = q.copy(), q + rng.normal(0.0, 0.002, 3)
         st = loop.step(k * 0.02, noisy)
         q = q + 0.02 * np.array([st.v * math.cos(q[2]), st.v * math.sin(q[2]), st.omega])
+        if k >= 100:
+            off.append(np.hypot(*(loop.coast_from[0][:2] - truth[:2])))
+            noise.append(np.hypot(*(noisy[:2] - truth[:2])))
     q_from = loop.coast_from[0]
-    # The observer's unbiased position, the law's heading (the sample's, state: measured).
-    assert q_from[:2] == pytest.approx(loop.obs.estimate(0.0, 1.0, True)[:2])
+    # The observer's position less the noise, the law's heading (the sample's: state measured).
+    assert q_from[:2] == pytest.approx(loop.obs.q_hat[:2] + loop.obs.e_recent[:2])
     assert q_from[2] == noisy[2]
-    assert np.hypot(*(q_from[:2] - truth[:2])) < 0.5 * np.hypot(*(noisy[:2] - truth[:2]))
+    rms = [math.sqrt(np.mean(np.square(x))) for x in (off, noise)]
+    print(f'coast start {1e3 * rms[0]:.2f} mm rms off the truth, a sample {1e3 * rms[1]:.2f}')
+    assert rms[0] < 0.6 * rms[1], rms
 
 
 def test_a_gap_at_a_held_goal_sends_only_the_learned_load():

@@ -37,6 +37,7 @@ def steady_state_ratio(L, K2, K3, k1):
 
 FRAMES = ('world', 'body')
 E_MEAN_SHARE = 0.03  # per sample: the innovation's running mean over about 30 samples
+E_RECENT_TIME = 0.2  # s: its short mean, for the position less the noise (position())
 # Load evidence (LearningObserver's calm_gain): the innovation's mean over about 10
 # samples against its noise, in standard deviations of that mean. Below load_z the
 # innovations look white (the learning rate drops to calm_gain), LOAD_WIDTH above it a
@@ -101,6 +102,7 @@ class LearningObserver:
         self.f_hat = np.zeros(3)
         self.f_body = np.zeros(3)
         self.e_mean = np.zeros(3)
+        self.e_recent = np.zeros(3)
         self.restart()
         self.averaging = False  # at the start the robot stands at its first pose
 
@@ -132,6 +134,7 @@ class LearningObserver:
         self.q_hat = None
         self.q_prev = None
         self.e = self.e_mean.copy()
+        self.e_recent = self.e_mean.copy()
         self.samples = 0
         self.e_load = [0.0, 0.0, 0.0]  # innovation mean over ~10 samples, learning frame
         self.e_last = None             # last innovation in the learning frame
@@ -170,6 +173,7 @@ class LearningObserver:
         self.e = q - self.q_hat
         self.e[2] = wrap(self.e[2])
         self.e_mean += E_MEAN_SHARE * (self.e - self.e_mean)
+        self.e_recent += min(1.0, tau / E_RECENT_TIME) * (self.e - self.e_recent)
         if self.frame == 'world':
             k = self._learning_share(self.e, tau)
             self.f_hat = self.k1 * self.f_hat + k * (self.K2 * self.e + self.K3 * e_prev)
@@ -283,6 +287,16 @@ class LearningObserver:
             q_hat = q_hat + self.e_mean
             q_hat[2] = wrap(q_hat[2])
         return q_hat
+
+    def position(self):
+        """
+        Return the position at this sample less its noise (m, shape (2,)): q_hat_k + e_recent.
+
+        e_recent is the innovation's mean over about E_RECENT_TIME, shorter than e_mean's
+        30 samples: under a load that changes (a push round a lemniscate on tyres that
+        grip) the innovation grows, and e_mean lags it by millimetres.
+        """
+        return self.q_hat[:2] + self.e_recent[:2]
 
     def estimate(self, blend=0.0, heading_blend=1.0, unbiased=False):
         """

@@ -499,12 +499,12 @@ class TrackingLoop:
 
         Stepped, a sample's noise moves the law for one sample; coasted on, it stays in the
         carried pose for the whole gap and the law steers to it throughout (2 mm of it on the
-        zoo's 0.5 s blackout). The position is the observer's unbiased estimate (the one the
-        position integral's filter reads); the heading is the law's.
+        zoo's 0.5 s blackout). The position is the observer's less the innovation's short
+        mean (LearningObserver.position); the heading is the law's.
         """
         if self.obs.samples <= 1:
             return q_ctl
-        p = self.obs.estimate(0.0, 1.0, True)
+        p = self.obs.position()
         return np.array([p[0], p[1], q_ctl[2]])
 
     def _integral_noise(self, q):
