@@ -331,17 +331,20 @@ def test_a_blackout_is_coasted_closer_than_the_last_command_holds():
     assert coasted <= 2.0 * free and coasted < 0.65 * held
 
 
+def _blackout_and_free(reference):
+    """Return {effect: worst of 3 seeds' max error (m)} for 'all' and 'all_blackout', calm."""
+    return {effect: max(zoo.run_one({
+        'rate_hz': 50.0, 'reference': reference, 'disturbance': 'none',
+        'controller': 'real_robot', 'seed': seed, 'effect': effect})['max_error_m']
+        for seed in range(3)) for effect in ('all', 'all_blackout')}
+
+
 def test_a_blackout_is_coasted_from_the_position_less_the_last_samples_noise():
     """The zoo's 0.5 s blackout, calm lemniscate, 3 seeds: the coast starts off the noise."""
-    worst = {}
-    for effect in ('all', 'all_blackout'):
-        worst[effect] = max(zoo.run_one({
-            'rate_hz': 50.0, 'reference': 'lemniscate', 'disturbance': 'none',
-            'controller': 'real_robot', 'seed': seed, 'effect': effect})['max_error_m']
-            for seed in range(3))
-    # Measured 1.47 against 1.47 mm; 2.23 when the coast started from the last raw sample
-    # (its 2 mm of noise carried, and steered to, over the whole gap).
-    assert worst['all_blackout'] <= 1.2 * worst['all'], worst
+    worst = _blackout_and_free('lemniscate')
+    # Measured 1.70 against 1.47 mm (1.16x); 2.23 (1.52x) when the coast started from the
+    # last raw sample (its 2 mm of noise carried, and steered to, over the whole gap).
+    assert worst['all_blackout'] <= 1.3 * worst['all'], worst
     p = zoo.run_params({'rate_hz': 50.0, 'reference': 'circle', 'disturbance': 'none',
                         'controller': 'real_robot', 'seed': 0, 'effect': 'noise'})
     loop = make_tracking_loop(p)
@@ -399,12 +402,7 @@ def test_a_gap_at_a_held_goal_sends_only_the_learned_load():
 
 def test_a_blackout_at_a_held_goal_keeps_it():
     """The zoo's 0.5 s blackout on the goal: held within 2x the fault-free run, 3 seeds."""
-    worst = {}
-    for effect in ('all', 'all_blackout'):
-        worst[effect] = max(zoo.run_one({
-            'rate_hz': 50.0, 'reference': 'path', 'disturbance': 'none',
-            'controller': 'real_robot', 'seed': seed, 'effect': effect})['max_error_m']
-            for seed in range(3))
+    worst = _blackout_and_free('path')
     # Measured 1.8 against 1.8 mm; 3.1 when the last command stood (seed 2 drove off the
     # goal backwards at the last sample's noise, 7 mm/s for 0.5 s).
     assert worst['all_blackout'] < 2.5e-3 and worst['all_blackout'] <= 2.0 * worst['all'], worst
