@@ -102,7 +102,6 @@ class LearningObserver:
         self.f_hat = np.zeros(3)
         self.f_body = np.zeros(3)
         self.e_mean = np.zeros(3)
-        self.e_recent = np.zeros(3)
         self.restart()
         self.averaging = False  # at the start the robot stands at its first pose
 
