@@ -192,11 +192,13 @@ DISTURBANCES = {
 # 6.8). They hold a path's goal as the preset does (reference.goal_hold, goal_steer), and
 # integral action integrates the pose less the odometry's noise on a trajectory and the
 # measured pose on a path (control.i_state, i_state_path: its better form on each). Its
-# filter reads the loop's learning observer: observer.load_hold is kept off for it, as its
-# records were measured (docs/robustness.md, "The learning share held after a load").
+# filter reads the loop's learning observer: observer.load_hold and observer.fast_gain are
+# kept off for it, as its records were measured (docs/robustness.md, "The learning share
+# held after a load", "A load learned faster behind a quick servo": neither helped it).
 BASELINE_LOOP = {'control.state': 'measured', 'progress.enable': False,
                  'compensation.predict': 'pose', 'control.i_state': 'filtered',
-                 'control.i_state_path': 'measured', 'observer.load_hold': 0.0}
+                 'control.i_state_path': 'measured', 'observer.load_hold': 0.0,
+                 'observer.fast_gain': 1.0}
 # Columns: (name, preset, overrides). Kanayama acts on the raw odometry, as the classic law
 # does; the real-robot preset's observer drives the Kanayama feed-forward column, so that
 # column differs from Kanayama by f_hat alone.

@@ -17,6 +17,8 @@
       load_z: [1.0, 1.0, 1.0]  # innovation mean (its std devs) up to which learning is calm
       load_hold: 0.0        # s over which the share falls back to calm_gain (0: at once)
       load_hold_paths: false  # and on a path too
+      fast_gain: 1.0        # loaded share x this behind a quick servo (1: off)
+      fast_response: 0.2    # s: delay + speed lag up to which fast_gain holds
     gain:
       law: barrier          # barrier | classic (ASMC baseline) | fixed
       adaptation_rate: 1000.0

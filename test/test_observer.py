@@ -4,7 +4,8 @@ import math
 
 from btsmc_ros.core.disturbances import from_spec
 from btsmc_ros.core.model import Plant
-from btsmc_ros.core.observer import LearningObserver, NullObserver, steady_state_ratio
+from btsmc_ros.core.observer import fast_scale, LearningObserver, NullObserver, \
+    steady_state_ratio
 from hypothesis import assume, given, settings, strategies as st
 import numpy as np
 import pytest
@@ -131,6 +132,44 @@ def test_calm_gain_learns_noise_slower_and_a_load_at_the_full_rate():
         assert got[700:, :2].mean(axis=0) == pytest.approx(f[:2], rel=0.05)
     late = np.abs(calm[500:700, :2] - f[:2]).mean()
     assert late < 1.3 * np.abs(full[500:700, :2] - f[:2]).mean()
+
+
+def test_fast_scale_holds_up_to_its_response_and_fades_to_one_by_a_quarter_more():
+    assert fast_scale(None, 1.5, 0.2) == 1.0  # no response modelled: as tuned
+    assert fast_scale(0.07, 1.5, 0.2) == pytest.approx(1.5)
+    assert fast_scale(0.2, 1.5, 0.2) == pytest.approx(1.5)
+    assert fast_scale(0.225, 1.5, 0.2) == pytest.approx(1.25)
+    assert fast_scale(0.25, 1.5, 0.2) == pytest.approx(1.0)
+    assert fast_scale(0.4, 1.5, 0.2) == 1.0
+    assert fast_scale(0.07, 1.0, 0.2) == 1.0
+    for gain, response in ((0.9, 0.2), (1.5, 0.0)):
+        with pytest.raises(ValueError, match='fast_gain'):
+            LearningObserver(*PRESET_GAINS, fast_gain=gain, fast_response=response)
+
+
+def test_fast_gain_scales_only_the_loaded_part_of_the_learning_share():
+    obs = LearningObserver(*PRESET_GAINS, calm_gain=0.25, fast_gain=1.5)
+    obs.response = 0.07
+    share = np.array([0.25, 0.625, 1.0])  # calm, half loaded, fully loaded
+    assert obs._scheduled(share) == pytest.approx([0.25, 0.625 * 1.25, 1.5])
+    obs.response = 0.3  # past the fade: as tuned
+    assert obs._scheduled(share) is share
+
+    def run(fast_gain, response, f, load_from):
+        obs = LearningObserver(*PRESET_GAINS, calm_gain=0.25, fast_gain=fast_gain)
+        obs.response = response
+        return noisy_rest(obs, f, load_from)[0]
+
+    # A load is learned sooner; past the fade nothing changes.
+    f = [0.05, -0.05, 0.0]
+    plain, fast = run(1.0, 0.07, f, 500), run(1.5, 0.07, f, 500)
+    assert np.array_equal(run(1.5, 0.3, f, 500), plain)
+    late = [np.abs(got[500:600, :2] - f[:2]).mean() for got in (plain, fast)]
+    assert late[1] < 0.92 * late[0]  # 0.88 measured
+    assert fast[800:, :2].mean(axis=0) == pytest.approx(f[:2], rel=0.05)
+    # The price: noise read as a load now and then is learned faster too.
+    plain, fast = run(1.0, 0.07, [0.0] * 3, 10**9), run(1.5, 0.07, [0.0] * 3, 10**9)
+    assert fast[200:, :2].std() < 1.5 * plain[200:, :2].std()  # 1.41 measured
 
 
 def test_load_z_sets_how_far_out_the_innovations_mean_must_stand_per_channel():

@@ -136,6 +136,18 @@ class CommandModel:
                 self.delay = self.fit.delay
                 self.delay_ns = int(round(self.delay * 1e9))
 
+    def settled_response(self):
+        """
+        Return the delay plus the speed lag modelled (s), or None while the fit is unsure.
+
+        Unsure: before its warm-up, and while the delay or the speed lag is still moving
+        toward what the odometry shows (without a fit: the configured values).
+        """
+        fit = self.fit
+        if fit is not None and (fit.weight < fit.warmup or fit.moving[0] or fit.delay_moving):
+            return None
+        return float(self.delay + self.lag[0])
+
     def send(self, u):
         """Record the command sent now (after the limits: what really went out)."""
         u = np.array([float(u[0]), float(u[1])])

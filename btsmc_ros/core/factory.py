@@ -38,7 +38,8 @@ def make_observer(p):
     return LearningObserver(p['observer.L'], p['observer.K2'], k3, p['observer.k1'],
                             p['observer.frame'], p['observer.calm_gain'],
                             p['observer.calm_at_goal'], p['observer.load_z'],
-                            p['observer.load_hold'], p['observer.load_hold_paths'])
+                            p['observer.load_hold'], p['observer.load_hold_paths'],
+                            p['observer.fast_gain'], p['observer.fast_response'])
 
 
 def make_command_model(p):

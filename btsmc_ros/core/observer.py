@@ -47,6 +47,21 @@ NOISE_SHARE = 0.01  # the noise variance from sample-to-sample differences, over
 LOAD_WIDTH = 1.5
 FULL_RATE = np.ones(3)
 FULL_RATE.setflags(write=False)  # shared by every observer: the share while learning fully
+FAST_FADE = 1.25  # fast_gain falls to 1x between fast_response and this times it
+
+
+def fast_scale(response, fast_gain, fast_response):
+    """
+    Return the learning rate's scale for a command response time (1 to ``fast_gain``).
+
+    ``response`` (s): the command path's delay plus its speed lag, as the loop models it.
+    ``fast_gain`` up to ``fast_response`` (s), falling linearly to 1 at FAST_FADE times it;
+    1 with no response known (None).
+    """
+    if fast_gain <= 1.0 or response is None:
+        return 1.0
+    fade = (FAST_FADE * fast_response - response) / ((FAST_FADE - 1.0) * fast_response)
+    return 1.0 + (fast_gain - 1.0) * min(max(fade, 0.0), 1.0)
 
 
 def to_body(v, theta):
@@ -71,13 +86,19 @@ class LearningObserver:
     """
 
     def __init__(self, L, K2, K3, k1, frame='world', calm_gain=1.0, calm_at_goal=False,
-                 load_z=(1.0, 1.0, 1.0), load_hold=0.0, load_hold_paths=False):
+                 load_z=(1.0, 1.0, 1.0), load_hold=0.0, load_hold_paths=False,
+                 fast_gain=1.0, fast_response=0.2):
         if frame not in FRAMES:
             raise ValueError(f'frame must be one of {FRAMES}, got {frame!r}')
         if not 0.0 < calm_gain <= 1.0:
             raise ValueError(f'calm_gain must be in (0, 1], got {calm_gain!r}')
         if not load_hold >= 0.0:
             raise ValueError(f'load_hold must be >= 0 s, got {load_hold!r}')
+        if not (fast_gain >= 1.0 and fast_response > 0.0):
+            raise ValueError(f'fast_gain must be >= 1 and fast_response > 0 s, got '
+                             f'{fast_gain!r}, {fast_response!r}')
+        self.fast_gain, self.fast_response = float(fast_gain), float(fast_response)
+        self.response = None  # set by the loop: the command path's delay + speed lag (s)
         self.frame = frame
         self.calm_gain = float(calm_gain)
         self.urgent = False  # set by the loop: the robot is well off, learn at the full rate
@@ -174,13 +195,13 @@ class LearningObserver:
         self.e_mean += E_MEAN_SHARE * (self.e - self.e_mean)
         self.e_recent += min(1.0, tau / E_RECENT_TIME) * (self.e - self.e_recent)
         if self.frame == 'world':
-            k = self._learning_share(self.e, tau)
+            k = self._scheduled(self._learning_share(self.e, tau))
             self.f_hat = self.k1 * self.f_hat + k * (self.K2 * self.e + self.K3 * e_prev)
         else:
             # Learn in the robot's frame: a speed lost along the heading stays along the
             # heading when the robot turns, instead of leaking into a sideways estimate.
             e_b, e_prev_b = to_body(self.e, q[2]), to_body(e_prev, th)
-            k = self._learning_share(e_b, tau)
+            k = self._scheduled(self._learning_share(e_b, tau))
             self.f_body = self.k1 * self.f_body + k * (self.K2 * e_b + self.K3 * e_prev_b)
             self.f_hat = to_world(self.f_body, q[2])
         self.q_prev = q.copy()
@@ -239,6 +260,26 @@ class LearningObserver:
         self.noise_var, self.e_last = var_new, e
         self.share = np.array(share)
         return self.share
+
+    def _scheduled(self, share):
+        """
+        Return the learning share with its loaded part scaled by :func:`fast_scale`.
+
+        Behind a quick servo (``response``, set by the loop, within ``fast_response``) a
+        load is learned up to ``fast_gain`` times faster: a push that changes round a
+        lemniscate is otherwise learned late, and the robot runs off by the lag. Behind
+        a slow one that faster learning loop rang (a 250 ms PI servo: 0.55 m). Only the
+        part of the share above calm_gain is scaled: while the innovations look like
+        noise nothing learns faster. Not on a path (``on_path``): it gained nothing there.
+        """
+        if self.on_path:
+            return share  # at a path's corners the 150 ms PI servo rang (1.6 -> 16 mm)
+        scale = fast_scale(self.response, self.fast_gain, self.fast_response)
+        if scale == 1.0:
+            return share
+        loaded = 1.0 if self.calm_gain >= 1.0 else \
+            (share - self.calm_gain) / (1.0 - self.calm_gain)
+        return share * (1.0 + (scale - 1.0) * loaded)
 
     def noise_sd(self, channel):
         """Return the innovation's noise (one std dev; m, m, rad) on a channel, or None."""
@@ -326,6 +367,7 @@ class NullObserver:
     samples = 0
     urgent = False
     resting = False
+    response = None
 
     def reset(self):
         """Nothing to forget."""

@@ -179,6 +179,7 @@ class TrackingLoop:
         self.goal.follow(self.ref)
         self.lag_said = np.maximum(self.model.lag.copy(), 1e-3)  # the lags last logged
         self.delay_said = self.model.delay  # the delay last logged (None: moving)
+        self.slowest_response = None  # s: delay + speed lag, the most the fit settled on
 
     # -- state -----------------------------------------------------------------------------
     def _forget_coast(self):
@@ -368,6 +369,14 @@ class TrackingLoop:
             self.obs.restart(*self._carried(q[2]))
         self.obs.resting = self.goal.reached  # held since the last check (goal.py)
         self.obs.on_path = self.on_path  # load_hold_paths decides the hold there
+        # The response the learning rate is scheduled by (observer.fast_gain): none while
+        # the fit is unsure, then the slowest it has settled on. On a PI servo the fit's
+        # first-order equivalent wanders (a 250 ms one read 0.29 s, later 0.16 s), and
+        # learning faster behind it rang.
+        settled = self.model.settled_response()
+        if settled is not None:
+            self.slowest_response = max(self.slowest_response or 0.0, settled)
+        self.obs.response = self.slowest_response
         own = self.obs.update(q, acted, tau)
         f_hat = own if f_hat is None else np.asarray(f_hat, dtype=float)
         self.f_last = f_hat
