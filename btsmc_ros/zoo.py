@@ -193,8 +193,9 @@ DISTURBANCES = {
 # integral action integrates the pose less the odometry's noise on a trajectory and the
 # measured pose on a path (control.i_state, i_state_path: its better form on each). Its
 # filter reads the loop's learning observer: observer.load_hold and observer.fast_gain are
-# kept off for it, as its records were measured (docs/robustness.md, "The learning share
-# held after a load", "A load learned faster behind a quick servo": neither helped it).
+# kept off for it, as its records were measured; integral action with each was measured
+# as a column of its own in the section that brought it (docs/robustness.md, "The learning
+# share held after a load", "A load learned faster behind a quick servo").
 BASELINE_LOOP = {'control.state': 'measured', 'progress.enable': False,
                  'compensation.predict': 'pose', 'control.i_state': 'filtered',
                  'control.i_state_path': 'measured', 'observer.load_hold': 0.0,

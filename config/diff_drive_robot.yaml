@@ -42,9 +42,10 @@
                                  # kept it switching; method.md 2); not on a path,
       load_hold_paths: false     # where it rang at the corners on slow PI servos
       fast_gain: 1.5             # a load learned 1.5x faster while the fitted delay +
-      fast_response: 0.2         # speed lag is within 0.2 s (to 1x by 0.25 s): a push
-                                 # that changes round a lemniscate was learned late; behind
-                                 # slower servos it rang; not on a path (method.md 2)
+      fast_samples: 10.0         # speed lag is within 10 periods (0.2 s at 50 Hz; 1x by
+                                 # 12.5): a push that changes round a lemniscate was learned
+                                 # late; behind slower servos it rang; not on a path
+                                 # (method.md 2)
     reference:
       source: internal           # no reference node: follow this trajectory
       type: circle               # from the robot's start pose (0, 0, 0) heading +x

@@ -18,7 +18,7 @@
       load_hold: 0.0        # s over which the share falls back to calm_gain (0: at once)
       load_hold_paths: false  # and on a path too
       fast_gain: 1.0        # loaded share x this behind a quick servo (1: off)
-      fast_response: 0.2    # s: delay + speed lag up to which fast_gain holds
+      fast_samples: 10.0    # delay + speed lag (odometry periods) up to which it holds
     gain:
       law: barrier          # barrier | classic (ASMC baseline) | fixed
       adaptation_rate: 1000.0

@@ -135,24 +135,26 @@ def test_calm_gain_learns_noise_slower_and_a_load_at_the_full_rate():
 
 
 def test_fast_scale_holds_up_to_its_response_and_fades_to_one_by_a_quarter_more():
-    assert fast_scale(None, 1.5, 0.2) == 1.0  # no response modelled: as tuned
-    assert fast_scale(0.07, 1.5, 0.2) == pytest.approx(1.5)
-    assert fast_scale(0.2, 1.5, 0.2) == pytest.approx(1.5)
-    assert fast_scale(0.225, 1.5, 0.2) == pytest.approx(1.25)
-    assert fast_scale(0.25, 1.5, 0.2) == pytest.approx(1.0)
-    assert fast_scale(0.4, 1.5, 0.2) == 1.0
-    assert fast_scale(0.07, 1.0, 0.2) == 1.0
+    assert fast_scale(None, 1.5, 10.0) == 1.0  # no response modelled: as tuned
+    assert fast_scale(3.5, 1.5, 10.0) == pytest.approx(1.5)
+    assert fast_scale(10.0, 1.5, 10.0) == pytest.approx(1.5)
+    assert fast_scale(11.25, 1.5, 10.0) == pytest.approx(1.25)
+    assert fast_scale(12.5, 1.5, 10.0) == pytest.approx(1.0)
+    assert fast_scale(20.0, 1.5, 10.0) == 1.0
+    assert fast_scale(3.5, 1.0, 10.0) == 1.0
     for gain, response in ((0.9, 0.2), (1.5, 0.0)):
         with pytest.raises(ValueError, match='fast_gain'):
-            LearningObserver(*PRESET_GAINS, fast_gain=gain, fast_response=response)
+            LearningObserver(*PRESET_GAINS, fast_gain=gain, fast_samples=response)
 
 
 def test_fast_gain_scales_only_the_loaded_part_of_the_learning_share():
     obs = LearningObserver(*PRESET_GAINS, calm_gain=0.25, fast_gain=1.5)
-    obs.response = 0.07
+    obs.response = 3.5  # periods: 70 ms at 50 Hz
     share = np.array([0.25, 0.625, 1.0])  # calm, half loaded, fully loaded
     assert obs._scheduled(share) == pytest.approx([0.25, 0.625 * 1.25, 1.5])
-    obs.response = 0.3  # past the fade: as tuned
+    obs.response = 15.0  # past the fade: as tuned
+    assert obs._scheduled(share) is share
+    obs.response, obs.on_path = 3.5, True  # not on a path
     assert obs._scheduled(share) is share
 
     def run(fast_gain, response, f, load_from):
@@ -162,13 +164,13 @@ def test_fast_gain_scales_only_the_loaded_part_of_the_learning_share():
 
     # A load is learned sooner; past the fade nothing changes.
     f = [0.05, -0.05, 0.0]
-    plain, fast = run(1.0, 0.07, f, 500), run(1.5, 0.07, f, 500)
-    assert np.array_equal(run(1.5, 0.3, f, 500), plain)
+    plain, fast = run(1.0, 3.5, f, 500), run(1.5, 3.5, f, 500)
+    assert np.array_equal(run(1.5, 15.0, f, 500), plain)
     late = [np.abs(got[500:600, :2] - f[:2]).mean() for got in (plain, fast)]
     assert late[1] < 0.92 * late[0]  # 0.88 measured
     assert fast[800:, :2].mean(axis=0) == pytest.approx(f[:2], rel=0.05)
     # The price: noise read as a load now and then is learned faster too.
-    plain, fast = run(1.0, 0.07, [0.0] * 3, 10**9), run(1.5, 0.07, [0.0] * 3, 10**9)
+    plain, fast = run(1.0, 3.5, [0.0] * 3, 10**9), run(1.5, 3.5, [0.0] * 3, 10**9)
     assert fast[200:, :2].std() < 1.5 * plain[200:, :2].std()  # 1.41 measured
 
 

@@ -39,7 +39,7 @@ def make_observer(p):
                             p['observer.frame'], p['observer.calm_gain'],
                             p['observer.calm_at_goal'], p['observer.load_z'],
                             p['observer.load_hold'], p['observer.load_hold_paths'],
-                            p['observer.fast_gain'], p['observer.fast_response'])
+                            p['observer.fast_gain'], p['observer.fast_samples'])
 
 
 def make_command_model(p):

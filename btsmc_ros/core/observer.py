@@ -47,20 +47,20 @@ NOISE_SHARE = 0.01  # the noise variance from sample-to-sample differences, over
 LOAD_WIDTH = 1.5
 FULL_RATE = np.ones(3)
 FULL_RATE.setflags(write=False)  # shared by every observer: the share while learning fully
-FAST_FADE = 1.25  # fast_gain falls to 1x between fast_response and this times it
+FAST_FADE = 1.25  # fast_gain falls to 1x between fast_samples and this times it
 
 
-def fast_scale(response, fast_gain, fast_response):
+def fast_scale(response, fast_gain, fast_samples):
     """
     Return the learning rate's scale for a command response time (1 to ``fast_gain``).
 
-    ``response`` (s): the command path's delay plus its speed lag, as the loop models it.
-    ``fast_gain`` up to ``fast_response`` (s), falling linearly to 1 at FAST_FADE times it;
-    1 with no response known (None).
+    ``response``: the command path's delay plus its speed lag, as the loop models it, in
+    odometry periods. ``fast_gain`` up to ``fast_samples`` periods, falling linearly to 1
+    at FAST_FADE times it; 1 with no response known (None).
     """
     if fast_gain <= 1.0 or response is None:
         return 1.0
-    fade = (FAST_FADE * fast_response - response) / ((FAST_FADE - 1.0) * fast_response)
+    fade = (FAST_FADE * fast_samples - response) / ((FAST_FADE - 1.0) * fast_samples)
     return 1.0 + (fast_gain - 1.0) * min(max(fade, 0.0), 1.0)
 
 
@@ -87,18 +87,19 @@ class LearningObserver:
 
     def __init__(self, L, K2, K3, k1, frame='world', calm_gain=1.0, calm_at_goal=False,
                  load_z=(1.0, 1.0, 1.0), load_hold=0.0, load_hold_paths=False,
-                 fast_gain=1.0, fast_response=0.2):
+                 fast_gain=1.0, fast_samples=10.0):
         if frame not in FRAMES:
             raise ValueError(f'frame must be one of {FRAMES}, got {frame!r}')
         if not 0.0 < calm_gain <= 1.0:
             raise ValueError(f'calm_gain must be in (0, 1], got {calm_gain!r}')
         if not load_hold >= 0.0:
             raise ValueError(f'load_hold must be >= 0 s, got {load_hold!r}')
-        if not (fast_gain >= 1.0 and fast_response > 0.0):
-            raise ValueError(f'fast_gain must be >= 1 and fast_response > 0 s, got '
-                             f'{fast_gain!r}, {fast_response!r}')
-        self.fast_gain, self.fast_response = float(fast_gain), float(fast_response)
-        self.response = None  # set by the loop: the command path's delay + speed lag (s)
+        if not (fast_gain >= 1.0 and fast_samples > 0.0):
+            raise ValueError(f'fast_gain must be >= 1 and fast_samples > 0, got '
+                             f'{fast_gain!r}, {fast_samples!r}')
+        self.fast_gain, self.fast_samples = float(fast_gain), float(fast_samples)
+        # Set by the loop: the command path's delay + speed lag, in odometry periods.
+        self.response = None
         self.frame = frame
         self.calm_gain = float(calm_gain)
         self.urgent = False  # set by the loop: the robot is well off, learn at the full rate
@@ -265,16 +266,18 @@ class LearningObserver:
         """
         Return the learning share with its loaded part scaled by :func:`fast_scale`.
 
-        Behind a quick servo (``response``, set by the loop, within ``fast_response``) a
-        load is learned up to ``fast_gain`` times faster: a push that changes round a
-        lemniscate is otherwise learned late, and the robot runs off by the lag. Behind
-        a slow one that faster learning loop rang (a 250 ms PI servo: 0.55 m). Only the
+        Behind a quick servo (``response``, set by the loop, within ``fast_samples``
+        odometry periods) a load is learned up to ``fast_gain`` times faster: a push that
+        changes round a lemniscate is otherwise learned late, and the robot runs off by
+        the lag. Behind a slow one that faster learning loop rang (a 250 ms PI servo:
+        0.55 m). In periods, since K2 and K3 act per sample: at 100 Hz they already learn
+        twice as fast per second as at 50. Only the
         part of the share above calm_gain is scaled: while the innovations look like
         noise nothing learns faster. Not on a path (``on_path``): it gained nothing there.
         """
         if self.on_path:
             return share  # at a path's corners the 150 ms PI servo rang (1.6 -> 16 mm)
-        scale = fast_scale(self.response, self.fast_gain, self.fast_response)
+        scale = fast_scale(self.response, self.fast_gain, self.fast_samples)
         if scale == 1.0:
             return share
         loaded = 1.0 if self.calm_gain >= 1.0 else \

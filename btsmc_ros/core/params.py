@@ -120,9 +120,10 @@ SPECS = {p.name: p for p in [
        'share falls back at once)'),
     _p('observer.fast_gain', 'float', 'scale on the loaded part of the learning share '
        "while the command path's delay + speed lag (as modelled, fitted online) is within "
-       'fast_response; 1: off', 1.0, 5.0, default=1.0),
-    _p('observer.fast_response', 'float', 'response time (s) up to which fast_gain holds; '
-       'it falls to 1x by 1.25 times it', POS, 10.0, default=0.2),
+       'fast_samples odometry periods; 1: off', 1.0, 5.0, default=1.0),
+    _p('observer.fast_samples', 'float', 'response, in odometry periods (1 / '
+       'expected_rate), up to which fast_gain holds; it falls to 1x by 1.25 times it',
+       POS, 1000.0, default=10.0),
     _p('observer.calm_at_goal', 'bool', "while a path's goal is held, learn at calm_gain "
        'whatever the innovations look like'),
     # Adaptive barrier gain (docs/method.md, section 3).

@@ -376,7 +376,8 @@ class TrackingLoop:
         settled = self.model.settled_response()
         if settled is not None:
             self.slowest_response = max(self.slowest_response or 0.0, settled)
-        self.obs.response = self.slowest_response
+        self.obs.response = None if self.slowest_response is None else \
+            self.slowest_response * cfg.expected_rate  # in odometry periods
         own = self.obs.update(q, acted, tau)
         f_hat = own if f_hat is None else np.asarray(f_hat, dtype=float)
         self.f_last = f_hat
