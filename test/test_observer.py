@@ -89,6 +89,7 @@ def test_tlo_is_k3_zero_and_null_observer_is_zero():
 
 
 PRESET_GAINS = ([3.0] * 3, [0.1] * 3, [0.05] * 3, 1.0)  # config/diff_drive_robot.yaml
+TAU = 0.02  # s: 50 Hz
 
 
 def noisy_rest(obs, f, load_from, samples=1500, sd=0.002, tau=0.02, seed=3):
@@ -151,27 +152,32 @@ def test_fast_gain_scales_only_the_loaded_part_of_the_learning_share():
     obs = LearningObserver(*PRESET_GAINS, calm_gain=0.25, fast_gain=1.5)
     obs.response = 3.5  # periods: 70 ms at 50 Hz
     share = np.array([0.25, 0.625, 1.0])  # calm, half loaded, fully loaded
-    assert obs._scheduled(share) == pytest.approx([0.25, 0.625 * 1.25, 1.5])
+    assert obs._scheduled(share, TAU) == pytest.approx([0.25, 0.625 * 1.25, 1.5])
+    # By the loaded part's mean over 0.5 s: one loaded sample after calm ones hardly counts.
+    obs.loaded = np.zeros(3)
+    assert obs._scheduled(np.ones(3), TAU) == pytest.approx(1.0 + 0.5 * TAU / 0.5)
     obs.response = 15.0  # past the fade: as tuned
-    assert obs._scheduled(share) is share
+    assert obs._scheduled(share, TAU) is share
     obs.response, obs.on_path = 3.5, True  # not on a path
-    assert obs._scheduled(share) is share
+    assert obs._scheduled(share, TAU) is share
 
     def run(fast_gain, response, f, load_from):
         obs = LearningObserver(*PRESET_GAINS, calm_gain=0.25, fast_gain=fast_gain)
         obs.response = response
         return noisy_rest(obs, f, load_from)[0]
 
-    # A load is learned sooner; past the fade nothing changes.
+    # A load is learned sooner (90 % of it 33 samples after its onset against 40; the
+    # faster loop overshoots more, 1.20 against 1.14 of it); past the fade nothing changes.
     f = [0.05, -0.05, 0.0]
     plain, fast = run(1.0, 3.5, f, 500), run(1.5, 3.5, f, 500)
     assert np.array_equal(run(1.5, 15.0, f, 500), plain)
-    late = [np.abs(got[500:600, :2] - f[:2]).mean() for got in (plain, fast)]
-    assert late[1] < 0.92 * late[0]  # 0.88 measured
+    reached = [int(np.argmax(got[500:, 0] >= 0.9 * f[0])) for got in (plain, fast)]
+    assert 0 < reached[1] <= reached[0] - 5
     assert fast[800:, :2].mean(axis=0) == pytest.approx(f[:2], rel=0.05)
-    # The price: noise read as a load now and then is learned faster too.
+    # Noise alone, read as a load for a sample or two now and then, is learned about as
+    # before: the scale follows the loaded part's mean over 0.5 s (1.41x by each sample's).
     plain, fast = run(1.0, 3.5, [0.0] * 3, 10**9), run(1.5, 3.5, [0.0] * 3, 10**9)
-    assert fast[200:, :2].std() < 1.5 * plain[200:, :2].std()  # 1.41 measured
+    assert fast[200:, :2].std() < 1.15 * plain[200:, :2].std()  # 1.07 measured
 
 
 def test_load_z_sets_how_far_out_the_innovations_mean_must_stand_per_channel():

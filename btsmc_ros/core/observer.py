@@ -48,6 +48,7 @@ LOAD_WIDTH = 1.5
 FULL_RATE = np.ones(3)
 FULL_RATE.setflags(write=False)  # shared by every observer: the share while learning fully
 FAST_FADE = 1.25  # fast_gain falls to 1x between fast_samples and this times it
+LOADED_TIME = 0.5  # s: the mean of the share's loaded part that fast_gain scales by
 
 
 def fast_scale(response, fast_gain, fast_samples):
@@ -124,6 +125,7 @@ class LearningObserver:
         self.f_hat = np.zeros(3)
         self.f_body = np.zeros(3)
         self.e_mean = np.zeros(3)
+        self.loaded = None  # the share's loaded part, its mean over LOADED_TIME (fast_gain)
         self.restart()
         self.averaging = False  # at the start the robot stands at its first pose
 
@@ -196,13 +198,13 @@ class LearningObserver:
         self.e_mean += E_MEAN_SHARE * (self.e - self.e_mean)
         self.e_recent += min(1.0, tau / E_RECENT_TIME) * (self.e - self.e_recent)
         if self.frame == 'world':
-            k = self._scheduled(self._learning_share(self.e, tau))
+            k = self._scheduled(self._learning_share(self.e, tau), tau)
             self.f_hat = self.k1 * self.f_hat + k * (self.K2 * self.e + self.K3 * e_prev)
         else:
             # Learn in the robot's frame: a speed lost along the heading stays along the
             # heading when the robot turns, instead of leaking into a sideways estimate.
             e_b, e_prev_b = to_body(self.e, q[2]), to_body(e_prev, th)
-            k = self._scheduled(self._learning_share(e_b, tau))
+            k = self._scheduled(self._learning_share(e_b, tau), tau)
             self.f_body = self.k1 * self.f_body + k * (self.K2 * e_b + self.K3 * e_prev_b)
             self.f_hat = to_world(self.f_body, q[2])
         self.q_prev = q.copy()
@@ -262,7 +264,7 @@ class LearningObserver:
         self.share = np.array(share)
         return self.share
 
-    def _scheduled(self, share):
+    def _scheduled(self, share, tau):
         """
         Return the learning share with its loaded part scaled by :func:`fast_scale`.
 
@@ -272,8 +274,11 @@ class LearningObserver:
         the lag. Behind a slow one that faster learning loop rang (a 250 ms PI servo:
         0.55 m). In periods, since K2 and K3 act per sample: at 100 Hz they already learn
         twice as fast per second as at 50. Only the
-        part of the share above calm_gain is scaled: while the innovations look like
-        noise nothing learns faster. Not on a path (``on_path``): it gained nothing there.
+        part of the share above calm_gain is scaled, by its mean over LOADED_TIME (``tau``,
+        s, since the last sample): noise that looks like a load for a sample or two is not
+        learned faster, a load that stays is (scaled by each sample's own part, the calm
+        circles lost 3-8 %, at 10 seeds, and the pushed circles more). Not on a path
+        (``on_path``): it gained nothing there.
         """
         if self.on_path:
             return share  # at a path's corners the 150 ms PI servo rang (1.6 -> 16 mm)
@@ -282,7 +287,11 @@ class LearningObserver:
             return share
         loaded = 1.0 if self.calm_gain >= 1.0 else \
             (share - self.calm_gain) / (1.0 - self.calm_gain)
-        return share * (1.0 + (scale - 1.0) * loaded)
+        if self.loaded is None:
+            self.loaded = loaded
+        else:
+            self.loaded = self.loaded + min(1.0, tau / LOADED_TIME) * (loaded - self.loaded)
+        return share * (1.0 + (scale - 1.0) * self.loaded)
 
     def noise_sd(self, channel):
         """Return the innovation's noise (one std dev; m, m, rad) on a channel, or None."""
