@@ -244,8 +244,8 @@ def test_the_learning_share_is_held_after_a_load_on_trajectories_only():
 
 
 def test_a_load_is_learned_faster_behind_a_quick_servo_on_trajectories_only():
-    # observer.fast_gain 1.5 while the fitted delay + speed lag is within 0.2 s: the tuned
-    # robot's pushed lemniscate, worst of three seeds, 3.06 mm against 3.41 as tuned
+    # observer.fast_gain 1.5 while the fitted delay + speed lag is within 10 periods (0.2 s):
+    # the tuned robot's pushed lemniscate, worst of three seeds, 2.91 mm against 3.41 as tuned
     # (docs/robustness.md "A load learned faster behind a quick servo"). Behind a 250 ms
     # servo the fit settles past the fade and the run is the one as tuned; on a path the
     # schedule is off.
@@ -256,7 +256,7 @@ def test_a_load_is_learned_faster_behind_a_quick_servo_on_trajectories_only():
                    for seed in seeds)
     before = 'real_robot@observer.fast_gain=1'
     assert run('real_robot', 'all', 'lemniscate', 'push') < \
-        0.95 * run(before, 'all', 'lemniscate', 'push')
+        0.92 * run(before, 'all', 'lemniscate', 'push')
     for effect, reference in (('all_servo250', 'circle'), ('all', 'path')):
         got = run('real_robot', effect, reference, 'push', [0])
         assert got == pytest.approx(run(before, effect, reference, 'push', [0]), abs=1e-12)
