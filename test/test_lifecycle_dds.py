@@ -62,7 +62,9 @@ def test_managed_controller_follows_the_lifecycle(procs):
         transition(Transition.TRANSITION_DEACTIVATE)
         done = time.monotonic()
         spin(1.5)
-        after = [m for t, m in got[n:] if t >= done - 0.05]
+        # The zero may arrive well before the call's answer does (once in the suite, more than
+        # 50 ms before): the last command since the request is the one that must be zero.
+        after = [m for _, m in got[n:]]
         assert after and after[-1].twist.linear.x == 0.0 and after[-1].twist.angular.z == 0.0
         # After the transition's answer: the commands in flight and the zero (the ones
         # that came while the call waited for its answer were sent while active).
