@@ -193,17 +193,23 @@ def test_the_integral_takes_its_path_gain_on_a_path_and_leaves_the_noise_out():
     assert base.z == pytest.approx(TAU * 2.0 * np.array([0.014, -0.019]))
 
 
+def _zoo(effect, disturbance, controller, seed=0, reference='circle'):
+    return zoo.run_one({'name': 't', 'effect': effect, 'rate_hz': 50.0,
+                        'reference': reference, 'disturbance': disturbance,
+                        'controller': controller, 'seed': seed})['max_error_m']
+
+
+def _worst(controller, reference, disturbance, effect='all', seeds=range(3)):
+    """Return the worst of the seeds' max position error (m) of one zoo cell, 50 Hz."""
+    return max(_zoo(effect, disturbance, controller, seed, reference) for seed in seeds)
+
+
 def test_the_filtered_integral_passes_less_odometry_noise_to_the_robot():
     # The calm lemniscate of the tuned robot (2 mm odometry noise): integrated with the
     # noise, k_i 2 wanders (worst of three seeds: 1.97 mm at k_i 2, 1.91 at k_i 1); with
     # the innovation's white part left out, 1.60 mm.
-    def run(col):
-        return max(zoo.run_one({'name': 't', 'effect': 'all', 'rate_hz': 50.0,
-                                'reference': 'lemniscate', 'disturbance': 'none',
-                                'controller': col, 'seed': seed})['max_error_m']
-                   for seed in range(3))
-    filtered = run('real_robot')
-    raw = run('real_robot@control.i_state=measured')
+    filtered = _worst('real_robot', 'lemniscate', 'none')
+    raw = _worst('real_robot@control.i_state=measured', 'lemniscate', 'none')
     assert filtered < 0.9 * raw and filtered < 0.0018
 
 
@@ -213,14 +219,9 @@ def test_the_along_track_learning_waits_for_a_clearer_load():
     # worst of three seeds: 1.60 mm against 1.76 at [1, 1, 1]; its pushed circle the same
     # (2.25 mm both, the push is sideways). With the share held after a load
     # (observer.load_hold): 1.48 against 1.58, pushed 2.30 both.
-    def run(col, disturbance):
-        return max(zoo.run_one({'name': 't', 'effect': 'all', 'rate_hz': 50.0,
-                                'reference': 'circle', 'disturbance': disturbance,
-                                'controller': col, 'seed': seed})['max_error_m']
-                   for seed in range(3))
     before = 'real_robot@observer.load_z=[1 1 1]'
-    assert run('real_robot', 'none') < 0.95 * run(before, 'none')
-    assert run('real_robot', 'push') < 1.03 * run(before, 'push')
+    assert _worst('real_robot', 'circle', 'none') < 0.95 * _worst(before, 'circle', 'none')
+    assert _worst('real_robot', 'circle', 'push') < 1.03 * _worst(before, 'circle', 'push')
 
 
 def test_the_learning_share_is_held_after_a_load_on_trajectories_only():
@@ -229,17 +230,12 @@ def test_the_learning_share_is_held_after_a_load_on_trajectories_only():
     # (docs/robustness.md "The learning share held after a load"); on a path the hold is off
     # (load_hold_paths false), so a path run is the same (to rounding: a run is not
     # bit-reproducible across processes, 3e-16 m measured).
-    def run(col, reference, disturbance, seeds=range(3)):
-        return max(zoo.run_one({'name': 't', 'effect': 'all', 'rate_hz': 50.0,
-                                'reference': reference, 'disturbance': disturbance,
-                                'controller': col, 'seed': seed})['max_error_m']
-                   for seed in seeds)
     before = 'real_robot@observer.load_hold=0'
-    assert run('real_robot', 'circle', 'none') < 0.95 * run(before, 'circle', 'none')
-    assert run('real_robot', 'circle', 'push') < 1.05 * run(before, 'circle', 'push')
-    path = run('real_robot', 'path', 'push', [0])
-    assert path == pytest.approx(run(before, 'path', 'push', [0]), abs=1e-12)
-    held = run('real_robot@observer.load_hold_paths=true', 'path', 'push', [0])
+    assert _worst('real_robot', 'circle', 'none') < 0.95 * _worst(before, 'circle', 'none')
+    assert _worst('real_robot', 'circle', 'push') < 1.05 * _worst(before, 'circle', 'push')
+    path = _zoo('all', 'push', 'real_robot', reference='path')
+    assert path == pytest.approx(_zoo('all', 'push', before, reference='path'), abs=1e-12)
+    held = _zoo('all', 'push', 'real_robot@observer.load_hold_paths=true', reference='path')
     assert abs(held - path) > 1e-6  # 0.1 mm measured: the option reaches the path run
 
 
@@ -249,23 +245,13 @@ def test_a_load_is_learned_faster_behind_a_quick_servo_on_trajectories_only():
     # (docs/robustness.md "A load learned faster behind a quick servo"). Behind a 250 ms
     # servo the fit settles past the fade and the run is the one as tuned; on a path the
     # schedule is off.
-    def run(col, effect, reference, disturbance, seeds=range(3)):
-        return max(zoo.run_one({'name': 't', 'effect': effect, 'rate_hz': 50.0,
-                                'reference': reference, 'disturbance': disturbance,
-                                'controller': col, 'seed': seed})['max_error_m']
-                   for seed in seeds)
     before = 'real_robot@observer.fast_gain=1'
-    assert run('real_robot', 'all', 'lemniscate', 'push') < \
-        0.92 * run(before, 'all', 'lemniscate', 'push')
+    assert _worst('real_robot', 'lemniscate', 'push') < \
+        0.92 * _worst(before, 'lemniscate', 'push')
     for effect, reference in (('all_servo250', 'circle'), ('all', 'path')):
-        got = run('real_robot', effect, reference, 'push', [0])
-        assert got == pytest.approx(run(before, effect, reference, 'push', [0]), abs=1e-12)
-
-
-def _zoo(effect, disturbance, controller, seed=0):
-    return zoo.run_one({'name': 't', 'effect': effect, 'rate_hz': 50.0,
-                        'reference': 'circle', 'disturbance': disturbance,
-                        'controller': controller, 'seed': seed})['max_error_m']
+        got = _zoo(effect, 'push', 'real_robot', reference=reference)
+        assert got == pytest.approx(_zoo(effect, 'push', before, reference=reference),
+                                    abs=1e-12)
 
 
 def test_real_robot_preset_against_the_strong_baseline_on_a_slow_servo():
