@@ -271,17 +271,16 @@ class LearningObserver:
         Behind a quick servo (``response``, set by the loop, within ``fast_samples``
         odometry periods) a load is learned up to ``fast_gain`` times faster: a push that
         changes round a lemniscate is otherwise learned late, and the robot runs off by
-        the lag. Behind a slow one that faster learning loop rang (a 250 ms PI servo:
-        0.55 m). In periods, since K2 and K3 act per sample: at 100 Hz they already learn
-        twice as fast per second as at 50. Only the
-        part of the share above calm_gain is scaled, by its mean over LOADED_TIME (``tau``,
-        s, since the last sample): noise that looks like a load for a sample or two is not
-        learned faster, a load that stays is (scaled by each sample's own part, the calm
-        circles lost 3-8 %, at 10 seeds, and the pushed circles more). Not on a path
-        (``on_path``): it gained nothing there.
+        the lag; behind a slow one the faster learning loop rings. In periods, since K2
+        and K3 act per sample: at 100 Hz they already learn twice as fast per second as
+        at 50. Only the part of the share above calm_gain is scaled, by its mean over
+        LOADED_TIME (``tau``, s, since the last sample): noise that looks like a load for
+        a sample or two is not learned faster, a load that stays is. Not on a path
+        (``on_path``), where slow PI servos rang at the corners and nothing was gained
+        (docs/method.md section 2).
         """
         if self.on_path:
-            return share  # at a path's corners the 150 ms PI servo rang (1.6 -> 16 mm)
+            return share
         scale = fast_scale(self.response, self.fast_gain, self.fast_samples)
         if scale == 1.0:
             return share
